@@ -1,0 +1,1 @@
+"""Co-simulation master, experiments, post-processing and the ``aefmu`` command line."""
