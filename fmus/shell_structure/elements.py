@@ -269,12 +269,12 @@ def local_stiffness(xy, is_tri, thickness, E, nu, drill_factor=1e-3) -> np.ndarr
 
     bops = _bending.gauss_operators(xy, is_tri)
     Db = (h ** 3 / 12.0)[:, None, None] * D
-    K_b = np.einsum("eg,egki,ekl,eglj->eij", bops.w, bops.Bk, Db, bops.Bk)
+    K_b = _membrane.integrate_bilinear(bops.w, bops.Bk, Db, bops.Bk)
     K[:, BENDING_DOFS[:, None], BENDING_DOFS[None, :]] = 0.5 * (K_b + np.swapaxes(K_b, 1, 2))
 
     R = _drilling_operator(xy, is_tri)
     k_d = m["drill_factor"] * m["E"] * h * element_areas(xy, is_tri)
-    K += k_d[:, None, None] * np.einsum("eai,eaj->eij", R, R)
+    K += k_d[:, None, None] * np.matmul(np.swapaxes(R, 1, 2), R)
     return K
 
 

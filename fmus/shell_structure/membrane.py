@@ -148,6 +148,15 @@ def gauss_operators(xy: np.ndarray, is_tri: np.ndarray) -> MembraneOps:
     return MembraneOps(B=strain_operator(Gw), Ba=Ba, w=w, Gw=Gw)
 
 
+def integrate_bilinear(w: np.ndarray, A: np.ndarray, C: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(n_el, i, j) sum_g w_g A_g^T C B_g for w (n_el, n_g), A (n_el, n_g, k, i),
+    C (n_el, k, l), B (n_el, n_g, l, j) (as one batched matmul: einsum is slow here)."""
+    n_el, n_g, n_k, n_i = A.shape
+    CB = np.matmul(C[:, None], B)                                  # (n_el, n_g, k, j)
+    wA = (w[:, :, None, None] * A).reshape(n_el, n_g * n_k, n_i)
+    return np.matmul(np.swapaxes(wA, 1, 2), CB.reshape(n_el, n_g * n_k, -1))
+
+
 def condensation(ops: MembraneOps, is_tri: np.ndarray, thickness, E, nu):
     """Blocks of the enriched membrane stiffness and the inverse of the mode block.
 
@@ -162,14 +171,14 @@ def condensation(ops: MembraneOps, is_tri: np.ndarray, thickness, E, nu):
     n_el = len(ops.w)
     C = np.broadcast_to(np.asarray(thickness, float), (n_el,))[:, None, None] \
         * np.broadcast_to(plane_stress_matrix(E, nu), (n_el, 3, 3))
-    K_cc = np.einsum("eg,egki,ekl,eglj->eij", ops.w, ops.B, C, ops.B)
-    K_ca = np.einsum("eg,egki,ekl,eglj->eij", ops.w, ops.B, C, ops.Ba)
-    K_aa = np.einsum("eg,egki,ekl,eglj->eij", ops.w, ops.Ba, C, ops.Ba)
+    K_cc = integrate_bilinear(ops.w, ops.B, C, ops.B)
+    K_ca = integrate_bilinear(ops.w, ops.B, C, ops.Ba)
+    K_aa = integrate_bilinear(ops.w, ops.Ba, C, ops.Ba)
     K_aa[is_tri] = np.eye(4)
     return K_cc, K_ca, np.linalg.inv(K_aa)
 
 
 def condensed_stiffness(K_cc, K_ca, K_aa_inv) -> np.ndarray:
     """(n_el, 8, 8) K_cc - K_ca K_aa^-1 K_ca^T, symmetrised against round-off."""
-    K = K_cc - np.einsum("eia,eab,ejb->eij", K_ca, K_aa_inv, K_ca)
+    K = K_cc - K_ca @ K_aa_inv @ np.swapaxes(K_ca, 1, 2)
     return 0.5 * (K + np.swapaxes(K, 1, 2))
