@@ -212,6 +212,34 @@ def test_operator_partition_weights_and_taylor_correction(n_tri, n_quad):
     assert np.abs(ops.Ba).max() > 0 if n_quad else not ops.Ba.any()
 
 
+def test_local_stiffness_is_built_from_the_public_operators():
+    """The blocks of local_stiffness are what the exposed operators integrate to."""
+    xy, is_tri = distorted_elements(3, 3, seed=9)
+    h = np.linspace(0.005, 0.02, len(xy))
+    K = local_stiffness(xy, is_tri, h, E, NU, drill_factor=0.0)
+    D = plane_stress_matrix(E, NU)[0]
+    ops = membrane_gauss_operators(xy, is_tri)
+    K_cc, K_ca, K_aa_inv = membrane_condensation(xy, is_tri, h, E, NU)
+    np.testing.assert_allclose(
+        K_cc, np.einsum("eg,egki,kl,eglj,e->eij", ops.w, ops.B, D, ops.B, h), rtol=1e-12)
+    np.testing.assert_allclose(
+        K_ca, np.einsum("eg,egki,kl,eglj,e->eij", ops.w, ops.B, D, ops.Ba, h),
+        rtol=0, atol=1e-12 * np.abs(K_cc).max())
+    assert not K_ca[is_tri].any()
+    np.testing.assert_array_equal(K_aa_inv[is_tri], np.broadcast_to(np.eye(4), (3, 4, 4)))
+    K_m = K_cc - K_ca @ K_aa_inv @ np.swapaxes(K_ca, 1, 2)
+    np.testing.assert_allclose(K[:, MEMBRANE_DOFS[:, None], MEMBRANE_DOFS], K_m,
+                               rtol=0, atol=1e-12 * np.abs(K_m).max())
+    np.testing.assert_allclose(condensed_membrane_stiffness(xy, is_tri, h, E, NU), K_m,
+                               rtol=0, atol=1e-12 * np.abs(K_m).max())
+    bops = bending_gauss_operators(xy, is_tri)
+    K_b = np.einsum("eg,egki,kl,eglj,e->eij", bops.w, bops.Bk, D, bops.Bk, h ** 3 / 12)
+    np.testing.assert_allclose(K[:, BENDING_DOFS[:, None], BENDING_DOFS], K_b,
+                               rtol=0, atol=1e-12 * np.abs(K_b).max())
+    # in the linear flat element membrane and bending are uncoupled
+    assert not K[:, MEMBRANE_DOFS[:, None], BENDING_DOFS].any()
+
+
 def test_drilling_operator_leaves_rigid_rotation_free():
     xy, is_tri = distorted_elements(3, 3, seed=7)
     R = drilling_operator(xy, is_tri)

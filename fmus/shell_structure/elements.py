@@ -85,53 +85,54 @@ def check_element_shapes(xy, is_tri, ids=None) -> None:
     """
     xy, is_tri = _as_inputs(xy, is_tri)
     labels = np.arange(len(xy)) if ids is None else np.asarray(ids)
+    if labels.shape != (len(xy),):
+        raise ShellInputError(f"ids has shape {labels.shape}: expected ({len(xy)},)")
     problems: dict[int, str] = {}
 
     def flag(mask, text):
         for e in np.flatnonzero(mask):
             problems.setdefault(int(e), text(e) if callable(text) else text)
 
-    flag(~np.isfinite(xy).all(axis=(1, 2)), "non-finite node coordinates")
+    with np.errstate(invalid="ignore", over="ignore"):   # non-finite input is flagged first
+        flag(~np.isfinite(xy).all(axis=(1, 2)), "non-finite node coordinates")
 
-    n_corner = np.where(is_tri, 3, 4)
-    nxt = np.array([1, 2, 3, 0])
-    edge = xy[:, nxt] - xy                                   # edge a -> a+1, (n_el, 4, 2)
-    edge[is_tri, 2] = xy[is_tri, 0] - xy[is_tri, 2]          # triangles close 3 -> 1
-    edge[is_tri, 3] = edge[is_tri, 2]
-    length = np.hypot(edge[..., 0], edge[..., 1])
-    with np.errstate(invalid="ignore"):
-        l_max = np.nanmax(np.where(np.isfinite(length), length, np.nan), axis=1)
-        l_max = np.where(np.isfinite(l_max), l_max, 0.0)
+        n_corner = np.where(is_tri, 3, 4)
+        nxt, prv = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])
+        edge = xy[:, nxt] - xy                               # edge a -> a+1, (n_el, 4, 2)
+        edge[is_tri, 2] = xy[is_tri, 0] - xy[is_tri, 2]      # triangles close 3 -> 1
+        edge[is_tri, 3] = edge[is_tri, 2]
+        length = np.hypot(edge[..., 0], edge[..., 1])
+        l_max = np.where(np.isfinite(length), length, 0.0).max(axis=1)
         collapsed = length <= _COLLAPSED_EDGE * l_max[:, None]
-    collapsed[is_tri, 3] = False
 
-    def collapsed_text(e):
-        a = int(np.flatnonzero(collapsed[e])[0])
-        return (f"collapsed edge between its nodes {a + 1} and {(a + 1) % n_corner[e] + 1}"
-                f" (coincident nodes, length {length[e, a]:.3g})")
+        def collapsed_text(e):
+            a = int(np.flatnonzero(collapsed[e])[0])
+            return (f"collapsed edge between its nodes {a + 1} and {(a + 1) % n_corner[e] + 1}"
+                    f" (coincident nodes, length {length[e, a]:.3g})")
 
-    flag(l_max == 0.0, "all nodes coincident")
-    flag(collapsed.any(axis=1), collapsed_text)
+        flag(l_max == 0.0, "all nodes coincident")
+        flag(collapsed.any(axis=1), collapsed_text)
 
-    area = element_areas(xy, is_tri)
-    scale = l_max ** 2
-    flag(np.abs(area) <= _ZERO_AREA * scale, lambda e: f"zero area ({area[e]:.3g}): degenerate")
-    flag(area < 0.0, lambda e: f"negative area ({area[e]:.3g}): inverted (clockwise node order)")
+        area = element_areas(xy, is_tri)
+        scale = l_max ** 2
+        flag(np.abs(area) <= _ZERO_AREA * scale,
+             lambda e: f"zero area ({area[e]:.3g}): degenerate")
+        flag(area < 0.0,
+             lambda e: f"negative area ({area[e]:.3g}): inverted (clockwise node order)")
 
-    # corner Jacobians of the bilinear map: detJ at node a = (e_a x e_(a-1)') / 4 with the
-    # two edges leaving node a; for triangles the analogous cross product is 2A everywhere.
-    prv = np.array([3, 0, 1, 2])
-    out, back = xy[:, nxt] - xy, xy[:, prv] - xy
-    corner = 0.25 * (out[..., 0] * back[..., 1] - out[..., 1] * back[..., 0])
-    quad = ~is_tri
-    bad_corner = quad[:, None] & (corner <= 0.0)
-    flag(bad_corner.any(axis=1), lambda e: (
-        f"Jacobian <= 0 at its corner {int(np.flatnonzero(bad_corner[e])[0]) + 1}: "
-        f"non-convex or inverted quadrilateral"))
-    quality = np.where(quad, 4.0 * corner.min(axis=1), 2.0 * area)
-    flag(quality < _TOO_DISTORTED * scale, lambda e: (
-        f"too distorted (corner angle near 0 or 180 degrees; quality "
-        f"{quality[e] / scale[e]:.2g} < {_TOO_DISTORTED:g})"))
+        # detJ of the bilinear map at corner a is (x_(a+1) - x_a) x (x_(a-1) - x_a) / 4
+        out, back = xy[:, nxt] - xy, xy[:, prv] - xy
+        corner = 0.25 * (out[..., 0] * back[..., 1] - out[..., 1] * back[..., 0])
+        quad = ~is_tri
+        bad_corner = quad[:, None] & (corner <= 0.0)
+        flag(bad_corner.any(axis=1), lambda e: (
+            f"Jacobian <= 0 at its corner {int(np.flatnonzero(bad_corner[e])[0]) + 1}: "
+            f"non-convex or inverted quadrilateral"))
+        # 4 detJ_corner = |e1||e2| sin(corner angle); 2A for triangles
+        quality = np.where(quad, 4.0 * corner.min(axis=1), 2.0 * area)
+        flag(quality < _TOO_DISTORTED * scale, lambda e: (
+            f"too distorted (corner angle near 0 or 180 degrees; quality "
+            f"{quality[e] / scale[e]:.2g} < {_TOO_DISTORTED:g})"))
 
     if problems:
         bad = sorted(problems)
