@@ -1,0 +1,336 @@
+"""Deterministic build of the two FMUs, ``shell_structure.fmu`` and ``vlm_aero.fmu``.
+
+Each FMU is assembled here rather than with ``pythonfmu build`` because that builder stamps
+a random GUID, the build time and file modification times into the archive. Layout of an
+FMU (``<id>`` = ``shell`` or ``vlm``)::
+
+    modelDescription.xml                 pythonfmu XML + InitialUnknowns, units, fixed GUID
+    binaries/linux64/<model id>.so       pythonfmu's FMI export library (also win64)
+    resources/slavemodule.txt            name of the slave module for pythonfmu's loader
+    resources/aefmu_<id>_slave.py        the adapter (fmus/<core>/fmu_slave.py)
+    resources/aefmu_<id>_fmi.py          fmus/fmi_common.py under a unique name
+    resources/aefmu_<id>_core/           the physics core package (relative imports only)
+    resources/aefmu_<id>_build.json      mesh / interface nodes and parameter defaults
+    resources/pythonfmu/                 pythonfmu's Python part (as pythonfmu bundles it)
+
+Every bundled module has a per-FMU name because pythonfmu imports them by file name into
+one interpreter per process (DESIGN.md section 5). The zip entries are sorted, carry a
+fixed timestamp and mode, and the GUID is a hash of the contents, so the same sources and
+configuration give byte-identical FMUs.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib.util
+import json
+import math
+import shutil
+import struct
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Mapping
+from xml.dom.minidom import parseString
+from xml.etree.ElementTree import tostring
+
+import numpy as np
+
+from .config import Config
+from .errors import ConfigError, FmuError
+
+REPO_FMUS = Path(__file__).resolve().parent.parent / "fmus"
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+#: per FMU: model identifier -> (short id, source package folder under fmus/)
+FMUS = {
+    "shell_structure": ("shell", "shell_structure"),
+    "vlm_aero": ("vlm", "vlm_aero"),
+}
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def read_interface_nodes(path: str | Path) -> np.ndarray:
+    """Read a structural node cloud for the aero FMU: ``(n, 2)`` x, y in metres.
+
+    Format: one node per line, ``x, y`` (comma, semicolon or whitespace separated; an
+    optional third column z is ignored). Blank lines and lines starting with ``#`` are
+    skipped; one header line naming the columns (e.g. ``x,y``) is allowed. Errors name
+    the file and line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(f"cannot read interface nodes {path}: {err.strerror}") from None
+    points, lines = [], []
+    header_seen = False
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f for f in next(csv.reader([line.replace(";", ",")]))]
+        if len(fields) == 1:
+            fields = line.split()
+        fields = [f.strip() for f in fields if f.strip() != ""]
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            if not points and not header_seen and {f.lower() for f in fields[:2]} == {"x", "y"}:
+                header_seen = True
+                continue
+            raise ConfigError(f"{path} line {number}: expected numbers x, y; got "
+                              f"{raw.strip()!r}") from None
+        if len(values) not in (2, 3):
+            raise ConfigError(f"{path} line {number}: expected 2 columns (x, y) or 3 "
+                              f"(x, y, z), got {len(values)}: {raw.strip()!r}")
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError(f"{path} line {number}: coordinates must be finite: "
+                              f"{raw.strip()!r}")
+        points.append(values[:2])
+        lines.append(number)
+    if len(points) < 3:
+        raise ConfigError(f"{path}: needs at least 3 interface nodes, found {len(points)}")
+    xy = np.asarray(points, dtype=float)
+    _, first, inverse, counts = np.unique(xy, axis=0, return_index=True,
+                                          return_inverse=True, return_counts=True)
+    if (counts > 1).any():
+        dup = int(np.flatnonzero(counts[inverse.ravel()] > 1)[1])
+        orig = int(first[inverse.ravel()[dup]])
+        raise ConfigError(f"{path} line {lines[dup]}: node ({xy[dup, 0]}, {xy[dup, 1]}) "
+                          f"repeats line {lines[orig]}")
+    centred = xy - xy.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-9 * max(np.abs(centred).max(), 1e-300)) < 2:
+        raise ConfigError(f"{path}: the interface nodes are collinear; the spline transfer "
+                          f"needs a planar cloud")
+    return xy
+
+
+# ----------------------------------------------------------------------------- staging
+
+
+def _shell_mesh(config: Config):
+    # the project's mesh module is the same file the FMU bundles in aefmu_shell_core
+    from fmus.shell_structure.mesh import delta_wing_mesh
+    w = config.wing
+    return delta_wing_mesh(root_chord=w.root_chord, span=w.span,
+                           n_chord_elements=config.structure.n_chord_elements,
+                           clamp_start=w.clamp_start, clamp_end=w.clamp_end)
+
+
+def _shell_build_data(config: Config) -> dict:
+    w, m, s = config.wing, config.material, config.structure
+    mesh = _shell_mesh(config)
+    return {
+        "mesh": {"root_chord": w.root_chord, "span": w.span,
+                 "n_chord_elements": s.n_chord_elements,
+                 "clamp_start": w.clamp_start, "clamp_end": w.clamp_end},
+        "nodes": np.asarray(mesh.nodes, float).tolist(),
+        "tip_node": int(np.asarray(mesh.node_sets["tip"]).ravel()[0]),
+        "defaults": {"E": m.E, "nu": m.nu, "rho": m.rho, "thickness": m.thickness,
+                     "beta": s.beta, "k_translation": s.k_translation,
+                     "k_rotation": s.k_rotation, "max_substep": s.max_substep,
+                     "newton_tol": s.newton_tol, "theory": s.theory, "root_bc": s.root_bc},
+    }
+
+
+def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
+    w, a = config.wing, config.aero
+    if interface_xy is None:
+        interface_xy = np.asarray(_shell_mesh(config).nodes, float)[:, :2]
+        source = "shell mesh"
+    else:
+        source = "interface-nodes CSV"
+    return {
+        "wing": {"root_chord": w.root_chord, "span": w.span},
+        "lattice": {"n_chord": a.n_chord, "n_span": a.n_span, "dt": a.dt},
+        "nodes": np.asarray(interface_xy, float).tolist(),
+        "nodes_source": source,
+        "defaults": {"rho_air": a.rho_air, "alpha_deg": a.alpha_deg,
+                     "wake_chords": a.wake_chords, "U_inf": 0.0},
+    }
+
+
+# ----------------------------------------------------------------------------- binary fix
+
+#: pythonfmu 0.7.0's linux64 export library: the ELF destructor that assigns nullptr to
+#: the global ``std::shared_ptr<PyState>`` after the C++ runtime already destroyed it
+_UNLOAD_HOOK = b"_ZN12_GLOBAL__N_115onLibraryUnloadEv"
+_ENDBR64_JMP = bytes.fromhex("f30f1efae9")          # endbr64; jmp rel32 (to the PLT)
+_ENDBR64_RET = bytes.fromhex("f30f1efac30f1f4000")  # endbr64; ret; nopl 0(%rax)
+
+
+def _elf_symbol_offset(image: bytes, name: bytes) -> tuple[int, int] | None:
+    """File offset and size of a symbol in a little-endian ELF64 ``.symtab``."""
+    if image[:4] != b"\x7fELF" or image[4] != 2 or image[5] != 1:
+        return None
+    shoff, = struct.unpack_from("<Q", image, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", image, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", image, shoff + i * shentsize)
+                for i in range(shnum)]
+    for sh_type, link, entsize, offset, size in (
+            (s[1], s[6], s[9], s[4], s[5]) for s in sections):
+        if sh_type != 2:                                 # SHT_SYMTAB
+            continue
+        strtab_offset = sections[link][4]
+        for k in range(size // entsize):
+            st_name, _info, _other, shndx, value, st_size = struct.unpack_from(
+                "<IBBHQQ", image, offset + k * entsize)
+            start = strtab_offset + st_name
+            if image[start:start + len(name) + 1] == name + b"\0" and 0 < shndx < shnum:
+                section = sections[shndx]
+                return value - section[3] + section[4], st_size
+    return None
+
+
+def fix_pythonfmu_unload(image: bytes) -> bytes:
+    """Disable the use-after-free at unload in pythonfmu's linux64 export library.
+
+    The library keeps its interpreter state in a global ``std::shared_ptr<PyState>``;
+    the C++ runtime destroys it in exit()'s ``__cxa_atexit`` phase (which finalizes
+    Python once, correctly), and afterwards the library's ELF destructor
+    ``onLibraryUnload`` assigns ``nullptr`` to that dead object, releasing the freed
+    control block again. That decrement lands in a free heap chunk and corrupts glibc's
+    free lists; the next ``free`` that walks them - numpy's libgfortran ``close_units``
+    in ``_dl_fini`` - aborts the host. (The library carries STB_GNU_UNIQUE symbols, so
+    it is never unloaded before exit and the hook has no other job on Linux.)
+
+    The fix turns ``onLibraryUnload`` into ``endbr64; ret``. It is applied only where the
+    expected instruction bytes are found, so any other binary is returned unchanged.
+    """
+    located = _elf_symbol_offset(image, _UNLOAD_HOOK)
+    if located is None:
+        return image
+    offset, size = located
+    if size != len(_ENDBR64_RET) or image[offset:offset + 5] != _ENDBR64_JMP:
+        return image
+    return image[:offset] + _ENDBR64_RET + image[offset + size:]
+
+
+def _copy_package(src: Path, dest: Path) -> None:
+    if not (src / "__init__.py").is_file():
+        raise FmuError(f"core package {src} has no __init__.py")
+    shutil.copytree(src, dest, ignore=shutil.ignore_patterns(
+        "__pycache__", "*.pyc", "fmu_slave.py", "*.fmu"))
+
+
+def _stage(model_id: str, build_data: dict, stage: Path, core_dir: Path) -> str:
+    """Write the resources of one FMU into ``stage``; return the slave module name."""
+    short, package = FMUS[model_id]
+    slave_module = f"aefmu_{short}_slave"
+    shutil.copyfile(REPO_FMUS / package / "fmu_slave.py", stage / f"{slave_module}.py")
+    shutil.copyfile(REPO_FMUS / "fmi_common.py", stage / f"aefmu_{short}_fmi.py")
+    _copy_package(core_dir, stage / f"aefmu_{short}_core")
+    import pythonfmu
+    pfmu = Path(pythonfmu.__file__).parent
+    (stage / "pythonfmu").mkdir()
+    for f in sorted(pfmu.glob("*.py")):
+        shutil.copyfile(f, stage / "pythonfmu" / f.name)
+    (stage / "slavemodule.txt").write_text(slave_module)
+    # the GUID is a hash of everything the FMU runs, written into the build file
+    digest = hashlib.sha256()
+    data_text = json.dumps(build_data, sort_keys=True)
+    digest.update(data_text.encode())
+    for f in sorted(p for p in stage.rglob("*") if p.is_file()):
+        digest.update(f.relative_to(stage).as_posix().encode())
+        digest.update(f.read_bytes())
+    guid = str(uuid.UUID(bytes=digest.digest()[:16], version=4))
+    build_data = dict(build_data, guid=guid)
+    (stage / f"aefmu_{short}_build.json").write_text(json.dumps(build_data, sort_keys=True,
+                                                                indent=1))
+    return slave_module
+
+
+def _model_description(stage: Path, slave_module: str) -> bytes:
+    """Instantiate the staged slave (cheap ``__init__``) and render its XML."""
+    short = slave_module.split("_")[1]
+    prefix = f"aefmu_{short}_"
+
+    def purge():
+        for name in [m for m in sys.modules if m.startswith(prefix)]:
+            del sys.modules[name]
+
+    purge()
+    sys.path.insert(0, str(stage))
+    try:
+        spec = importlib.util.spec_from_file_location(slave_module, stage / f"{slave_module}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        from pythonfmu import Fmi2Slave
+        classes = [c for c in vars(module).values()
+                   if isinstance(c, type) and issubclass(c, Fmi2Slave) and c is not Fmi2Slave]
+        if len(classes) != 1:
+            raise FmuError(f"{slave_module}: expected one Fmi2Slave subclass, found "
+                           f"{[c.__name__ for c in classes]}")
+        instance = classes[0](instance_name="build", resources=str(stage))
+        xml = instance.to_xml({"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+                               "canHandleVariableCommunicationStepSize": True,
+                               "needsExecutionTool": True})
+    finally:
+        sys.path.remove(str(stage))
+        purge()
+    return parseString(tostring(xml, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+def _write_zip(fmu_path: Path, entries: Mapping[str, bytes]) -> None:
+    tmp = fmu_path.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w") as zf:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            info.create_system = 3
+            zf.writestr(info, entries[name])
+    tmp.replace(fmu_path)
+
+
+def build_fmu(model_id: str, build_data: dict, out_dir: Path,
+              core_dir: Path | None = None) -> Path:
+    """Build one FMU from the data its adapter reads; returns the ``.fmu`` path."""
+    short, package = FMUS[model_id]
+    core_dir = Path(core_dir) if core_dir is not None else REPO_FMUS / package
+    import pythonfmu
+    binaries = Path(pythonfmu.__file__).parent / "resources" / "binaries"
+    with tempfile.TemporaryDirectory(prefix=f"aefmu_{short}_") as tmp:
+        stage = Path(tmp)
+        slave_module = _stage(model_id, build_data, stage, core_dir)
+        xml = _model_description(stage, slave_module)
+        entries = {"modelDescription.xml": xml}
+        for f in sorted(p for p in stage.rglob("*") if p.is_file()):
+            entries[f"resources/{f.relative_to(stage).as_posix()}"] = f.read_bytes()
+        for lib in sorted(binaries.rglob("*")):
+            if lib.suffix in (".so", ".dll", ".dylib"):
+                platform = lib.parent.name
+                image = lib.read_bytes()
+                if platform == "linux64":
+                    image = fix_pythonfmu_unload(image)
+                entries[f"binaries/{platform}/{model_id}{lib.suffix}"] = image
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu_path = out_dir / f"{model_id}.fmu"
+    _write_zip(fmu_path, entries)
+    return fmu_path
+
+
+def build_fmus(config: Config, out_dir: str | Path, interface_nodes_csv: str | Path | None = None,
+               *, core_dirs: Mapping[str, Path] | None = None) -> dict[str, Path]:
+    """Build ``shell_structure.fmu`` and ``vlm_aero.fmu`` into ``out_dir`` from one config.
+
+    Both FMUs use the same wing configuration, so by default the aero FMU's interface
+    nodes are exactly the shell mesh nodes. ``interface_nodes_csv`` builds the aero FMU
+    for another node cloud (see :func:`read_interface_nodes`). ``core_dirs`` maps a model
+    identifier to a replacement core package (tests use small stand-ins).
+
+    Raises :class:`ConfigError` for a bad CSV and :class:`FmuError` if assembly fails.
+    """
+    out_dir = Path(out_dir)
+    core_dirs = dict(core_dirs or {})
+    interface_xy = read_interface_nodes(interface_nodes_csv) if interface_nodes_csv else None
+    data = {"shell_structure": _shell_build_data(config),
+            "vlm_aero": _aero_build_data(config, interface_xy)}
+    return {model_id: build_fmu(model_id, data[model_id], out_dir, core_dirs.get(model_id))
+            for model_id in FMUS}
