@@ -204,12 +204,11 @@ class ShellStructureFmu(Fmi2Slave):
             return False
 
     def _write_outputs(self, state) -> None:
-        u = np.asarray(state.u)                    # (n, 3) translations
-        v, a = np.asarray(state.v), np.asarray(state.a)   # (n, 6)
+        u, v, a = state.u, state.v, state.a        # (n, 6) each; rotations in 3:6
         ports, tip = self.ports, self._tip
         ports["ux"][:], ports["uy"][:], ports["uz"][:] = u[:, 0], u[:, 1], u[:, 2]
         ports["vz"][:] = v[:, 2]
-        ports["tip_ux"][:], ports["tip_uy"][:], ports["tip_uz"][:] = u[tip]
+        ports["tip_ux"][:], ports["tip_uy"][:], ports["tip_uz"][:] = u[tip, :3]
         ports["tip_vz"][:] = v[tip, 2]
         ports["tip_az"][:] = a[tip, 2]
 
@@ -234,7 +233,7 @@ class ShellStructureFmu(Fmi2Slave):
         fmi_common.check_state_arrays(KIND, state, self._state_arrays())
         core = {key[5:]: np.array(value, copy=True) for key, value in state.items()
                 if key.startswith("core.")}
-        self._state = state_from_arrays(core)
+        self._state = state_from_arrays(core, self._n_nodes)
         self.ports.values[:] = state["fmu.ports"]
         self._newton_iterations = int(state["fmu.newton_iterations"])
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import ConvergenceError, ShellError, ShellInputError  # noqa: F401
+from .errors import ConvergenceError, ShellError, ShellInputError  # noqa: F401 (API)
 from .mesh import delta_wing_mesh
 
 FAIL_PRESSURE = 1.0e6
@@ -23,8 +23,7 @@ FAIL_PRESSURE = 1.0e6
 @dataclass(frozen=True)
 class ShellState:
     t: float
-    u: np.ndarray        # (n, 3)
-    R: np.ndarray        # (n, 3, 3)
+    u: np.ndarray        # (n, 6)
     v: np.ndarray        # (n, 6)
     a: np.ndarray        # (n, 6)
 
@@ -36,11 +35,11 @@ class StepInfo:
 
 
 def state_to_arrays(state: ShellState) -> dict:
-    return {"t": np.array(state.t), "u": state.u, "R": state.R, "v": state.v, "a": state.a}
+    return {"t": np.array(state.t), "u": state.u, "v": state.v, "a": state.a}
 
 
-def state_from_arrays(arrays: dict) -> ShellState:
-    return ShellState(float(arrays["t"]), arrays["u"], arrays["R"], arrays["v"], arrays["a"])
+def state_from_arrays(arrays: dict, n_nodes: int | None = None) -> ShellState:
+    return ShellState(float(arrays["t"]), arrays["u"], arrays["v"], arrays["a"])
 
 
 class ShellModel:
@@ -49,8 +48,7 @@ class ShellModel:
 
     def initial_state(self) -> ShellState:
         n = self.n
-        return ShellState(0.0, np.zeros((n, 3)), np.tile(np.eye(3), (n, 1, 1)),
-                          np.zeros((n, 6)), np.zeros((n, 6)))
+        return ShellState(0.0, np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
 
     def step(self, state, pressure, dt, tol=1e-6):
         p = np.asarray(pressure, float)
@@ -78,9 +76,7 @@ class ShellModel:
         return float(np.sqrt(self.k / self.m) / (2 * np.pi))
 
     def displacements(self, state):
-        out = np.zeros((self.n, 6))
-        out[:, :3] = state.u
-        return out
+        return state.u
 
 
 def delta_wing_model(root_chord=0.381, span=0.381, n_chord_elements=33, clamp_start=0.2,

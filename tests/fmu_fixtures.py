@@ -1,0 +1,80 @@
+"""Shared set-up of the FMU tests: build each FMU once per test session.
+
+Imported by the ``test_fmu_*.py`` modules; the builds are cached in this module so that
+several modules importing the fixtures still build only once. Meshes are coarse where
+the physics of a test allows (the shell at 8 elements along the root, the lattice 8 x 8).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import pytest
+
+from master.build import _aero_build_data, _shell_build_data, build_fmu
+from master.config import AeroConfig, Config, StructureConfig
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+N_CHORD_ELEMENTS = 8
+TEST_CONFIG = dataclasses.replace(
+    Config(), structure=StructureConfig(n_chord_elements=N_CHORD_ELEMENTS),
+    aero=AeroConfig(n_chord=8, n_span=8))
+
+_cache: dict[str, Path] = {}
+
+
+def aero_core_available() -> bool:
+    try:
+        from fmus import vlm_aero  # noqa: F401
+        return hasattr(vlm_aero, "VortexLattice") and hasattr(vlm_aero, "Interface")
+    except ImportError:
+        return False
+
+
+def _root(tmp_path_factory) -> Path:
+    if "root" not in _cache:
+        _cache["root"] = tmp_path_factory.mktemp("fmus")
+    return _cache["root"]
+
+
+def standin_shell_fmu(tmp_path_factory) -> Path:
+    """shell_structure.fmu around the linear spring-mass stand-in core."""
+    if "standin_shell" not in _cache:
+        root = _root(tmp_path_factory)
+        core = root / "standin_core" / "standin_shell"
+        core.mkdir(parents=True)
+        shutil.copyfile(HERE / "fmu_standins" / "shell_core.py", core / "__init__.py")
+        for name in ("mesh.py", "errors.py"):
+            shutil.copyfile(REPO / "fmus" / "shell_structure" / name, core / name)
+        _cache["standin_shell"] = build_fmu("shell_structure", _shell_build_data(TEST_CONFIG),
+                                            root / "standin", core)
+    return _cache["standin_shell"]
+
+
+def real_fmu(tmp_path_factory, model_id: str) -> Path:
+    if model_id == "vlm_aero" and not aero_core_available():
+        pytest.skip("the vortex-lattice core (fmus.vlm_aero) is not available yet")
+    if model_id not in _cache:
+        root = _root(tmp_path_factory)
+        data = (_shell_build_data(TEST_CONFIG) if model_id == "shell_structure"
+                else _aero_build_data(TEST_CONFIG, None))
+        _cache[model_id] = build_fmu(model_id, data, root / "real")
+    return _cache[model_id]
+
+
+@pytest.fixture(scope="session")
+def standin_shell(tmp_path_factory) -> Path:
+    return standin_shell_fmu(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def shell_fmu(tmp_path_factory) -> Path:
+    return real_fmu(tmp_path_factory, "shell_structure")
+
+
+@pytest.fixture(scope="session")
+def aero_fmu(tmp_path_factory) -> Path:
+    return real_fmu(tmp_path_factory, "vlm_aero")

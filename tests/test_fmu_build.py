@@ -1,0 +1,160 @@
+"""Building the FMUs: determinism, contract variables, fmpy validate, CSV errors."""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from fmu_fixtures import (TEST_CONFIG, aero_fmu, shell_fmu, standin_shell,  # noqa: F401
+                          aero_core_available)
+from master.build import (_shell_build_data, build_fmu, fix_pythonfmu_unload,
+                          read_interface_nodes)
+from master.errors import ConfigError
+
+SHELL_CONTRACT = {
+    # name: (causality, variability, unit)
+    "E": ("parameter", "fixed", "Pa"), "nu": ("parameter", "fixed", "1"),
+    "rho": ("parameter", "fixed", "kg/m3"), "thickness": ("parameter", "fixed", "m"),
+    "beta": ("parameter", "fixed", "s"), "k_translation": ("parameter", "fixed", "N/m"),
+    "k_rotation": ("parameter", "fixed", "N.m/rad"),
+    "max_substep": ("parameter", "tunable", "s"), "newton_tol": ("parameter", "tunable", "1"),
+    "theory": ("parameter", "fixed", None), "root_bc": ("parameter", "fixed", None),
+    "n_nodes": ("calculatedParameter", "fixed", None),
+    "x0[1]": ("calculatedParameter", "fixed", "m"), "y0[1]": ("calculatedParameter", "fixed", "m"),
+    "p[1]": ("input", "continuous", "Pa"),
+    "ux[1]": ("output", "continuous", "m"), "uy[1]": ("output", "continuous", "m"),
+    "uz[1]": ("output", "continuous", "m"), "vz[1]": ("output", "continuous", "m/s"),
+    "tip_ux": ("output", "continuous", "m"), "tip_uy": ("output", "continuous", "m"),
+    "tip_uz": ("output", "continuous", "m"), "tip_vz": ("output", "continuous", "m/s"),
+    "tip_az": ("output", "continuous", "m/s2"),
+    "newton_iterations": ("output", "discrete", None),
+}
+AERO_CONTRACT = {
+    "rho_air": ("parameter", "fixed", "kg/m3"), "alpha_deg": ("parameter", "fixed", "deg"),
+    "wake_chords": ("parameter", "fixed", "1"), "U_inf": ("input", "continuous", "m/s"),
+    "uz[1]": ("input", "continuous", "m"), "vz[1]": ("input", "continuous", "m/s"),
+    "p[1]": ("output", "continuous", "Pa"), "lift": ("output", "continuous", "N"),
+    "CL": ("output", "continuous", "1"),
+}
+
+
+def _check_contract(path, contract, n_nodes):
+    md = read_model_description(str(path))
+    variables = {v.name: v for v in md.modelVariables}
+    for name, (causality, variability, unit) in contract.items():
+        v = variables[name]
+        assert (v.causality, v.variability) == (causality, variability), name
+        assert v.unit == unit, name
+    for base in {n.split("[")[0] for n in contract if "[" in n}:
+        names = [f"{base}[{k}]" for k in range(1, n_nodes + 1)]
+        assert all(n in variables for n in names)
+        assert f"{base}[{n_nodes + 1}]" not in variables
+    return md
+
+
+def test_shell_fmu_contract_and_nodes(shell_fmu):
+    data = _shell_build_data(TEST_CONFIG)
+    nodes = np.asarray(data["nodes"])
+    md = _check_contract(shell_fmu, SHELL_CONTRACT, len(nodes))
+    assert md.coSimulation.modelIdentifier == "shell_structure"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    from master.fmu_handle import FmuHandle   # calculated parameters: the mesh nodes
+    with FmuHandle(shell_fmu, "nodes") as h:
+        assert h.get("n_nodes") == len(nodes)
+        np.testing.assert_array_equal(h.get_array("x0"), nodes[:, 0])
+        np.testing.assert_array_equal(h.get_array("y0"), nodes[:, 1])
+
+
+def test_aero_fmu_contract(aero_fmu):
+    n = len(_shell_build_data(TEST_CONFIG)["nodes"])
+    md = _check_contract(aero_fmu, AERO_CONTRACT, n)
+    assert md.coSimulation.modelIdentifier == "vlm_aero"
+
+
+@pytest.mark.parametrize("which", ["standin_shell", "shell_fmu", "aero_fmu"])
+def test_fmpy_validate_is_clean(which, request):
+    assert validate_fmu(str(request.getfixturevalue(which))) == []
+
+
+def test_build_is_deterministic(tmp_path, standin_shell):
+    data = _shell_build_data(TEST_CONFIG)
+    a = build_fmu("shell_structure", data, tmp_path / "a")
+    b = build_fmu("shell_structure", data, tmp_path / "b")
+    assert a.read_bytes() == b.read_bytes()
+    with zipfile.ZipFile(a) as zf:
+        names = zf.namelist()
+        assert names == sorted(names)
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+    # the GUID depends on the contents: another configuration gives another GUID
+    guid = read_model_description(str(a)).guid
+    assert guid != read_model_description(str(standin_shell)).guid
+
+
+def test_bundled_modules_have_unique_names(shell_fmu):
+    with zipfile.ZipFile(shell_fmu) as zf:
+        names = zf.namelist()
+        top = {n.split("/")[1] for n in names if n.startswith("resources/")}
+        assert zf.read("resources/slavemodule.txt").decode() == "aefmu_shell_slave"
+    assert {"aefmu_shell_slave.py", "aefmu_shell_fmi.py", "aefmu_shell_core",
+            "aefmu_shell_build.json", "pythonfmu", "slavemodule.txt"} == top
+    assert not any("__pycache__" in n or n.endswith("fmu_slave.py") for n in names)
+
+
+def test_unload_fix_patches_only_the_hook(shell_fmu):
+    import pythonfmu
+    from pathlib import Path
+    original = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
+                / "libpythonfmu-export.so").read_bytes()
+    with zipfile.ZipFile(shell_fmu) as zf:
+        shipped = zf.read("binaries/linux64/shell_structure.so")
+    assert len(shipped) == len(original) and shipped != original
+    differ = np.flatnonzero(np.frombuffer(shipped, np.uint8) != np.frombuffer(original, np.uint8))
+    assert differ.max() - differ.min() < 9                   # one 9-byte function
+    assert fix_pythonfmu_unload(shipped) == shipped            # idempotent
+    assert fix_pythonfmu_unload(b"not an elf file") == b"not an elf file"
+
+
+@pytest.mark.parametrize("text, message", [
+    ("x,y\n0,0\n1,0\n1,abc\n", "line 4"),
+    ("0 0\n1 0\n1 1 0 5\n", "line 3: expected 2 columns"),
+    ("0,0\n1,0\n# comment\n\n1,nan\n", "line 5: coordinates must be finite"),
+    ("0,0\n1,0\n0,0\n", "line 3: node (0.0, 0.0) repeats line 1"),
+    ("0,0\n1,1\n", "at least 3 interface nodes"),
+    ("0,0\n1,1\n2,2\n", "collinear"),
+])
+def test_interface_csv_errors_name_the_line(tmp_path, text, message):
+    path = tmp_path / "nodes.csv"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        read_interface_nodes(path)
+
+
+def test_interface_csv_formats(tmp_path):
+    path = tmp_path / "nodes.csv"
+    path.write_text("# my plate\nx;y\n0;0\n0.3;0\n0.3;0.2\n")
+    np.testing.assert_array_equal(read_interface_nodes(path), [[0, 0], [0.3, 0], [0.3, 0.2]])
+    path.write_text("0 0 0\n0.3 0 0\n0.3 0.2 0.001\n")
+    assert read_interface_nodes(path).shape == (3, 2)
+    with pytest.raises(ConfigError, match="cannot read"):
+        read_interface_nodes(tmp_path / "missing.csv")
+
+
+def test_build_fmus_with_csv(tmp_path):
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    from master.build import build_fmus
+    xs, ys = np.meshgrid(np.linspace(0.0, 0.381, 7), np.linspace(0.0, 0.381, 7))
+    keep = xs >= ys
+    csv = tmp_path / "cloud.csv"
+    csv.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in zip(xs[keep], ys[keep])))
+    paths = build_fmus(TEST_CONFIG, tmp_path / "out", csv)
+    assert sorted(paths) == ["shell_structure", "vlm_aero"]
+    md = read_model_description(str(paths["vlm_aero"]))
+    n = sum(1 for v in md.modelVariables if v.name.startswith("p["))
+    assert n == int(keep.sum())
+    assert validate_fmu(str(paths["vlm_aero"])) == []
