@@ -1,0 +1,216 @@
+"""Element-independent corotational kinematics for 4-node flat shells (triangles included).
+
+Each element carries a frame R = [e1 e2 e3] fitted to its current nodes x_a:
+e3 along the cross product of the diagonals n = (x3 - x1) x (x4 - x2), e1 along the
+in-plane part of g = x2 + x3 - x1 - x4 (for a triangle, x4 = x3, so n is its normal and g
+its first edge). The deformational displacements in that frame are
+
+    u_a = R^T (x_a - c) - X_a,      theta_a = vee(skew(R^T R_a R0)),
+
+with c the centroid, X_a the initial local coordinates, R_a the nodal rotation and R0 the
+initial frame (theta is the "sine" rotation measure, adequate for the small deformational
+rotations this formulation assumes). The local element is linear, f_loc = K_loc d_loc,
+and the global force is its pull-back f = J^T f_loc with J = d(d_loc)/d(q), where the
+global increments q are nodal translations and nodal spins (delta R_a = spin(w_a) R_a).
+
+The consistent tangent (Nour-Omid & Rankin 1991, CMAME 93; Felippa & Haugen 2005, CMAME
+194) is K = J^T K_loc J + K_geo, where K_geo, the derivative of J^T at fixed f_loc, holds
+the rotation of the nodal forces and moments with the frame (the paper's third integral of
+eq. 27), the derivative of the frame's spin matrix G and of the rotation measure. Every
+piece is written out below and checked against finite differences in the tests.
+
+Shapes: n_el elements, 4 slots (triangles repeat node 3 in slot 4 with zero weight and
+zero stiffness), 24 element dofs node-major [x, y, z, rx, ry, rz].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rotations import spin, vee
+
+_SIGN_G = np.array([-1.0, 1.0, 1.0, -1.0])        # g = x2 + x3 - x1 - x4
+_C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
+_C24 = np.array([0.0, -1.0, 0.0, 1.0])            # d24 = x4 - x2
+
+
+@dataclass
+class Frames:
+    """Current element frames and what their derivatives need; all arrays per element."""
+
+    R: np.ndarray          # (n_el, 3, 3) columns e1, e2, e3
+    centroid: np.ndarray   # (n_el, 3)
+    n_vec: np.ndarray      # (n_el, 3) diagonal cross product
+    n_norm: np.ndarray     # (n_el,)
+    g_vec: np.ndarray      # (n_el, 3)
+    pg_norm: np.ndarray    # (n_el,) |g projected on the element plane|
+    e3g: np.ndarray        # (n_el,) e3 . g
+    Dn: np.ndarray         # (n_el, 3, 12) d n / d x (node-major translations)
+    G: np.ndarray          # (n_el, 3, 12) frame spin: delta phi = G @ delta x
+
+
+def frames(x: np.ndarray, weights: np.ndarray) -> Frames:
+    """Frames of elements with current node positions x (n_el, 4, 3)."""
+    n_el = x.shape[0]
+    centroid = np.einsum("ea,eai->ei", weights, x)
+    d13 = x[:, 2] - x[:, 0]
+    d24 = x[:, 3] - x[:, 1]
+    n_vec = np.cross(d13, d24)
+    n_norm = np.linalg.norm(n_vec, axis=1)
+    e3 = n_vec / n_norm[:, None]
+    g_vec = np.einsum("a,eai->ei", _SIGN_G, x)
+    e3g = np.einsum("ei,ei->e", e3, g_vec)
+    pg = g_vec - e3g[:, None] * e3
+    pg_norm = np.linalg.norm(pg, axis=1)
+    e1 = pg / pg_norm[:, None]
+    e2 = np.cross(e3, e1)
+    R = np.stack([e1, e2, e3], axis=2)
+
+    # d n / d x_a = c13_a * (-spin(d24)) + c24_a * spin(d13)
+    s13, s24 = spin(d13), spin(d24)
+    Dn = (-_C13[None, :, None, None] * s24[:, None] + _C24[None, :, None, None] * s13[:, None])
+    Dn = Dn.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+    Dg = np.kron(_SIGN_G, np.eye(3))[None]                      # (1, 3, 12)
+    A = ((np.einsum("ei,ej->eij", e2, e1) - np.einsum("ei,ej->eij", e1, e2)) / n_norm[:, None, None]
+         - (e3g / (n_norm * pg_norm))[:, None, None] * np.einsum("ei,ej->eij", e3, e2))
+    B = np.einsum("ei,ej->eij", e3, e2) / pg_norm[:, None, None]
+    G = A @ Dn + B @ Dg
+    return Frames(R, centroid, n_vec, n_norm, g_vec, pg_norm, e3g, Dn, G)
+
+
+@dataclass
+class Kinematics:
+    frames: Frames
+    d_loc: np.ndarray      # (n_el, 24) deformational displacements in the element frame
+    J: np.ndarray          # (n_el, 24, 24) d d_loc / d q
+    r: np.ndarray          # (n_el, 4, 3) x_a - c (global components)
+    Rd: np.ndarray         # (n_el, 4, 3, 3) deformational nodal rotations
+    theta: np.ndarray      # (n_el, 4, 3) rotation measure
+    H: np.ndarray          # (n_el, 4, 3, 3) d theta / d psi
+
+
+def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
+               weights: np.ndarray) -> Kinematics:
+    """Deformational displacements and their Jacobian.
+
+    x (n_el, 4, 3) current positions, Rn (n_el, 4, 3, 3) nodal rotations, X_loc (n_el, 4, 3)
+    initial local coordinates, R0 (n_el, 3, 3) initial frames, weights (n_el, 4) centroid.
+    """
+    n_el = x.shape[0]
+    fr = frames(x, weights)
+    R = fr.R
+    Rt = R.transpose(0, 2, 1)
+    r = x - fr.centroid[:, None, :]
+    u_loc = np.einsum("eji,eaj->eai", R, r) - X_loc
+    Rd = np.einsum("eij,eajk,ekl->eail", Rt, Rn, R0)
+    skew = 0.5 * (Rd - Rd.transpose(0, 1, 3, 2))
+    theta = vee(skew)
+    trace = np.einsum("eaii->ea", Rd)
+    H = 0.5 * (trace[..., None, None] * np.eye(3) - Rd)
+
+    d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
+
+    G = fr.G.reshape(n_el, 3, 4, 3)                       # [e, i, b, j]
+    J = np.zeros((n_el, 4, 6, 4, 6))
+    # translation rows: R^T [ (delta_ab - w_b) I + spin(r_a) G_b ]
+    eye_minus_w = np.eye(4)[None] - weights[:, None, :]  # (e, a, b)
+    J[:, :, :3, :, :3] = (eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
+                          + np.einsum("eik,eakl,elbj->eaibj", Rt, spin(r), G))
+    # rotation rows: H_a R^T (delta w_a - G delta x)
+    HRt = np.einsum("eaik,ekj->eaij", H, Rt)
+    J[:, :, 3:, :, :3] = -np.einsum("eaik,ekbj->eaibj", HRt, G)
+    idx = np.arange(4)
+    J[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
+    return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H)
+
+
+def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """d(J^T f_loc)/dq at fixed local force f_loc (n_el, 24) -> (n_el, 24, 24)."""
+    fr = kin.frames
+    n_el = f_loc.shape[0]
+    R = fr.R
+    f_loc = f_loc.reshape(n_el, 4, 6)
+    F = np.einsum("eij,eaj->eai", R, f_loc[:, :, :3])                     # nodal forces
+    Ht_f = np.einsum("eaji,eaj->eai", kin.H, f_loc[:, :, 3:])
+    m = np.einsum("eij,eaj->eai", R, Ht_f)                                # nodal moments
+    F_sum = F.sum(axis=1)
+    Q = np.cross(F, kin.r).sum(axis=1) - m.sum(axis=1)                    # (e, 3)
+    G = fr.G                                                              # (e, 3, 12)
+    G4 = G.reshape(n_el, 3, 4, 3)
+
+    # d(H^T f)/d psi = L psi with L = -f theta^T - 1/2 Rd^T spin(f)
+    f_rot = f_loc[:, :, 3:]
+    L = (-np.einsum("eai,eaj->eaij", f_rot, kin.theta)
+         - 0.5 * np.einsum("eaki,eakj->eaij", kin.Rd, spin(f_rot)))
+    M = np.einsum("eij,eajk,elk->eail", R, L, R)                          # R L R^T
+
+    K = np.zeros((n_el, 4, 6, 4, 6))
+    # delta F_a = -spin(F_a) G dx
+    dF = -np.einsum("eaik,ekb->eaib", spin(F), G).reshape(n_el, 4, 3, 4, 3)
+    # delta m_a = (-spin(m_a) - M_a) G dx + M_a dw_a
+    dm_x = -np.einsum("eaik,ekb->eaib", spin(m) + M, G).reshape(n_el, 4, 3, 4, 3)
+    K[:, :, 3:, :, :3] = dm_x
+    idx = np.arange(4)
+    K[:, idx, 3:, idx, 3:] = M.transpose(1, 0, 2, 3)
+
+    # delta Q on dx and dw
+    dQ_x = np.einsum("ebik,ebkl,elc->eic", spin(kin.r), spin(F), G)      # (e, 3, 12)
+    sF = spin(F)                                                          # (e, 4, 3, 3)
+    dQ_x = dQ_x + sF.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+    dQ_x = dQ_x - np.einsum("eik,eb->eibk", spin(F_sum), weights).reshape(n_el, 3, 12)
+    dQ_x = dQ_x - dm_x.sum(axis=1).reshape(n_el, 3, 12)
+    dQ_w = -M.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+
+    dF_sum = -np.einsum("eik,ekb->eib", spin(F_sum), G)                   # (e, 3, 12)
+    Kxx = dF.reshape(n_el, 12, 12).copy()
+    Kxx -= np.einsum("ea,eib->eaib", weights, dF_sum).reshape(n_el, 12, 12)
+    Kxx += np.einsum("eiaj,eib->eajb", G4, dQ_x).reshape(n_el, 12, 12)
+    Kxx += _frame_spin_derivative(fr, Q)
+    Kxw = np.einsum("eiaj,eib->eajb", G4, dQ_w).reshape(n_el, 12, 12)
+    K[:, :, :3, :, :3] = Kxx.reshape(n_el, 4, 3, 4, 3)
+    K[:, :, :3, :, 3:] = Kxw.reshape(n_el, 4, 3, 4, 3)[:, :, :, :, :]
+    return K.reshape(n_el, 24, 24)
+
+
+def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
+    """d(G^T Q)/dx at fixed Q (n_el, 3) -> (n_el, 12, 12).
+
+    G^T Q = Dn^T alpha + Dg^T b with alpha = A^T Q and b = B^T Q (see :func:`frames`).
+    """
+    n_el = Q.shape[0]
+    e1, e2, e3 = fr.R[:, :, 0], fr.R[:, :, 1], fr.R[:, :, 2]
+    nn, pgn, e3g = fr.n_norm, fr.pg_norm, fr.e3g
+    Dn, G = fr.Dn, fr.G
+    Dg = np.broadcast_to(np.kron(_SIGN_G, np.eye(3))[None], (n_el, 3, 12))
+    q1, q2, q3 = (np.einsum("ei,ei->e", e, Q) for e in (e1, e2, e3))
+    gamma = e3g / (nn * pgn)
+
+    dE = [-np.einsum("eik,ekb->eib", spin(e), G) for e in (e1, e2, e3)]   # (e, 3, 12)
+    dq = [np.einsum("ei,eib->eb", np.cross(e, Q), G) for e in (e1, e2, e3)]
+    d_nn = np.einsum("ei,eib->eb", e3, Dn)
+    d_pgn = np.einsum("ei,eib->eb", e1, Dg) - (e3g / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn)
+    d_e3g = (pgn / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn) + np.einsum("ei,eib->eb", e3, Dg)
+    d_gamma = d_e3g / (nn * pgn)[:, None] - gamma[:, None] * (d_nn / nn[:, None]
+                                                              + d_pgn / pgn[:, None])
+
+    def outer(vec, row):
+        return np.einsum("ei,eb->eib", vec, row)
+
+    t = (e1 * q2[:, None] - e2 * q1[:, None])
+    d_alpha = ((dE[0] * q2[:, None, None] + outer(e1, dq[1]) - dE[1] * q1[:, None, None]
+                - outer(e2, dq[0])) / nn[:, None, None]
+               - outer(t, d_nn) / (nn**2)[:, None, None]
+               - outer(e2, d_gamma * q3[:, None] + gamma[:, None] * dq[2])
+               - (gamma * q3)[:, None, None] * dE[1])
+    alpha = t / nn[:, None] - (gamma * q3)[:, None] * e2
+    d_b = ((outer(e2, dq[2]) + q3[:, None, None] * dE[1]) / pgn[:, None, None]
+           - outer(e2 * q3[:, None], d_pgn) / (pgn**2)[:, None, None])
+
+    K = np.einsum("eia,eib->eab", Dn, d_alpha) + np.einsum("eia,eib->eab", Dg, d_b)
+    # second derivative of alpha . (d13 x d24) at fixed alpha
+    s_alpha = spin(alpha)
+    hess = (-np.einsum("a,b,eij->eaibj", _C13, _C24, s_alpha)
+            + np.einsum("a,b,eij->eaibj", _C24, _C13, s_alpha))
+    return K + hess.reshape(n_el, 12, 12)

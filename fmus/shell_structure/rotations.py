@@ -1,0 +1,78 @@
+"""Finite rotations, vectorised over a leading batch axis.
+
+Rotation vectors ``theta`` (..., 3) are right-hand-rule axis * angle (rad); rotation
+matrices (..., 3, 3) act on column vectors. Formulas: Rodrigues' formula and its inverse
+(e.g. Argyris 1982, "An excursion into large rotations", CMAME 32).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def spin(w: np.ndarray) -> np.ndarray:
+    """Skew matrices (..., 3, 3) with spin(w) @ v == cross(w, v)."""
+    w = np.asarray(w)
+    s = np.zeros(w.shape[:-1] + (3, 3), dtype=w.dtype)
+    s[..., 0, 1], s[..., 0, 2] = -w[..., 2], w[..., 1]
+    s[..., 1, 0], s[..., 1, 2] = w[..., 2], -w[..., 0]
+    s[..., 2, 0], s[..., 2, 1] = -w[..., 1], w[..., 0]
+    return s
+
+
+def vee(a: np.ndarray) -> np.ndarray:
+    """Axial vector (..., 3) of the skew part's layout: (a32, a13, a21)."""
+    return np.stack([a[..., 2, 1], a[..., 0, 2], a[..., 1, 0]], axis=-1)
+
+
+def rotation_matrix(theta: np.ndarray) -> np.ndarray:
+    """Rodrigues: exp(spin(theta)) for rotation vectors (..., 3) -> (..., 3, 3)."""
+    theta = np.asarray(theta, dtype=float)
+    angle2 = np.einsum("...i,...i->...", theta, theta)
+    angle = np.sqrt(angle2)
+    small = angle2 < 1e-8
+    safe = np.where(small, 1.0, angle)
+    # series below 1e-4 rad keep full precision where the closed forms cancel
+    a = np.where(small, 1.0 - angle2 / 6.0 + angle2**2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle2 / 24.0 + angle2**2 / 720.0,
+                 (1.0 - np.cos(safe)) / safe**2)
+    k = spin(theta)
+    eye = np.broadcast_to(np.eye(3), k.shape)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def rotation_vector(rot: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`rotation_matrix` for angles in [0, pi) -> (..., 3).
+
+    Uses the quaternion route (Spurrier's choice of the largest component), which is
+    accurate for every angle below pi, including near 0 and near pi.
+    """
+    rot = np.asarray(rot, dtype=float)
+    trace = rot[..., 0, 0] + rot[..., 1, 1] + rot[..., 2, 2]
+    diag = np.stack([rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]], axis=-1)
+    q = np.zeros(rot.shape[:-2] + (4,))               # (w, x, y, z)
+    use_w = trace >= diag.max(axis=-1)
+    s = np.sqrt(np.maximum(1.0 + trace, 1e-300)) * 2.0
+    q_w = np.stack([0.25 * s, (rot[..., 2, 1] - rot[..., 1, 2]) / s,
+                    (rot[..., 0, 2] - rot[..., 2, 0]) / s,
+                    (rot[..., 1, 0] - rot[..., 0, 1]) / s], axis=-1)
+    q = np.where(use_w[..., None], q_w, q)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        pick = (~use_w) & (diag.argmax(axis=-1) == i)
+        if not pick.any():
+            continue
+        s_i = np.sqrt(np.maximum(1.0 + 2.0 * diag[..., i] - trace, 1e-300)) * 2.0
+        comp = np.empty(rot.shape[:-2] + (4,))
+        comp[..., 0] = (rot[..., k, j] - rot[..., j, k]) / s_i
+        comp[..., 1 + i] = 0.25 * s_i
+        comp[..., 1 + j] = (rot[..., j, i] + rot[..., i, j]) / s_i
+        comp[..., 1 + k] = (rot[..., k, i] + rot[..., i, k]) / s_i
+        q = np.where(pick[..., None], comp, q)
+    q = np.where((q[..., :1] < 0), -q, q)
+    vec_norm = np.linalg.norm(q[..., 1:], axis=-1)
+    angle = 2.0 * np.arctan2(vec_norm, q[..., 0])
+    small = vec_norm < 1e-12
+    scale = np.where(small, 2.0 / np.maximum(q[..., 0], 1e-300),
+                     angle / np.where(small, 1.0, vec_norm))
+    return q[..., 1:] * scale[..., None]

@@ -1,0 +1,98 @@
+"""Internal forces and tangents of the three structural theories, vectorised over elements.
+
+Each theory maps the current configuration to element force vectors (n_el, 24) and, on
+request, the element material tangent and geometric (initial-stress) tangent (n_el, 24, 24).
+Element dofs are node-major [x, y, z, rx, ry, rz] in global components.
+
+- ``corotational``: element frames follow the elements (see corotational.py); the local
+  element is linear; nodal rotations are finite (rotation matrices).
+- ``linear``: small displacements; the local frame is the initial one.
+- ``von_karman``: total Lagrangian in the initial frame with von Karman membrane strains
+  (see von_karman.py).
+
+Damping is stiffness-proportional and objective: the local force is
+f_loc = K_loc (d_loc + beta * d_loc_rate) with d_loc_rate = J v, so rigid-body motion is
+never damped. Its configuration dependence is left out of the tangent (it multiplies beta).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import corotational as cr
+
+
+@dataclass(frozen=True)
+class ElementData:
+    """What every theory needs of the undeformed elements."""
+
+    conn: np.ndarray       # (n_el, 4) node ids
+    is_tri: np.ndarray     # (n_el,) bool
+    weights: np.ndarray    # (n_el, 4) centroid weights (1/4, or 1/3 and a zero)
+    X: np.ndarray          # (n_el, 4, 3) initial global positions
+    R0: np.ndarray         # (n_el, 3, 3) initial element frames
+    X_loc: np.ndarray      # (n_el, 4, 3) initial local coordinates
+    K_loc: np.ndarray      # (n_el, 24, 24) linear local stiffness
+
+    @property
+    def X_rel(self) -> np.ndarray:
+        """(n_el, 4, 3) initial positions relative to the element centroid, global axes.
+
+        Current positions are formed as X_rel + u: element-sized numbers, so the
+        deformational displacements keep full precision however far the wing is from the
+        origin (absolute positions would cost a factor |x| / element size in round-off).
+        """
+        return np.einsum("eij,eaj->eai", self.R0, self.X_loc)
+
+    @property
+    def normal0(self) -> np.ndarray:
+        return self.R0[:, :, 2]
+
+
+def _to_local(R0: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Global element vectors (n_el, 24) -> initial-frame components (n_el, 24)."""
+    n_el = q.shape[0]
+    return np.einsum("eji,ekj->eki", R0, q.reshape(n_el, 8, 3)).reshape(n_el, 24)
+
+
+def _to_global(R0: np.ndarray, f: np.ndarray) -> np.ndarray:
+    n_el = f.shape[0]
+    return np.einsum("eij,ekj->eki", R0, f.reshape(n_el, 8, 3)).reshape(n_el, 24)
+
+
+def linear_transformation(R0: np.ndarray) -> np.ndarray:
+    """(n_el, 24, 24) block-diagonal T0 with d_loc = T0 q."""
+    n_el = R0.shape[0]
+    T = np.zeros((n_el, 8, 3, 8, 3))
+    idx = np.arange(8)
+    T[:, idx, :, idx, :] = R0.transpose(0, 2, 1)[None]
+    return T.reshape(n_el, 24, 24)
+
+
+def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.ndarray,
+                        beta: float, tangent: bool):
+    """x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn (n_el, 4, 3, 3) nodal rotations, v (n_el, 24) velocities."""
+    kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights)
+    rate = np.einsum("eij,ej->ei", kin.J, v) if beta else 0.0
+    f_loc = np.einsum("eij,ej->ei", ed.K_loc, kin.d_loc + beta * rate)
+    f = np.einsum("eji,ej->ei", kin.J, f_loc)
+    if not tangent:
+        return f, None, None
+    k_mat = (kin.J.transpose(0, 2, 1) @ ed.K_loc @ kin.J)
+    k_geo = cr.geometric_stiffness(kin, f_loc, ed.weights)
+    return f, k_mat, k_geo
+
+
+def linear_forces(ed: ElementData, q: np.ndarray, v: np.ndarray, beta: float, tangent: bool,
+                  k_global: np.ndarray | None = None):
+    """q, v (n_el, 24) global element displacements and velocities."""
+    d_loc = _to_local(ed.R0, q + beta * v if beta else q)
+    f = _to_global(ed.R0, np.einsum("eij,ej->ei", ed.K_loc, d_loc))
+    if not tangent:
+        return f, None, None
+    if k_global is None:
+        T = linear_transformation(ed.R0)
+        k_global = (T.transpose(0, 2, 1) @ ed.K_loc @ T)
+    return f, k_global, np.zeros_like(k_global)

@@ -1,0 +1,110 @@
+"""Total-Lagrangian von Karman plate on the same elements (the paper's lower-fidelity model).
+
+In each element's initial frame the membrane strain gains the von Karman terms
+
+    eps = eps_lin(u, v) + [w,x^2 / 2, w,y^2 / 2, w,x w,y]
+
+with grad w from the compatible (bilinear / linear) interpolation of the nodal w at the
+membrane integration points; bending (DKQ / DKT) and drilling stay linear. The incompatible
+membrane modes are condensed exactly for every configuration: their amplitudes minimise
+the element energy, a = -K_aa^-1 sum_g w_g Ba^T hD (B d + eps_nl), so the force is the
+gradient of the condensed energy and the tangent its Hessian, including the initial-stress
+matrix sum_g w_g Gw^T [[Nx, Nxy], [Nxy, Ny]] Gw.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .elements import (BENDING_DOFS, MEMBRANE_DOFS, membrane_condensation,
+                       membrane_gauss_operators, plane_stress_matrix)
+from .theories import ElementData, _to_global, _to_local, linear_transformation
+
+_W_DOFS = np.array([6 * a + 2 for a in range(4)])
+_DOFS12 = np.concatenate([MEMBRANE_DOFS, _W_DOFS])     # (u1, v1, ..., u4, v4, w1..w4)
+
+
+class VonKarmanElements:
+    """Precomputed operators; :meth:`forces` evaluates the theory for element vectors."""
+
+    def __init__(self, ed: ElementData, thickness: float, E: float, nu: float,
+                 drill_factor: float):
+        xy = ed.X_loc[..., :2]
+        if np.abs(ed.X_loc[..., 2]).max() > 1e-9 * np.abs(xy).max():
+            raise ValueError("von_karman needs flat elements")
+        n_el = len(xy)
+        ops = membrane_gauss_operators(xy, ed.is_tri)
+        self.B, self.Ba, self.w, self.Gw = ops.B, ops.Ba, ops.w, ops.Gw
+        K_cc, K_ca, K_aa_inv = membrane_condensation(xy, ed.is_tri, thickness, E, nu)
+        self.K_aa_inv = K_aa_inv
+        self.hD = thickness * plane_stress_matrix(np.full(n_el, E), np.full(n_el, nu))
+        K_mem = K_cc - K_ca @ K_aa_inv @ K_ca.transpose(0, 2, 1)
+        self.K_rest = ed.K_loc.copy()                       # bending + drilling
+        self.K_rest[:, MEMBRANE_DOFS[:, None], MEMBRANE_DOFS[None, :]] -= K_mem
+        self.R0 = ed.R0
+        self.T = linear_transformation(ed.R0)
+        self.n_el = n_el
+
+    def _strains(self, q12: np.ndarray):
+        """Strain pieces at the Gauss points for local (d_m, w) vectors (n_el, 12)."""
+        d_m, w_n = q12[:, :8], q12[:, 8:]
+        grad = np.einsum("egij,ej->egi", self.Gw, w_n)                  # (e, g, 2)
+        eps_nl = np.stack([0.5 * grad[..., 0] ** 2, 0.5 * grad[..., 1] ** 2,
+                           grad[..., 0] * grad[..., 1]], axis=-1)        # (e, g, 3)
+        # B_nl = d eps_nl / d w: rows [wx Gx, wy Gy, wy Gx + wx Gy]
+        gx, gy = self.Gw[:, :, 0, :], self.Gw[:, :, 1, :]
+        b_nl = np.stack([grad[..., :1] * gx, grad[..., 1:] * gy,
+                         grad[..., 1:] * gx + grad[..., :1] * gy], axis=2)  # (e, g, 3, 4)
+        b_hat = np.concatenate([self.B, b_nl], axis=3)                   # (e, g, 3, 12)
+        eps_c = np.einsum("egij,ej->egi", self.B, d_m) + eps_nl
+        return grad, eps_c, b_hat
+
+    def _modes(self, eps_c: np.ndarray) -> np.ndarray:
+        """Incompatible-mode amplitudes (n_el, 4) minimising the energy for strain eps_c."""
+        rhs = np.einsum("eg,egji,ejk,egk->ei", self.w, self.Ba, self.hD, eps_c)
+        return -np.einsum("eij,ej->ei", self.K_aa_inv, rhs)
+
+    def forces(self, q: np.ndarray, v: np.ndarray, beta: float, tangent: bool):
+        """q, v (n_el, 24) global element vectors -> (f, k_mat, k_geo) as in theories.py."""
+        ql = _to_local(self.R0, q)
+        q12 = ql[:, _DOFS12]
+        grad, eps_c, b_hat = self._strains(q12)
+        eps = eps_c + np.einsum("egij,ej->egi", self.Ba, self._modes(eps_c))
+        N = np.einsum("eij,egj->egi", self.hD, eps)
+        f_rest = ql if not beta else ql + beta * _to_local(self.R0, v)
+        f_loc = np.einsum("eij,ej->ei", self.K_rest, f_rest)
+        N_total = N
+        if beta:
+            vl = _to_local(self.R0, v)[:, _DOFS12]
+            rate_c = np.einsum("egij,ej->egi", b_hat, vl)
+            rate = rate_c + np.einsum("egij,ej->egi", self.Ba, self._modes(rate_c))
+            N_total = N + beta * np.einsum("eij,egj->egi", self.hD, rate)
+        f_loc[:, _DOFS12] += np.einsum("eg,egji,egj->ei", self.w, b_hat, N_total)
+        f = _to_global(self.R0, f_loc)
+        if not tangent:
+            return f, None, None
+        k_uu = np.einsum("eg,egki,ekl,eglj->eij", self.w, b_hat, self.hD, b_hat, optimize=True)
+        k_ua = np.einsum("eg,egki,ekl,eglj->eij", self.w, b_hat, self.hD, self.Ba, optimize=True)
+        k12 = k_uu - k_ua @ self.K_aa_inv @ k_ua.transpose(0, 2, 1)
+        n_mat = np.stack([np.stack([N[..., 0], N[..., 2]], -1),
+                          np.stack([N[..., 2], N[..., 1]], -1)], -2)     # (e, g, 2, 2)
+        k_sigma = np.einsum("eg,egki,egkl,eglj->eij", self.w, self.Gw, n_mat, self.Gw, optimize=True)
+        k_mat_loc = self.K_rest.copy()
+        k_mat_loc[:, _DOFS12[:, None], _DOFS12[None, :]] += k12
+        k_geo_loc = np.zeros_like(k_mat_loc)
+        k_geo_loc[:, _W_DOFS[:, None], _W_DOFS[None, :]] = k_sigma
+        T = self.T
+        k_mat = (T.transpose(0, 2, 1) @ k_mat_loc @ T)
+        k_geo = (T.transpose(0, 2, 1) @ k_geo_loc @ T)
+        return f, k_mat, k_geo
+
+    def strain_energy(self, q: np.ndarray) -> float:
+        ql = _to_local(self.R0, q)
+        _, eps_c, _ = self._strains(ql[:, _DOFS12])
+        eps = eps_c + np.einsum("egij,ej->egi", self.Ba, self._modes(eps_c))
+        membrane = 0.5 * np.einsum("eg,egi,eij,egj->", self.w, eps, self.hD, eps)
+        rest = 0.5 * np.einsum("ei,eij,ej->", ql, self.K_rest, ql)
+        return float(membrane + rest)
+
+
+__all__ = ["VonKarmanElements", "BENDING_DOFS"]
