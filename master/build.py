@@ -158,58 +158,79 @@ def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
 
 # ----------------------------------------------------------------------------- binary fix
 
-#: pythonfmu 0.7.0's linux64 export library: the ELF destructor that assigns nullptr to
-#: the global ``std::shared_ptr<PyState>`` after the C++ runtime already destroyed it
-_UNLOAD_HOOK = b"_ZN12_GLOBAL__N_115onLibraryUnloadEv"
-_ENDBR64_JMP = bytes.fromhex("f30f1efae9")          # endbr64; jmp rel32 (to the PLT)
-_ENDBR64_RET = bytes.fromhex("f30f1efac30f1f4000")  # endbr64; ret; nopl 0(%rax)
+# pythonfmu 0.7.0's linux64 export library has two memory-safety bugs that this build
+# fixes in the copy it ships (see fix_pythonfmu_binary and docs/third_party_fmu.md).
+# Each patch: (symbol, offset in the function, the exact bytes expected there, new bytes).
+_PATCHES = (
+    # onLibraryUnload: "endbr64; jmp finalizePythonInterpreter@plt" -> "endbr64; ret"
+    (b"_ZN12_GLOBAL__N_115onLibraryUnloadEv", 0,
+     bytes.fromhex("f30f1efae9"), bytes.fromhex("f30f1efac3")),
+    # handle_py_exception: jump over the three Py_XDECREFs of pClass_, pInstance_,
+    # pMessages_ (an inlined cleanPyObject) to the PyErr_Fetch that follows them
+    (b"_ZNK15PySlaveInstance19handle_py_exceptionERKNSt7__cxx1112basic_stringIcSt11char_"
+     b"traitsIcESaIcEEE16PyGILState_STATE", 0x9c,
+     bytes.fromhex("498b7d684885ff74118b0785c0780b83e80189070f8402040000498b7d704885ff7411"
+                   "8b0785c0780b83e80189070f84f8030000498b7d784885ff74118b0785c0780b83e8"
+                   "0189070f84ee030000"),
+     bytes.fromhex("eb4c")),
+)
 
 
-def _elf_symbol_offset(image: bytes, name: bytes) -> tuple[int, int] | None:
-    """File offset and size of a symbol in a little-endian ELF64 ``.symtab``."""
+def _elf_symbols(image: bytes) -> dict[bytes, int]:
+    """File offsets of the functions in a little-endian ELF64 ``.symtab``."""
     if image[:4] != b"\x7fELF" or image[4] != 2 or image[5] != 1:
-        return None
+        return {}
     shoff, = struct.unpack_from("<Q", image, 0x28)
     shentsize, shnum = struct.unpack_from("<HH", image, 0x3A)
     sections = [struct.unpack_from("<IIQQQQIIQQ", image, shoff + i * shentsize)
                 for i in range(shnum)]
-    for sh_type, link, entsize, offset, size in (
-            (s[1], s[6], s[9], s[4], s[5]) for s in sections):
-        if sh_type != 2:                                 # SHT_SYMTAB
+    wanted = {patch[0] for patch in _PATCHES}
+    found: dict[bytes, int] = {}
+    for sh in sections:
+        if sh[1] != 2:                                    # SHT_SYMTAB
             continue
-        strtab_offset = sections[link][4]
+        strtab, offset, size, entsize = sections[sh[6]][4], sh[4], sh[5], sh[9]
         for k in range(size // entsize):
-            st_name, _info, _other, shndx, value, st_size = struct.unpack_from(
+            st_name, _info, _other, shndx, value, _size = struct.unpack_from(
                 "<IBBHQQ", image, offset + k * entsize)
-            start = strtab_offset + st_name
-            if image[start:start + len(name) + 1] == name + b"\0" and 0 < shndx < shnum:
+            name = image[strtab + st_name:image.index(b"\0", strtab + st_name)]
+            if name in wanted and 0 < shndx < shnum:
                 section = sections[shndx]
-                return value - section[3] + section[4], st_size
-    return None
+                found[name] = value - section[3] + section[4]
+    return found
 
 
-def fix_pythonfmu_unload(image: bytes) -> bytes:
-    """Disable the use-after-free at unload in pythonfmu's linux64 export library.
+def fix_pythonfmu_binary(image: bytes) -> bytes:
+    """Fix two memory-safety bugs of pythonfmu 0.7.0's linux64 FMI library.
 
-    The library keeps its interpreter state in a global ``std::shared_ptr<PyState>``;
-    the C++ runtime destroys it in exit()'s ``__cxa_atexit`` phase (which finalizes
-    Python once, correctly), and afterwards the library's ELF destructor
-    ``onLibraryUnload`` assigns ``nullptr`` to that dead object, releasing the freed
-    control block again. That decrement lands in a free heap chunk and corrupts glibc's
-    free lists; the next ``free`` that walks them - numpy's libgfortran ``close_units``
-    in ``_dl_fini`` - aborts the host. (The library carries STB_GNU_UNIQUE symbols, so
-    it is never unloaded before exit and the hook has no other job on Linux.)
+    1. Use-after-free at exit (the libgfortran abort of C hosts). The library keeps its
+       interpreter in a global ``std::shared_ptr<PyState>``; the C++ runtime destroys it
+       in exit()'s ``__cxa_atexit`` phase (finalizing Python once, correctly), and then
+       the library's ELF destructor ``onLibraryUnload`` assigns ``nullptr`` to the dead
+       object, releasing its freed control block again. That decrement lands in a free
+       heap chunk and corrupts glibc's free lists; the next ``free`` that walks them -
+       numpy's libgfortran ``close_units`` in ``_dl_fini`` - aborts. The library has
+       STB_GNU_UNIQUE symbols, so it is never unloaded before exit and the hook has no
+       other job on Linux: it becomes ``ret``.
+    2. Double release after a Python exception. ``handle_py_exception`` releases the
+       slave class, instance and log list without clearing the pointers, so every later
+       call on the instance uses freed objects and ``fmi2FreeInstance`` releases them a
+       second time (a crash in a later garbage collection). The patch skips those three
+       releases; the FMI call still fails with the logged Python error, and the instance
+       stays valid (freed once, by ``fmi2FreeInstance``).
 
-    The fix turns ``onLibraryUnload`` into ``endbr64; ret``. It is applied only where the
-    expected instruction bytes are found, so any other binary is returned unchanged.
+    A patch is applied only where the exact expected bytes are found, so another binary
+    is returned unchanged (and the FMU tests that exercise these paths would fail).
     """
-    located = _elf_symbol_offset(image, _UNLOAD_HOOK)
-    if located is None:
-        return image
-    offset, size = located
-    if size != len(_ENDBR64_RET) or image[offset:offset + 5] != _ENDBR64_JMP:
-        return image
-    return image[:offset] + _ENDBR64_RET + image[offset + size:]
+    offsets = _elf_symbols(image)
+    patched = bytearray(image)
+    for symbol, delta, expected, replacement in _PATCHES:
+        if symbol not in offsets:
+            continue
+        at = offsets[symbol] + delta
+        if bytes(patched[at:at + len(expected)]) == expected:
+            patched[at:at + len(replacement)] = replacement
+    return bytes(patched)
 
 
 def _copy_package(src: Path, dest: Path) -> None:
@@ -308,7 +329,7 @@ def build_fmu(model_id: str, build_data: dict, out_dir: Path,
                 platform = lib.parent.name
                 image = lib.read_bytes()
                 if platform == "linux64":
-                    image = fix_pythonfmu_unload(image)
+                    image = fix_pythonfmu_binary(image)
                 entries[f"binaries/{platform}/{model_id}{lib.suffix}"] = image
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu_path = out_dir / f"{model_id}.fmu"

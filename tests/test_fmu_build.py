@@ -11,7 +11,7 @@ from fmpy.validation import validate_fmu
 
 from fmu_fixtures import (TEST_CONFIG, aero_fmu, shell_fmu, standin_shell,  # noqa: F401
                           aero_core_available)
-from master.build import (_shell_build_data, build_fmu, fix_pythonfmu_unload,
+from master.build import (_shell_build_data, build_fmu, fix_pythonfmu_binary,
                           read_interface_nodes)
 from master.errors import ConfigError
 
@@ -105,7 +105,7 @@ def test_bundled_modules_have_unique_names(shell_fmu):
     assert not any("__pycache__" in n or n.endswith("fmu_slave.py") for n in names)
 
 
-def test_unload_fix_patches_only_the_hook(shell_fmu):
+def test_pythonfmu_fixes_patch_only_two_spots(shell_fmu):
     import pythonfmu
     from pathlib import Path
     original = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
@@ -114,9 +114,9 @@ def test_unload_fix_patches_only_the_hook(shell_fmu):
         shipped = zf.read("binaries/linux64/shell_structure.so")
     assert len(shipped) == len(original) and shipped != original
     differ = np.flatnonzero(np.frombuffer(shipped, np.uint8) != np.frombuffer(original, np.uint8))
-    assert differ.max() - differ.min() < 9                   # one 9-byte function
-    assert fix_pythonfmu_unload(shipped) == shipped            # idempotent
-    assert fix_pythonfmu_unload(b"not an elf file") == b"not an elf file"
+    assert len(differ) <= 3                                  # one ret, one short jump
+    assert fix_pythonfmu_binary(shipped) == shipped            # idempotent
+    assert fix_pythonfmu_binary(b"not an elf file") == b"not an elf file"
 
 
 @pytest.mark.parametrize("text, message", [
