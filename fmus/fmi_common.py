@@ -275,8 +275,13 @@ def state_from_bytes(blob: bytes, kind: str) -> dict[str, np.ndarray]:
 
 def check_state_arrays(kind: str, state: Mapping[str, np.ndarray],
                        expected: Mapping[str, np.ndarray]) -> None:
-    """Raise :class:`StateBlobError` unless ``state`` has exactly the keys, shapes and
-    dtype kinds of ``expected`` (a state of this very instance)."""
+    """Raise :class:`StateBlobError` unless ``state`` has exactly the keys and dtype kinds
+    of ``expected`` (a state of this very instance) and the same shapes for the adapter's
+    own ``fmu.*`` entries; the core checks the shapes of its ``core.*`` entries (a wake,
+    for one, grows)."""
+    if not isinstance(state, Mapping):
+        raise StateBlobError(f"{kind}: an FMU state must be a mapping of arrays, got "
+                             f"{type(state).__name__}")
     missing = sorted(set(expected) - set(state))
     extra = sorted(set(state) - set(expected))
     if missing or extra:
@@ -284,7 +289,7 @@ def check_state_arrays(kind: str, state: Mapping[str, np.ndarray],
                              f"unexpected {extra})")
     for key, ref in expected.items():
         got = np.asarray(state[key])
-        if got.shape != np.shape(ref):
+        if key.startswith("fmu.") and got.shape != np.shape(ref):
             raise StateBlobError(f"{kind}: state entry {key!r} has shape {got.shape}, this "
                                  f"FMU needs {np.shape(ref)} (built for another mesh?)")
         if got.dtype.kind != np.asarray(ref).dtype.kind:

@@ -28,10 +28,11 @@ _cache: dict[str, Path] = {}
 
 def aero_core_available() -> bool:
     try:
-        from fmus import vlm_aero  # noqa: F401
-        return hasattr(vlm_aero, "VortexLattice") and hasattr(vlm_aero, "Interface")
+        from fmus.vlm_aero import VortexLattice  # noqa: F401
+        from fmus.vlm_aero.transfer import Interface  # noqa: F401
     except ImportError:
         return False
+    return (REPO / "fmus" / "vlm_aero" / "fmu_slave.py").is_file()
 
 
 def _root(tmp_path_factory) -> Path:

@@ -233,7 +233,10 @@ class ShellStructureFmu(Fmi2Slave):
         fmi_common.check_state_arrays(KIND, state, self._state_arrays())
         core = {key[5:]: np.array(value, copy=True) for key, value in state.items()
                 if key.startswith("core.")}
-        self._state = state_from_arrays(core, self._n_nodes)
+        try:
+            self._state = state_from_arrays(core, self._n_nodes)
+        except ShellError as err:
+            raise fmi_common.StateBlobError(f"shell_structure: {err}") from None
         self.ports.values[:] = state["fmu.ports"]
         self._newton_iterations = int(state["fmu.newton_iterations"])
 
