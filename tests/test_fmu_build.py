@@ -151,7 +151,7 @@ def test_build_fmus_with_csv(tmp_path):
     xs, ys = np.meshgrid(np.linspace(0.0, 0.381, 7), np.linspace(0.0, 0.381, 7))
     keep = xs >= ys
     csv = tmp_path / "cloud.csv"
-    csv.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in zip(xs[keep], ys[keep])))
+    csv.write_text("x,y\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in zip(xs[keep], ys[keep])))
     paths = build_fmus(TEST_CONFIG, tmp_path / "out", csv)
     assert sorted(paths) == ["shell_structure", "vlm_aero"]
     md = read_model_description(str(paths["vlm_aero"]))
