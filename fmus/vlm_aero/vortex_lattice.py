@@ -1,0 +1,315 @@
+"""The vortex-lattice model: steady solution and the pure unsteady step (paper eq. 37).
+
+Each step, at t_(n+1) = t_n + dt with speed U:
+
+1. shed and convect — every wake row moves U·dt downstream (its length is kept, so rows
+   shed at another speed keep their geometry), a new row of length U·dt carrying the
+   trailing-edge circulation Γ_TE^n is put behind the trailing edge, and rows whose leading
+   side is ``wake_chords`` root chords or more behind the shedding line are dropped;
+2. solve A_b Γ^(n+1) = w_required − A_w Γ_w with the factored A_b, where the boundary
+   condition (eq. 36) asks the rings to induce at each collocation point
+
+       w_required = −U (α − ∂u_z/∂x) + ∂u_z/∂t,
+
+   i.e. no flow through the surface z = u_z(x, y, t) of a wing in the free stream
+   (U, 0, Uα). (Eq. 36 of the paper writes the same condition for ∂Φ/∂z with the opposite
+   sign convention for α and Φ; with ours, α > 0 gives lift > 0.)
+3. loads from the linearised unsteady Bernoulli equation (:mod:`loads`), with
+   ∂Γ/∂t = (Γ^(n+1) − Γ^n)/dt.
+
+Γ_TE^n convected at the start of the next step makes the trailing-edge segment carry
+Γ_TE^(n+1) − Γ_TE^n: the shed starting vorticity of Katz & Plotkin (2001) §13.8.
+While U and dt are constant the wake rows sit at fixed offsets k·U·dt, so A_w is a fixed
+matrix; it is cached keyed on the exact row-edge offsets and rebuilt when they change.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time as _time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .errors import VlmInputError
+from .influence import bound_influence, steady_influence, wake_influence
+from .lattice import Lattice, build_lattice, delta_wing_corners, trapezoidal_wing_corners
+from .loads import integrate_loads, pressure_jump
+from .state import (AeroState, StepInputs, StepOutputs, finite, finite_array,
+                    finite_positive, state_from_arrays, state_to_arrays)
+
+logger = logging.getLogger(__name__)
+
+#: default vortex core radius as a fraction of the reference chord (see :mod:`biot_savart`)
+CORE_FRACTION = 1e-6
+#: "infinite" steady wake length as a multiple of the planform size
+_INFINITE_WAKE = 1e6
+
+
+@dataclass(frozen=True)
+class SteadySolution:
+    """Steady loads (moments as in :class:`loads.Loads`)."""
+
+    CL: float                   # on the lattice area (for the delta wing: c·b/2)
+    lift: float                 # N
+    dp: np.ndarray              # (n_panels,) Pa, p_lower − p_upper
+    gamma: np.ndarray           # (n_panels,) m²/s
+    pitching_moment: float      # N·m
+    rolling_moment: float       # N·m
+
+
+class VortexLattice:
+    """Planar vortex-ring lattice with a planar wake, stepped one step at a time.
+
+    Build once (A_b assembled and LU-factored here), then call :meth:`steady`, or
+    :meth:`initial_state` and :meth:`step`. ``corners`` (n_chord+1, n_span+1, 2 or 3), m,
+    as in :func:`lattice.build_lattice`. ``symmetric`` mirrors the wing in y = 0 (the
+    paper's wing is mounted on the tunnel wall at its root). ``wake_chords``: wake length
+    in reference (root) chords. ``core_radius`` defaults to 1e-6 reference chords.
+    """
+
+    def __init__(self, corners: np.ndarray, *, wake_chords: float = 4.0,
+                 symmetric: bool = False, reference_chord: float | None = None,
+                 moment_reference: tuple[float, float] = (0.0, 0.0),
+                 core_radius: float | None = None, wake_cache_size: int = 4) -> None:
+        t0 = _time.perf_counter()
+        self.lattice: Lattice = build_lattice(corners, symmetric=symmetric,
+                                              reference_chord=reference_chord,
+                                              moment_reference=moment_reference)
+        self.wake_chords = finite_positive("wake_chords", wake_chords)
+        self.wake_length = self.wake_chords * self.lattice.reference_chord
+        self.core_radius = (CORE_FRACTION * self.lattice.reference_chord if core_radius is None
+                            else finite_positive("core_radius", core_radius))
+        if isinstance(wake_cache_size, bool) or int(wake_cache_size) < 1:
+            raise VlmInputError(f"wake_cache_size = {wake_cache_size!r}: must be >= 1")
+        self._wake_cache_size = int(wake_cache_size)
+        self._wake_cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
+        self._steady_lu: dict[float, tuple] = {}
+        self.wake_builds = 0            # number of A_w assemblies so far (diagnostic)
+        self.last_wake_build_s = 0.0    # wall time of the latest A_w assembly, s
+        a_b = bound_influence(self.lattice, self.core_radius)
+        self._lu_b = scipy.linalg.lu_factor(a_b, check_finite=True)
+        pivots = np.abs(np.diag(self._lu_b[0]))
+        if not pivots.min() > 1e-12 * pivots.max():
+            raise VlmInputError("the bound influence matrix A_b is singular: the lattice is "
+                                "degenerate (overlapping or collapsed panels)")
+        self._te = np.arange(self.n_panels - self.n_span, self.n_panels)
+        self.setup_s = _time.perf_counter() - t0
+
+    # -- constructors -------------------------------------------------------------------
+    @classmethod
+    def delta_wing(cls, root_chord: float = 0.381, span: float = 0.381, n_chord: int = 30,
+                   n_span: int = 30, wake_chords: float = 4.0, **kwargs) -> "VortexLattice":
+        """The paper's 45° delta wing (apex (0,0), root TE (c,0), tip (c,b)), mirrored in
+        the root wall; moments about the apex; CL on the half-wing area c·b/2."""
+        kwargs.setdefault("symmetric", True)
+        return cls(delta_wing_corners(root_chord, span, n_chord, n_span),
+                   wake_chords=wake_chords, **kwargs)
+
+    @classmethod
+    def tapered_wing(cls, root_chord: float, tip_chord: float, semi_span: float,
+                     le_sweep_rad: float = 0.0, n_chord: int = 10, n_span: int = 10,
+                     wake_chords: float = 4.0, y_stations: np.ndarray | None = None,
+                     **kwargs) -> "VortexLattice":
+        """A straight-tapered swept half-wing mirrored in y = 0 (rectangular: equal chords,
+        no sweep)."""
+        kwargs.setdefault("symmetric", True)
+        corners = trapezoidal_wing_corners(root_chord, tip_chord, semi_span, le_sweep_rad,
+                                           n_chord, n_span, y_stations)
+        return cls(corners, wake_chords=wake_chords, **kwargs)
+
+    # -- geometry -----------------------------------------------------------------------
+    @property
+    def n_panels(self) -> int:
+        return self.lattice.n_panels
+
+    @property
+    def n_chord(self) -> int:
+        return self.lattice.n_chord
+
+    @property
+    def n_span(self) -> int:
+        return self.lattice.n_span
+
+    @property
+    def collocation_points(self) -> np.ndarray:
+        """(n_panels, 2) m, where the boundary condition (slope, v_z) is imposed."""
+        return self.lattice.collocation
+
+    @property
+    def pressure_points(self) -> np.ndarray:
+        """(n_panels, 2) m, where each panel's Δp and force act (ring leading-side midpoints)."""
+        return self.lattice.force_points
+
+    @property
+    def panel_areas(self) -> np.ndarray:
+        return self.lattice.area
+
+    @property
+    def area(self) -> float:
+        return self.lattice.total_area
+
+    # -- steady -------------------------------------------------------------------------
+    def steady(self, alpha: float, U: float, rho: float, slope: np.ndarray | None = None,
+               wake_length: float | None = None) -> SteadySolution:
+        """Steady solution at angle of attack ``alpha`` (rad), speed U (m/s), density rho.
+
+        ``slope`` (n_panels,) is a static ∂u_z/∂x at the collocation points. The wake is
+        the unsteady model's: ``wake_chords`` root chords long (so a constant-input
+        unsteady run converges to this), unless ``wake_length`` (m) is given;
+        ``math.inf`` gives the classical semi-infinite trailing legs.
+        """
+        alpha = finite("alpha", alpha)
+        U = finite_positive("U", U)
+        rho = finite_positive("rho", rho)
+        slope = self._collocation_array("slope", slope)
+        length = self.wake_length if wake_length is None else float(wake_length)
+        if math.isinf(length) and length > 0:
+            size = float(np.ptp(self.lattice.corners.reshape(-1, 2), axis=0).max())
+            length = _INFINITE_WAKE * size
+        length = finite_positive("wake_length", length)
+        if length not in self._steady_lu:
+            self._steady_lu[length] = scipy.linalg.lu_factor(
+                steady_influence(self.lattice, length, self.core_radius))
+        gamma = scipy.linalg.lu_solve(self._steady_lu[length], -U * (alpha - slope))
+        dp = pressure_jump(self.lattice, gamma, np.zeros_like(gamma), U, rho)
+        loads = integrate_loads(self.lattice, dp, U, rho)
+        return SteadySolution(CL=loads.CL, lift=loads.lift, dp=dp, gamma=gamma,
+                              pitching_moment=loads.pitching_moment,
+                              rolling_moment=loads.rolling_moment)
+
+    # -- unsteady -----------------------------------------------------------------------
+    def initial_state(self, U_inf: float | None = None, dt: float | None = None, *,
+                      steady_alpha: float | None = None,
+                      slope: np.ndarray | None = None) -> AeroState:
+        """State at t = 0.
+
+        Without arguments: wing and wake at rest, no wake rows yet (the wake then grows one
+        row per step, so A_w changes every step until it reaches full length). With U_inf
+        and dt: the full-length wake geometry of that speed and step, carrying zero
+        circulation — physically the same impulsive start, but A_w is built once. With
+        ``steady_alpha`` (rad, and optionally a static ``slope``) as well: the converged
+        steady solution of the discrete unsteady system, an exact fixed point of
+        :meth:`step` at those inputs.
+        """
+        empty = AeroState(gamma=np.zeros(self.n_panels), gamma_prev=np.zeros(self.n_panels),
+                          wake_gamma=np.zeros((0, self.n_span)), wake_edges=np.zeros(1),
+                          U_inf=0.0, time=0.0, step_count=0)
+        if U_inf is None and dt is None:
+            if steady_alpha is not None:
+                raise VlmInputError("initial_state: steady_alpha needs U_inf and dt")
+            return empty
+        if U_inf is None or dt is None:
+            raise VlmInputError("initial_state: give both U_inf and dt, or neither")
+        U_inf = finite_positive("U_inf", U_inf)
+        dt = finite_positive("dt", dt)
+        edges, wake_gamma = empty.wake_edges, empty.wake_gamma
+        while True:
+            grown_edges, grown_gamma = self._shed(edges, wake_gamma, np.zeros(self.n_span),
+                                                  U_inf * dt)
+            if len(grown_edges) == len(edges):
+                break
+            edges, wake_gamma = grown_edges, grown_gamma
+        gamma = np.zeros(self.n_panels)
+        if steady_alpha is not None:
+            alpha = finite("steady_alpha", steady_alpha)
+            slope = self._collocation_array("slope", slope)
+            a_fixed = bound_influence(self.lattice, self.core_radius)
+            a_w = self.wake_matrix(edges).reshape(self.n_panels, -1, self.n_span)
+            a_fixed[:, self._te] += a_w.sum(axis=1)
+            gamma = scipy.linalg.solve(a_fixed, -U_inf * (alpha - slope))
+            wake_gamma = np.repeat(gamma[self._te][None, :], len(edges) - 1, axis=0)
+        return AeroState(gamma=gamma, gamma_prev=gamma.copy(), wake_gamma=wake_gamma,
+                         wake_edges=edges, U_inf=U_inf if steady_alpha is not None else 0.0,
+                         time=0.0, step_count=0)
+
+    def step(self, state: AeroState, inputs: StepInputs, dt: float
+             ) -> tuple[AeroState, StepOutputs]:
+        """Advance ``state`` by ``dt`` (s) with ``inputs`` at the end of the step.
+
+        Pure: neither argument is modified; the returned state shares no arrays with
+        ``state``. Raises :class:`VlmInputError` for invalid inputs or a foreign state.
+        """
+        dt = finite_positive("dt", dt)
+        U = finite_positive("U_inf", inputs.U_inf)
+        rho = finite_positive("rho", inputs.rho)
+        alpha = finite("alpha", inputs.alpha)
+        slope = self._collocation_array("slope", inputs.slope)
+        vz = self._collocation_array("vz", inputs.vz)
+        self._check_state(state)
+
+        edges, wake_gamma = self._shed(state.wake_edges, state.wake_gamma,
+                                       state.gamma[self._te], U * dt)
+        rhs = -U * (alpha - slope) + vz
+        if len(wake_gamma):
+            rhs = rhs - self.wake_matrix(edges) @ wake_gamma.reshape(-1)
+        gamma = scipy.linalg.lu_solve(self._lu_b, rhs, check_finite=False)
+        dp = pressure_jump(self.lattice, gamma, (gamma - state.gamma) / dt, U, rho)
+        loads = integrate_loads(self.lattice, dp, U, rho)
+        new_state = AeroState(gamma=gamma, gamma_prev=state.gamma.copy(),
+                              wake_gamma=wake_gamma, wake_edges=edges, U_inf=U,
+                              time=state.time + dt, step_count=state.step_count + 1)
+        outputs = StepOutputs(dp=dp, lift=loads.lift, CL=loads.CL,
+                              pitching_moment=loads.pitching_moment,
+                              rolling_moment=loads.rolling_moment)
+        return new_state, outputs
+
+    def wake_matrix(self, wake_edges: np.ndarray) -> np.ndarray:
+        """A_w (n_panels, n_rows·n_span) for row edges ``wake_edges``, from the cache.
+
+        The cache is keyed on the exact bytes of the edge offsets, so a constant U·dt (whose
+        offsets repeat bit for bit) never rebuilds. Do not modify the returned array.
+        """
+        edges = np.ascontiguousarray(wake_edges, dtype=np.float64)
+        key = edges.tobytes()
+        cached = self._wake_cache.get(key)
+        if cached is not None:
+            self._wake_cache.move_to_end(key)
+            return cached
+        t0 = _time.perf_counter()
+        a_w = wake_influence(self.lattice, edges, self.core_radius)
+        self.last_wake_build_s = _time.perf_counter() - t0
+        self.wake_builds += 1
+        logger.debug("built A_w for %d wake rows in %.3f s", len(edges) - 1,
+                     self.last_wake_build_s)
+        self._wake_cache[key] = a_w
+        while len(self._wake_cache) > self._wake_cache_size:
+            self._wake_cache.popitem(last=False)
+        return a_w
+
+    # -- state serialisation ------------------------------------------------------------
+    def state_to_arrays(self, state: AeroState) -> dict[str, np.ndarray]:
+        """See :func:`state.state_to_arrays`."""
+        self._check_state(state)
+        return state_to_arrays(state)
+
+    def state_from_arrays(self, arrays) -> AeroState:
+        """See :func:`state.state_from_arrays`; sizes are checked against this lattice."""
+        return state_from_arrays(arrays, n_panels=self.n_panels, n_span=self.n_span)
+
+    # -- helpers ------------------------------------------------------------------------
+    def _shed(self, edges: np.ndarray, wake_gamma: np.ndarray, gamma_te: np.ndarray,
+              row_length: float) -> tuple[np.ndarray, np.ndarray]:
+        """Convect the wake by ``row_length``, shed a new row with ``gamma_te``, truncate."""
+        new_edges = np.concatenate(([0.0], edges + row_length))
+        new_gamma = np.concatenate((gamma_te[None, :], wake_gamma), axis=0)
+        n_keep = int(np.count_nonzero(new_edges[:-1] < self.wake_length))
+        return new_edges[:n_keep + 1], new_gamma[:n_keep]
+
+    def _collocation_array(self, name: str, value) -> np.ndarray:
+        if value is None:
+            return np.zeros(self.n_panels)
+        return finite_array(name, value, (self.n_panels,))
+
+    def _check_state(self, state: AeroState) -> None:
+        if not isinstance(state, AeroState):
+            raise VlmInputError(f"state is a {type(state).__name__}: expected AeroState")
+        if state.gamma.shape != (self.n_panels,) or state.wake_gamma.ndim != 2 \
+                or state.wake_gamma.shape[1] != self.n_span \
+                or state.wake_edges.shape != (state.wake_gamma.shape[0] + 1,):
+            raise VlmInputError(
+                f"state (gamma {state.gamma.shape}, wake {state.wake_gamma.shape}) does not "
+                f"belong to this lattice ({self.n_panels} panels, {self.n_span} strips)")
