@@ -2,7 +2,8 @@
  * Minimal FMI 2.0 co-simulation host: the "plain C tool" a user embeds the aero FMU in.
  *
  *   fmu_host UNZIPPED_DIR MODEL_ID GUID N_STEPS STEP_SIZE [options]
- *     --set VR=VALUE        fmi2SetReal before initialization and before every step
+ *     --param VR=VALUE      fmi2SetReal in initialization mode only (parameters)
+ *     --set VR=VALUE        fmi2SetReal in initialization mode and before every step
  *     --get VR              fmi2GetReal after the last step; printed as "VR VALUE"
  *     --keep-loaded         do not dlclose the FMU library before returning from main
  *
@@ -10,13 +11,13 @@
  * fmi2Enter/ExitInitializationMode, fmi2SetReal, fmi2DoStep, fmi2GetReal, fmi2Terminate,
  * fmi2FreeInstance, dlclose. Exit status 0 only if every call returned fmi2OK/fmi2Warning.
  *
- * Why dlclose matters for FMUs made with pythonfmu: the FMU library runs the embedded
- * Python interpreter on a worker thread and finalizes it from its ELF destructor. If the
- * host leaves the library loaded, that destructor runs inside exit()'s _dl_fini, after the
- * destructors of libraries loaded later (numpy's bundled libgfortran), and Py_Finalize then
- * runs code in libraries that are already torn down. Unloading the FMU library - what a
- * host does when it is done with an FMU - runs Py_Finalize while the process is intact.
- * See docs/third_party_fmu.md.
+ * Exit at the end: pythonfmu's library runs the embedded interpreter on a worker thread
+ * and finalizes it when the C++ runtime destroys the library's globals in exit(). The
+ * library has STB_GNU_UNIQUE symbols, so dlclose does not unload it (dlclose is called
+ * anyway, as a well-behaved host does; --keep-loaded skips it). With pythonfmu 0.7.0's
+ * binary as shipped, that exit aborts ("free(): corrupted unsorted chunks" in numpy's
+ * libgfortran); the aefmu build fixes the cause in the FMU's copy of the binary. See
+ * docs/third_party_fmu.md.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -87,16 +88,16 @@ static void *symbol(void *lib, const char *name)
 int main(int argc, char **argv)
 {
     if (argc < 6) {
-        fprintf(stderr, "usage: %s DIR MODEL_ID GUID N_STEPS STEP [--set VR=V] [--get VR] "
-                        "[--keep-loaded]\n", argv[0]);
+        fprintf(stderr, "usage: %s DIR MODEL_ID GUID N_STEPS STEP [--param VR=V] [--set VR=V] "
+                        "[--get VR] [--keep-loaded]\n", argv[0]);
         return 1;
     }
     const char *dir = argv[1], *model = argv[2], *guid = argv[3];
     int n_steps = atoi(argv[4]);
     double h = atof(argv[5]);
-    fmi2ValueReference set_vr[4096], get_vr[4096];
-    fmi2Real set_value[4096], get_value[4096];
-    size_t n_set = 0, n_get = 0;
+    static fmi2ValueReference set_vr[4096], get_vr[4096], par_vr[64];
+    static fmi2Real set_value[4096], get_value[4096], par_value[64];
+    size_t n_set = 0, n_get = 0, n_par = 0;
     int keep_loaded = 0;
     for (int i = 6; i < argc; ++i) {
         if (!strcmp(argv[i], "--set") && i + 1 < argc && n_set < 4096) {
@@ -104,6 +105,11 @@ int main(int argc, char **argv)
             if (!eq) return 1;
             set_vr[n_set] = (fmi2ValueReference)strtoul(argv[i], NULL, 10);
             set_value[n_set++] = atof(eq + 1);
+        } else if (!strcmp(argv[i], "--param") && i + 1 < argc && n_par < 64) {
+            char *eq = strchr(argv[++i], '=');
+            if (!eq) return 1;
+            par_vr[n_par] = (fmi2ValueReference)strtoul(argv[i], NULL, 10);
+            par_value[n_par++] = atof(eq + 1);
         } else if (!strcmp(argv[i], "--get") && i + 1 < argc && n_get < 4096) {
             get_vr[n_get++] = (fmi2ValueReference)strtoul(argv[++i], NULL, 10);
         } else if (!strcmp(argv[i], "--keep-loaded")) {
@@ -140,6 +146,7 @@ int main(int argc, char **argv)
     }
     CHECK(setup(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");
     CHECK(enter_init(c), "fmi2EnterInitializationMode");
+    if (n_par) CHECK(set_real(c, par_vr, n_par, par_value), "fmi2SetReal");
     if (n_set) CHECK(set_real(c, set_vr, n_set, set_value), "fmi2SetReal");
     CHECK(exit_init(c), "fmi2ExitInitializationMode");
     for (int k = 0; k < n_steps; ++k) {  /* drift-free time grid t_k = k h */
