@@ -92,11 +92,12 @@ class Kinematics:
 
 
 def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
-               weights: np.ndarray) -> Kinematics:
-    """Deformational displacements and their Jacobian.
+               weights: np.ndarray, jacobian: bool = True) -> Kinematics:
+    """Deformational displacements and (if ``jacobian``) their Jacobian J.
 
     x (n_el, 4, 3) current positions, Rn (n_el, 4, 3, 3) nodal rotations, X_loc (n_el, 4, 3)
     initial local coordinates, R0 (n_el, 3, 3) initial frames, weights (n_el, 4) centroid.
+    Residual evaluations do without J: :func:`apply_J` and :func:`apply_JT` act with it.
     """
     n_el = x.shape[0]
     fr = frames(x, weights)
@@ -104,26 +105,60 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     Rt = R.transpose(0, 2, 1)
     r = x - fr.centroid[:, None, :]
     u_loc = np.einsum("eji,eaj->eai", R, r) - X_loc
-    Rd = np.einsum("eij,eajk,ekl->eail", Rt, Rn, R0)
-    skew = 0.5 * (Rd - Rd.transpose(0, 1, 3, 2))
-    theta = vee(skew)
+    Rd = Rt[:, None] @ Rn @ R0[:, None]
+    theta = 0.5 * vee(Rd - Rd.transpose(0, 1, 3, 2))
     trace = np.einsum("eaii->ea", Rd)
     H = 0.5 * (trace[..., None, None] * np.eye(3) - Rd)
-
     d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
+    if not jacobian:
+        return Kinematics(fr, d_loc, None, r, Rd, theta, H)
 
     G = fr.G.reshape(n_el, 3, 4, 3)                       # [e, i, b, j]
     J = np.zeros((n_el, 4, 6, 4, 6))
     # translation rows: R^T [ (delta_ab - w_b) I + spin(r_a) G_b ]
     eye_minus_w = np.eye(4)[None] - weights[:, None, :]  # (e, a, b)
+    Rt_spin_r = Rt[:, None] @ spin(r)                      # (e, a, 3, 3)
     J[:, :, :3, :, :3] = (eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
-                          + np.einsum("eik,eakl,elbj->eaibj", Rt, spin(r), G))
+                          + (Rt_spin_r @ fr.G[:, None]).reshape(n_el, 4, 3, 4, 3))
     # rotation rows: H_a R^T (delta w_a - G delta x)
-    HRt = np.einsum("eaik,ekj->eaij", H, Rt)
-    J[:, :, 3:, :, :3] = -np.einsum("eaik,ekbj->eaibj", HRt, G)
+    HRt = H @ Rt[:, None]
+    J[:, :, 3:, :, :3] = -(HRt @ fr.G[:, None]).reshape(n_el, 4, 3, 4, 3)
     idx = np.arange(4)
     J[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
     return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H)
+
+
+def apply_J(kin: Kinematics, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """J @ q for element vectors q (n_el, 24) [translations, spins], without forming J."""
+    n_el = q.shape[0]
+    q = q.reshape(n_el, 4, 6)
+    R = kin.frames.R
+    dx = q[:, :, :3]
+    phi = np.einsum("eib,eb->ei", kin.frames.G, dx.reshape(n_el, 12))
+    dc = np.einsum("ea,eai->ei", weights, dx)
+    du = dx - dc[:, None] + np.cross(kin.r, phi[:, None])
+    du_loc = np.einsum("eji,eaj->eai", R, du)
+    dpsi = np.einsum("eji,eaj->eai", R, q[:, :, 3:] - phi[:, None])
+    dtheta = np.einsum("eaij,eaj->eai", kin.H, dpsi)
+    return np.concatenate([du_loc, dtheta], axis=2).reshape(n_el, 24)
+
+
+def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
+    """J^T @ f_loc (n_el, 24) -> (global element forces (n_el, 24), F, m, Q).
+
+    F (n_el, 4, 3) nodal forces and m (n_el, 4, 3) nodal moments in global axes, Q (n_el, 3)
+    their out-of-balance about the centroid, sum(F x r - m), which the frame spin carries.
+    """
+    n_el = f_loc.shape[0]
+    f_loc = f_loc.reshape(n_el, 4, 6)
+    R = kin.frames.R
+    F = np.einsum("eij,eaj->eai", R, f_loc[:, :, :3])
+    m = np.einsum("eij,eaj->eai", R, np.einsum("eaji,eaj->eai", kin.H, f_loc[:, :, 3:]))
+    F_sum = F.sum(axis=1)
+    Q = np.cross(F, kin.r).sum(axis=1) - m.sum(axis=1)
+    f_x = F - weights[:, :, None] * F_sum[:, None] + np.einsum(
+        "eib,ei->eb", kin.frames.G, Q).reshape(n_el, 4, 3)
+    return np.concatenate([f_x, m], axis=2).reshape(n_el, 24), F, m, Q
 
 
 def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -131,12 +166,9 @@ def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray)
     fr = kin.frames
     n_el = f_loc.shape[0]
     R = fr.R
+    _, F, m, Q = apply_JT(kin, f_loc, weights)
     f_loc = f_loc.reshape(n_el, 4, 6)
-    F = np.einsum("eij,eaj->eai", R, f_loc[:, :, :3])                     # nodal forces
-    Ht_f = np.einsum("eaji,eaj->eai", kin.H, f_loc[:, :, 3:])
-    m = np.einsum("eij,eaj->eai", R, Ht_f)                                # nodal moments
     F_sum = F.sum(axis=1)
-    Q = np.cross(F, kin.r).sum(axis=1) - m.sum(axis=1)                    # (e, 3)
     G = fr.G                                                              # (e, 3, 12)
     G4 = G.reshape(n_el, 3, 4, 3)
 

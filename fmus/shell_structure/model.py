@@ -563,7 +563,7 @@ class ShellModel:
         if self.theory == "corotational":
             x = self._x_rel + u[self.elements, :3]
             Rn = rotation_matrix(u[:, 3:])[self.elements]
-            d = cr.kinematics(x, Rn, self.ed.X_loc, self.ed.R0, self.ed.weights).d_loc
+            d = cr.kinematics(x, Rn, self.ed.X_loc, self.ed.R0, self.ed.weights, jacobian=False).d_loc
             elastic = 0.5 * np.einsum("ei,eij,ej->", d, self.ed.K_loc, d)
         elif self.theory == "linear":
             q = self._gather(u)

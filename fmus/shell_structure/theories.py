@@ -74,10 +74,10 @@ def linear_transformation(R0: np.ndarray) -> np.ndarray:
 def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.ndarray,
                         beta: float, tangent: bool):
     """x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn (n_el, 4, 3, 3) nodal rotations, v (n_el, 24) velocities."""
-    kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights)
-    rate = np.einsum("eij,ej->ei", kin.J, v) if beta else 0.0
-    f_loc = np.einsum("eij,ej->ei", ed.K_loc, kin.d_loc + beta * rate)
-    f = np.einsum("eji,ej->ei", kin.J, f_loc)
+    kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
+    d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
+    f_loc = np.einsum("eij,ej->ei", ed.K_loc, d)
+    f = cr.apply_JT(kin, f_loc, ed.weights)[0]
     if not tangent:
         return f, None, None
     k_mat = (kin.J.transpose(0, 2, 1) @ ed.K_loc @ kin.J)
