@@ -15,11 +15,16 @@ Pressure, aero → structure, two schemes (``pressure_transfer``):
 
 * ``"conservative"`` (default): each panel's force Δp·A, spread uniformly over the panel
   moved a quarter panel chord upstream (a cell centred on its bound vortex, where the
-  1/4–3/4 rule puts the force; n_sub × n_sub sample points), is shared among the
-  structural nodes by the linear shape functions of a triangulation of the nodes (virtual
-  work, the transpose of linear interpolation); nodal pressure = nodal force / ∫N_k.
-  Lift is preserved to round-off, moments up to the part of the leading-edge cells that
-  overhangs the nodes' triangulation (moved to its nearest edge). Triangulation: the
+  1/4–3/4 rule puts the force; the leading-edge row's cell is cut at the leading edge —
+  in 2-D the ring circulations match the exact vortex-sheet strength integrated over
+  these cells to ~2 %, against ~13 % over the panels themselves) and sampled by
+  n_sub × n_sub points, is shared among the structural nodes by the linear shape
+  functions of a triangulation of the nodes (virtual work, the transpose of linear
+  interpolation); nodal pressure = nodal force / ∫N_k. Lift is preserved to round-off;
+  moments move by the cut leading-edge cells (centroid 3/8 instead of 1/4 of the panel
+  chord) and by samples outside the triangulation (moved onto it). A uniform Δp is
+  therefore not returned uniform: the leading-edge nodes get 4/3 of it, the trailing-edge
+  strip less — the scheme transfers vortex-lattice forces, not arbitrary fields. Triangulation: the
   given elements (quads split into four triangles about their vertex centroid, whose value
   is the mean of the corners, so ∫N_k is exactly a quarter of each quad and a third of
   each triangle), or the Delaunay triangles of the cloud that lie on the wing.
@@ -232,11 +237,13 @@ def triangle_interpolation_matrix(aero_xy: np.ndarray, struct_xy: np.ndarray
 
 def force_cell_samples(corners: np.ndarray, n_sub: int) -> tuple[np.ndarray, np.ndarray]:
     """Sample points (n_panels, n_sub², 2) and area fractions (n_panels, n_sub²) of every
-    panel of the corner grid (n_c+1, n_s+1, 2) moved a quarter of its chord upstream
-    (midpoint rule in the bilinear map of each cell; fractions sum to 1 per panel)."""
+    panel of the corner grid (n_c+1, n_s+1, 2) moved a quarter of its chord upstream, the
+    leading-edge row cut at the leading edge (midpoint rule in the bilinear map of each
+    cell; fractions sum to 1 per panel)."""
     c = np.asarray(corners, float)
     step = c[1:] - c[:-1]
     front, back = c[:-1] - 0.25 * step, c[1:] - 0.25 * step        # (n_c, n_s+1, 2)
+    front[0] = c[0]                     # the leading-edge row's cell starts at the edge
     a, b, cc, d = front[:, :-1], back[:, :-1], back[:, 1:], front[:, 1:]
     u = (np.arange(n_sub) + 0.5) / n_sub
     U, V = (g.reshape(-1)[:, None] for g in np.meshgrid(u, u, indexing="ij"))
@@ -317,7 +324,7 @@ def locate_in_triangles(points: np.ndarray, xy: np.ndarray, tri: np.ndarray,
 
 def conservative_pressure_matrix(corners: np.ndarray, panel_area: np.ndarray,
                                  struct_xy: np.ndarray, outline: np.ndarray, elements=None,
-                                 n_sub: int = 6
+                                 n_sub: int = 8
                                  ) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
     """(n_nodes, n_panels) matrix Δp → nodal pressure of the conservative scheme, and the
     (n_nodes,) ∫N_k (m²) it divides by (see module docstring)."""
@@ -396,7 +403,7 @@ class Interface:
 
     def __init__(self, collocation_xy, pressure_xy, corners, outline, struct_xy,
                  node_area=None, *, elements=None, pressure_transfer: str = "conservative",
-                 n_sub: int = 6, moment_reference=(0.0, 0.0),
+                 n_sub: int = 8, moment_reference=(0.0, 0.0),
                  reference_length: float | None = None,
                  outside_tolerance: float | None = None,
                  max_outside_distance: float | None = None) -> None:
