@@ -7,14 +7,15 @@ FMU (``<id>`` = ``shell`` or ``vlm``)::
     modelDescription.xml                 pythonfmu XML + InitialUnknowns, units, fixed GUID
     binaries/linux64/<model id>.so       pythonfmu's FMI export library (also win64)
     resources/slavemodule.txt            name of the slave module for pythonfmu's loader
-    resources/aefmu_<id>_slave.py        the adapter (fmus/<core>/fmu_slave.py)
-    resources/aefmu_<id>_fmi.py          fmus/fmi_common.py under a unique name
-    resources/aefmu_<id>_core/           the physics core package (relative imports only)
+    resources/aefmu_<id>_<tag>_slave.py  the adapter (fmus/<core>/fmu_slave.py)
+    resources/aefmu_<id>_<tag>_fmi.py    fmus/fmi_common.py under a unique name
+    resources/aefmu_<id>_<tag>_core/     the physics core package (relative imports only)
     resources/aefmu_<id>_build.json      mesh / interface nodes and parameter defaults
     resources/pythonfmu/                 pythonfmu's Python part (as pythonfmu bundles it)
 
 Every bundled module has a per-FMU name because pythonfmu imports them by file name into
-one interpreter per process (DESIGN.md section 5). The zip entries are sorted, carry a
+one interpreter per process (DESIGN.md section 5); ``<tag>`` is a hash of the bundled
+code, so FMUs built from different code never share a module either. The zip entries are sorted, carry a
 fixed timestamp and mode, and the GUID is a hash of the contents, so the same sources and
 configuration give byte-identical FMUs.
 """
@@ -241,25 +242,37 @@ def _copy_package(src: Path, dest: Path) -> None:
 
 
 def _stage(model_id: str, build_data: dict, stage: Path, core_dir: Path) -> str:
-    """Write the resources of one FMU into ``stage``; return the slave module name."""
+    """Write the resources of one FMU into ``stage``; return the slave module name.
+
+    The bundled modules are named ``aefmu_<id>_<code tag>_{slave,fmi,core}``, the tag a
+    hash of the code they contain: two FMUs whose code differs (another version, a
+    stand-in core) never share a module in one interpreter, while instances of FMUs with
+    the same code do. The GUID hashes the code and the build data.
+    """
     short, package = FMUS[model_id]
-    slave_module = f"aefmu_{short}_slave"
-    shutil.copyfile(REPO_FMUS / package / "fmu_slave.py", stage / f"{slave_module}.py")
-    shutil.copyfile(REPO_FMUS / "fmi_common.py", stage / f"aefmu_{short}_fmi.py")
-    _copy_package(core_dir, stage / f"aefmu_{short}_core")
+    code = tempfile.mkdtemp(dir=stage.parent, prefix="code_")
+    code = Path(code)
+    shutil.copyfile(REPO_FMUS / package / "fmu_slave.py", code / "slave.py")
+    shutil.copyfile(REPO_FMUS / "fmi_common.py", code / "fmi.py")
+    _copy_package(core_dir, code / "core")
     import pythonfmu
-    pfmu = Path(pythonfmu.__file__).parent
-    (stage / "pythonfmu").mkdir()
-    for f in sorted(pfmu.glob("*.py")):
-        shutil.copyfile(f, stage / "pythonfmu" / f.name)
+    (code / "pythonfmu").mkdir()
+    for f in sorted(Path(pythonfmu.__file__).parent.glob("*.py")):
+        shutil.copyfile(f, code / "pythonfmu" / f.name)
+    code_digest = hashlib.sha256()
+    for f in sorted(p for p in code.rglob("*") if p.is_file()):
+        code_digest.update(f.relative_to(code).as_posix().encode() + b"\0")
+        code_digest.update(f.read_bytes())
+    prefix = f"aefmu_{short}_{code_digest.hexdigest()[:10]}"
+    slave_module = f"{prefix}_slave"
+    shutil.move(code / "slave.py", stage / f"{slave_module}.py")
+    shutil.move(code / "fmi.py", stage / f"{prefix}_fmi.py")
+    shutil.move(code / "core", stage / f"{prefix}_core")
+    shutil.move(code / "pythonfmu", stage / "pythonfmu")
+    code.rmdir()
     (stage / "slavemodule.txt").write_text(slave_module)
-    # the GUID is a hash of everything the FMU runs, written into the build file
-    digest = hashlib.sha256()
-    data_text = json.dumps(build_data, sort_keys=True)
-    digest.update(data_text.encode())
-    for f in sorted(p for p in stage.rglob("*") if p.is_file()):
-        digest.update(f.relative_to(stage).as_posix().encode())
-        digest.update(f.read_bytes())
+    digest = hashlib.sha256(code_digest.digest())
+    digest.update(json.dumps(build_data, sort_keys=True).encode())
     guid = str(uuid.UUID(bytes=digest.digest()[:16], version=4))
     build_data = dict(build_data, guid=guid)
     (stage / f"aefmu_{short}_build.json").write_text(json.dumps(build_data, sort_keys=True,
@@ -269,8 +282,7 @@ def _stage(model_id: str, build_data: dict, stage: Path, core_dir: Path) -> str:
 
 def _model_description(stage: Path, slave_module: str) -> bytes:
     """Instantiate the staged slave (cheap ``__init__``) and render its XML."""
-    short = slave_module.split("_")[1]
-    prefix = f"aefmu_{short}_"
+    prefix = slave_module[:-len("slave")]
 
     def purge():
         for name in [m for m in sys.modules if m.startswith(prefix)]:
@@ -318,7 +330,8 @@ def build_fmu(model_id: str, build_data: dict, out_dir: Path,
     import pythonfmu
     binaries = Path(pythonfmu.__file__).parent / "resources" / "binaries"
     with tempfile.TemporaryDirectory(prefix=f"aefmu_{short}_") as tmp:
-        stage = Path(tmp)
+        stage = Path(tmp) / "resources"
+        stage.mkdir()
         slave_module = _stage(model_id, build_data, stage, core_dir)
         xml = _model_description(stage, slave_module)
         entries = {"modelDescription.xml": xml}

@@ -95,14 +95,22 @@ def test_build_is_deterministic(tmp_path, standin_shell):
     assert guid != read_model_description(str(standin_shell)).guid
 
 
-def test_bundled_modules_have_unique_names(shell_fmu):
-    with zipfile.ZipFile(shell_fmu) as zf:
-        names = zf.namelist()
-        top = {n.split("/")[1] for n in names if n.startswith("resources/")}
-        assert zf.read("resources/slavemodule.txt").decode() == "aefmu_shell_slave"
-    assert {"aefmu_shell_slave.py", "aefmu_shell_fmi.py", "aefmu_shell_core",
-            "aefmu_shell_build.json", "pythonfmu", "slavemodule.txt"} == top
-    assert not any("__pycache__" in n or n.endswith("fmu_slave.py") for n in names)
+def test_bundled_modules_have_unique_names(shell_fmu, standin_shell):
+    def top_level(path):
+        with zipfile.ZipFile(path) as zf:
+            names = zf.namelist()
+            assert not any("__pycache__" in n or n.endswith("fmu_slave.py") for n in names)
+            slave = zf.read("resources/slavemodule.txt").decode()
+        return slave, {n.split("/")[1] for n in names if n.startswith("resources/")}
+
+    slave, top = top_level(shell_fmu)
+    prefix = slave[:-len("slave")]
+    assert prefix.startswith("aefmu_shell_") and len(prefix) == len("aefmu_shell_") + 11
+    assert top == {f"{slave}.py", f"{prefix}fmi.py", f"{prefix}core",
+                   "aefmu_shell_build.json", "pythonfmu", "slavemodule.txt"}
+    # another core (the stand-in) gets other module names: both can live in one process
+    other, _ = top_level(standin_shell)
+    assert other != slave and other.startswith("aefmu_shell_")
 
 
 def test_pythonfmu_fixes_patch_only_two_spots(shell_fmu):

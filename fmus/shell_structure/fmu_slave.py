@@ -1,9 +1,10 @@
 """FMI 2.0 co-simulation adapter of the shell core (model identifier ``shell_structure``).
 
 Built by ``master.build`` with pythonfmu. Inside the FMU this file is
-``resources/aefmu_shell_slave.py``, the core package is ``resources/aefmu_shell_core`` and
-the FMI helpers are ``resources/aefmu_shell_fmi.py`` (unique names: pythonfmu imports by
-file name and caches modules per interpreter). The build also writes
+``resources/aefmu_shell_<tag>_slave.py``, the core package
+``resources/aefmu_shell_<tag>_core`` and the FMI helpers
+``resources/aefmu_shell_<tag>_fmi.py`` (unique names, ``<tag>`` a hash of the code:
+pythonfmu imports by file name and caches modules per interpreter). The build also writes
 ``resources/aefmu_shell_build.json``: the mesh definition, the node coordinates it gives
 and the parameter defaults of the wing configuration.
 
@@ -33,9 +34,13 @@ if __package__:                       # imported from the project (fmus.shell_st
     from .. import fmi_common
     from .errors import ShellError
 else:                                 # inside the FMU, imported by file name
-    from aefmu_shell_core import delta_wing_model, state_from_arrays, state_to_arrays
-    from aefmu_shell_core.errors import ShellError
-    import aefmu_shell_fmi as fmi_common
+    import importlib
+    _prefix = __name__[:-len("slave")]          # aefmu_shell_<code tag>_ (see master.build)
+    _core = importlib.import_module(_prefix + "core")
+    delta_wing_model = _core.delta_wing_model
+    state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
+    ShellError = importlib.import_module(_prefix + "core.errors").ShellError
+    fmi_common = importlib.import_module(_prefix + "fmi")
 
 KIND = "shell_structure"
 BUILD_FILE = "aefmu_shell_build.json"

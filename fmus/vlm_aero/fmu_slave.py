@@ -1,9 +1,9 @@
 """FMI 2.0 co-simulation adapter of the vortex-lattice core (model identifier ``vlm_aero``).
 
 Built by ``master.build`` with pythonfmu. Inside the FMU this file is
-``resources/aefmu_vlm_slave.py``, the core package ``resources/aefmu_vlm_core`` and the
-FMI helpers ``resources/aefmu_vlm_fmi.py`` (unique names: pythonfmu imports by file name
-and caches modules per interpreter). ``resources/aefmu_vlm_build.json`` holds the wing,
+``resources/aefmu_vlm_<tag>_slave.py``, the core package ``resources/aefmu_vlm_<tag>_core``
+and the FMI helpers ``resources/aefmu_vlm_<tag>_fmi.py`` (unique names, ``<tag>`` a hash
+of the code: pythonfmu imports by file name and caches modules per interpreter). ``resources/aefmu_vlm_build.json`` holds the wing,
 the lattice size, the aerodynamic time step and the interface node cloud fixed at build
 time (the shell mesh nodes by default, or any x, y cloud from a CSV).
 
@@ -37,10 +37,12 @@ if __package__:                       # imported from the project (fmus.vlm_aero
     from .errors import VlmError
     from .transfer import Interface
 else:                                 # inside the FMU, imported by file name
-    from aefmu_vlm_core import VortexLattice
-    from aefmu_vlm_core.errors import VlmError
-    from aefmu_vlm_core.transfer import Interface
-    import aefmu_vlm_fmi as fmi_common
+    import importlib
+    _prefix = __name__[:-len("slave")]          # aefmu_vlm_<code tag>_ (see master.build)
+    VortexLattice = importlib.import_module(_prefix + "core").VortexLattice
+    VlmError = importlib.import_module(_prefix + "core.errors").VlmError
+    Interface = importlib.import_module(_prefix + "core.transfer").Interface
+    fmi_common = importlib.import_module(_prefix + "fmi")
 
 KIND = "vlm_aero"
 BUILD_FILE = "aefmu_vlm_build.json"
