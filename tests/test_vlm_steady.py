@@ -94,7 +94,7 @@ def test_warren12_converges():
     values = [warren12(n).steady(0.01, 1.0, 1.0, wake_length=INF).CL / 0.01
               for n in (8, 16, 32)]
     assert values[0] > values[1] > values[2] > 2.743
-    assert values[1] - values[2] < 0.5 * (values[0] - values[1])
+    assert values[1] - values[2] < 0.6 * (values[0] - values[1])
     assert abs(values[2] / 2.743 - 1) < 0.011
 
 

@@ -106,8 +106,9 @@ def test_wake_matrix_is_built_once_at_constant_speed_and_on_speed_change(small):
     state, _ = vl.step(state, StepInputs(30.0, RHO, alpha=0.01), DT)
     assert vl.wake_builds == 2
     # the shed wake keeps its geometry: old rows moved 30·dt downstream, lengths unchanged
-    np.testing.assert_allclose(np.diff(state.wake_edges)[1:], np.diff(old)[:len(state.wake_edges) - 2])
-    np.testing.assert_allclose(state.wake_edges[1:], (old + 30.0 * DT)[:len(state.wake_edges) - 1])
+    kept = len(state.wake_edges) - 1
+    np.testing.assert_allclose(np.diff(state.wake_edges)[1:], np.diff(old)[:kept - 1])
+    np.testing.assert_allclose(state.wake_edges[1:], (old + 30.0 * DT)[:kept])
     assert state.wake_edges[1] == pytest.approx(30.0 * DT)
     # until the last 25 m/s row has left, the pattern changes every step; then it is fixed
     n_rows = state.n_wake_rows

@@ -9,11 +9,13 @@ from .errors import VlmError, VlmInputError, VlmStateError
 from .lattice import Lattice, build_lattice, delta_wing_corners, trapezoidal_wing_corners
 from .state import (AeroState, StepInputs, StepOutputs, state_from_arrays,
                     state_to_arrays)
-from .transfer import CollocationMotion, Interface, LoadBalance, node_areas_from_elements
+from .transfer import (CollocationMotion, Interface, LoadBalance,
+                       node_areas_from_elements)
 from .vortex_lattice import SteadySolution, VortexLattice
 
 __all__ = [
-    "AeroState", "CollocationMotion", "Interface", "LoadBalance", "node_areas_from_elements", "Lattice", "SteadySolution", "StepInputs", "StepOutputs", "VlmError",
+    "AeroState", "CollocationMotion", "Interface", "LoadBalance", "node_areas_from_elements",
+    "Lattice", "SteadySolution", "StepInputs", "StepOutputs", "VlmError",
     "VlmInputError", "VlmStateError", "VortexLattice", "build_lattice",
     "delta_wing_corners", "state_from_arrays", "state_to_arrays",
     "trapezoidal_wing_corners",
