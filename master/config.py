@@ -85,7 +85,7 @@ class StructureConfig:
     k_translation: float = 1.0e6
     k_rotation: float = 1.0e3
     n_chord_elements: int = 33
-    max_substep: float = 1.0e-4
+    max_substep: float = 5.0e-4
     newton_tol: float = 1.0e-6
 
     def __post_init__(self) -> None:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotations import spin, vee
+from .rotations import cross, dot, spin, vee
 
 _SIGN_G = np.array([-1.0, 1.0, 1.0, -1.0])        # g = x2 + x3 - x1 - x4
 _C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
@@ -42,42 +42,75 @@ class Frames:
 
     R: np.ndarray          # (n_el, 3, 3) columns e1, e2, e3
     centroid: np.ndarray   # (n_el, 3)
-    n_vec: np.ndarray      # (n_el, 3) diagonal cross product
-    n_norm: np.ndarray     # (n_el,)
+    d13: np.ndarray        # (n_el, 3) diagonals x3 - x1 and x4 - x2
+    d24: np.ndarray
+    n_norm: np.ndarray     # (n_el,) |d13 x d24|
     g_vec: np.ndarray      # (n_el, 3)
     pg_norm: np.ndarray    # (n_el,) |g projected on the element plane|
     e3g: np.ndarray        # (n_el,) e3 . g
-    Dn: np.ndarray         # (n_el, 3, 12) d n / d x (node-major translations)
-    G: np.ndarray          # (n_el, 3, 12) frame spin: delta phi = G @ delta x
+    Dn: np.ndarray | None = None   # (n_el, 3, 12) d n / d x (node-major translations)
+    G: np.ndarray | None = None    # (n_el, 3, 12) frame spin: delta phi = G @ delta x
 
 
-def frames(x: np.ndarray, weights: np.ndarray) -> Frames:
-    """Frames of elements with current node positions x (n_el, 4, 3)."""
+def frames(x: np.ndarray, weights: np.ndarray, derivatives: bool = True) -> Frames:
+    """Frames of elements with current node positions x (n_el, 4, 3).
+
+    ``derivatives`` also forms the matrices Dn and G (for tangents); residuals do without
+    them through :func:`frame_spin` and :func:`frame_spin_transpose`.
+    """
     n_el = x.shape[0]
-    centroid = np.einsum("ea,eai->ei", weights, x)
+    centroid = (weights[:, None, :] @ x)[:, 0]
     d13 = x[:, 2] - x[:, 0]
     d24 = x[:, 3] - x[:, 1]
-    n_vec = np.cross(d13, d24)
-    n_norm = np.linalg.norm(n_vec, axis=1)
+    n_vec = cross(d13, d24)
+    n_norm = np.sqrt(dot(n_vec, n_vec))
     e3 = n_vec / n_norm[:, None]
-    g_vec = np.einsum("a,eai->ei", _SIGN_G, x)
-    e3g = np.einsum("ei,ei->e", e3, g_vec)
+    g_vec = x[:, 1] + x[:, 2] - x[:, 0] - x[:, 3]
+    e3g = dot(e3, g_vec)
     pg = g_vec - e3g[:, None] * e3
-    pg_norm = np.linalg.norm(pg, axis=1)
+    pg_norm = np.sqrt(dot(pg, pg))
     e1 = pg / pg_norm[:, None]
-    e2 = np.cross(e3, e1)
+    e2 = cross(e3, e1)
     R = np.stack([e1, e2, e3], axis=2)
+    fr = Frames(R, centroid, d13, d24, n_norm, g_vec, pg_norm, e3g)
+    if not derivatives:
+        return fr
 
     # d n / d x_a = c13_a * (-spin(d24)) + c24_a * spin(d13)
     s13, s24 = spin(d13), spin(d24)
     Dn = (-_C13[None, :, None, None] * s24[:, None] + _C24[None, :, None, None] * s13[:, None])
-    Dn = Dn.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+    fr.Dn = Dn.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
     Dg = np.kron(_SIGN_G, np.eye(3))[None]                      # (1, 3, 12)
     A = ((np.einsum("ei,ej->eij", e2, e1) - np.einsum("ei,ej->eij", e1, e2)) / n_norm[:, None, None]
          - (e3g / (n_norm * pg_norm))[:, None, None] * np.einsum("ei,ej->eij", e3, e2))
     B = np.einsum("ei,ej->eij", e3, e2) / pg_norm[:, None, None]
-    G = A @ Dn + B @ Dg
-    return Frames(R, centroid, n_vec, n_norm, g_vec, pg_norm, e3g, Dn, G)
+    fr.G = A @ fr.Dn + B @ Dg
+    return fr
+
+
+def frame_spin(fr: Frames, dx: np.ndarray) -> np.ndarray:
+    """Frame spin G @ dx for node translations dx (n_el, 4, 3) -> (n_el, 3)."""
+    e1, e2, e3 = fr.R[:, :, 0], fr.R[:, :, 1], fr.R[:, :, 2]
+    dn = cross(dx[:, 2] - dx[:, 0], fr.d24) + cross(fr.d13, dx[:, 3] - dx[:, 1])
+    dg = dx[:, 1] + dx[:, 2] - dx[:, 0] - dx[:, 3]
+    n1, n2 = dot(e1, dn), dot(e2, dn)
+    gamma = fr.e3g / (fr.n_norm * fr.pg_norm)
+    e2dg = dot(e2, dg) / fr.pg_norm
+    return ((e2 * n1[:, None] - e1 * n2[:, None]) / fr.n_norm[:, None]
+            + e3 * (e2dg - gamma * n2)[:, None])
+
+
+def frame_spin_transpose(fr: Frames, Q: np.ndarray) -> np.ndarray:
+    """G^T @ Q for Q (n_el, 3) -> (n_el, 4, 3): the nodal forces of a frame moment Q."""
+    e1, e2, e3 = fr.R[:, :, 0], fr.R[:, :, 1], fr.R[:, :, 2]
+    q1, q2, q3 = dot(e1, Q), dot(e2, Q), dot(e3, Q)
+    gamma = fr.e3g / (fr.n_norm * fr.pg_norm)
+    alpha = (e1 * q2[:, None] - e2 * q1[:, None]) / fr.n_norm[:, None] - (gamma * q3)[:, None] * e2
+    b = e2 * (q3 / fr.pg_norm)[:, None]
+    a13, a24 = cross(fr.d24, alpha), cross(fr.d13, alpha)
+    # node a gets c13_a (d24 x alpha) - c24_a (d13 x alpha) + s_a b
+    return (_C13[None, :, None] * a13[:, None] - _C24[None, :, None] * a24[:, None]
+            + _SIGN_G[None, :, None] * b[:, None])
 
 
 @dataclass
@@ -100,14 +133,14 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     Residual evaluations do without J: :func:`apply_J` and :func:`apply_JT` act with it.
     """
     n_el = x.shape[0]
-    fr = frames(x, weights)
+    fr = frames(x, weights, derivatives=jacobian)
     R = fr.R
     Rt = R.transpose(0, 2, 1)
     r = x - fr.centroid[:, None, :]
-    u_loc = np.einsum("eji,eaj->eai", R, r) - X_loc
+    u_loc = r @ R - X_loc
     Rd = Rt[:, None] @ Rn @ R0[:, None]
     theta = 0.5 * vee(Rd - Rd.transpose(0, 1, 3, 2))
-    trace = np.einsum("eaii->ea", Rd)
+    trace = Rd[..., 0, 0] + Rd[..., 1, 1] + Rd[..., 2, 2]
     H = 0.5 * (trace[..., None, None] * np.eye(3) - Rd)
     d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
     if not jacobian:
@@ -134,12 +167,12 @@ def apply_J(kin: Kinematics, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
     q = q.reshape(n_el, 4, 6)
     R = kin.frames.R
     dx = q[:, :, :3]
-    phi = np.einsum("eib,eb->ei", kin.frames.G, dx.reshape(n_el, 12))
-    dc = np.einsum("ea,eai->ei", weights, dx)
-    du = dx - dc[:, None] + np.cross(kin.r, phi[:, None])
-    du_loc = np.einsum("eji,eaj->eai", R, du)
-    dpsi = np.einsum("eji,eaj->eai", R, q[:, :, 3:] - phi[:, None])
-    dtheta = np.einsum("eaij,eaj->eai", kin.H, dpsi)
+    phi = frame_spin(kin.frames, dx)
+    dc = (weights[:, None, :] @ dx)[:, 0]
+    du = dx - dc[:, None] + cross(kin.r, phi[:, None])
+    du_loc = du @ R
+    dpsi = (q[:, :, 3:] - phi[:, None]) @ R
+    dtheta = (kin.H @ dpsi[..., None])[..., 0]
     return np.concatenate([du_loc, dtheta], axis=2).reshape(n_el, 24)
 
 
@@ -152,12 +185,12 @@ def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
     n_el = f_loc.shape[0]
     f_loc = f_loc.reshape(n_el, 4, 6)
     R = kin.frames.R
-    F = np.einsum("eij,eaj->eai", R, f_loc[:, :, :3])
-    m = np.einsum("eij,eaj->eai", R, np.einsum("eaji,eaj->eai", kin.H, f_loc[:, :, 3:]))
+    Rt = R.transpose(0, 2, 1)
+    F = f_loc[:, :, :3] @ Rt
+    m = (f_loc[:, :, None, 3:] @ kin.H)[:, :, 0] @ Rt
     F_sum = F.sum(axis=1)
-    Q = np.cross(F, kin.r).sum(axis=1) - m.sum(axis=1)
-    f_x = F - weights[:, :, None] * F_sum[:, None] + np.einsum(
-        "eib,ei->eb", kin.frames.G, Q).reshape(n_el, 4, 3)
+    Q = cross(F, kin.r).sum(axis=1) - m.sum(axis=1)
+    f_x = F - weights[:, :, None] * F_sum[:, None] + frame_spin_transpose(kin.frames, Q)
     return np.concatenate([f_x, m], axis=2).reshape(n_el, 24), F, m, Q
 
 
@@ -220,7 +253,7 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
     gamma = e3g / (nn * pgn)
 
     dE = [-np.einsum("eik,ekb->eib", spin(e), G) for e in (e1, e2, e3)]   # (e, 3, 12)
-    dq = [np.einsum("ei,eib->eb", np.cross(e, Q), G) for e in (e1, e2, e3)]
+    dq = [np.einsum("ei,eib->eb", cross(e, Q), G) for e in (e1, e2, e3)]
     d_nn = np.einsum("ei,eib->eb", e3, Dn)
     d_pgn = np.einsum("ei,eib->eb", e1, Dg) - (e3g / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn)
     d_e3g = (pgn / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn) + np.einsum("ei,eib->eb", e3, Dg)

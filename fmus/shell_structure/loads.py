@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .rotations import spin
+from .rotations import cross, spin
 
 _GP = np.array([-1.0, 1.0]) / np.sqrt(3.0)
 _S, _T = np.meshgrid(_GP, _GP, indexing="ij")
@@ -30,11 +30,11 @@ def pressure_forces(x: np.ndarray, p: np.ndarray, stiffness: bool = False):
     x (n_el, 4, 3) m, p (n_el, 4) Pa -> forces (n_el, 4, 3) N and, if ``stiffness``, the
     load stiffness -d f / d x (n_el, 12, 12) (non-symmetric), else None.
     """
-    x_s = np.einsum("ga,eai->egi", N_S, x)
-    x_t = np.einsum("ga,eai->egi", N_T, x)
-    area_vec = np.cross(x_s, x_t)                                 # (e, g, 3)
+    x_s = N_S @ x                                                 # (e, g, 3)
+    x_t = N_T @ x
+    area_vec = cross(x_s, x_t)
     p_g = p @ N.T                                                 # (e, g)
-    forces = np.einsum("ga,eg,egi->eai", N, p_g, area_vec)
+    forces = N.T @ (p_g[:, :, None] * area_vec)
     if not stiffness:
         return forces, None
     # d(area_vec)/d x_b = -spin(x_t) N_s,b + spin(x_s) N_t,b

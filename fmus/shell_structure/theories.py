@@ -76,7 +76,7 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     """x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn (n_el, 4, 3, 3) nodal rotations, v (n_el, 24) velocities."""
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
-    f_loc = np.einsum("eij,ej->ei", ed.K_loc, d)
+    f_loc = (ed.K_loc @ d[:, :, None])[:, :, 0]
     f = cr.apply_JT(kin, f_loc, ed.weights)[0]
     if not tangent:
         return f, None, None
