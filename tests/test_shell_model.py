@@ -209,7 +209,7 @@ def test_default_delta_wing_mesh_and_sets():
     np.testing.assert_allclose(mesh.nodes[mesh.node_sets["tip"][0]], [0.381, 0.381, 0.0])
 
 
-def _free_vibration(theory, amplitude, n_steps, dt, beta=0.0, n_chord_elements=10):
+def _free_vibration(theory, amplitude, n_steps, dt, beta=0.0, n_chord_elements=10, tol=1e-6):
     mesh, model = delta_wing_model(n_chord_elements=n_chord_elements, theory=theory, beta=beta)
     tip = mesh.node_sets["tip"][0]
     f_hz, shapes = model.modes(1)
@@ -219,7 +219,7 @@ def _free_vibration(theory, amplitude, n_steps, dt, beta=0.0, n_chord_elements=1
     energy0 = sum(model.energies(state))
     history, energies = [], []
     for _ in range(n_steps):
-        state, info = model.step(state, pressure, dt)
+        state, info = model.step(state, pressure, dt, tol=tol)
         history.append(state.u[tip, 2])
         energies.append(sum(model.energies(state)))
     return f_hz[0], np.array(history), np.array(energies) / energy0
@@ -231,17 +231,27 @@ def test_undamped_linear_free_vibration_conserves_energy_exactly():
     assert np.abs(energy - 1).max() < 1e-12              # trapezoidal rule, linear system
 
 
-@pytest.mark.parametrize("amplitude", [1.6e-4, 1.6e-2])  # tip 0.1 h and 10 h
-def test_undamped_corotational_free_vibration_energy_error_vanishes_with_dt(amplitude):
-    """Newmark's average acceleration conserves energy only for linear systems; for the
-    corotational one the energy error over ~8 periods must fall at least as dt^2."""
+def test_undamped_corotational_small_vibration_conserves_energy():
+    """At tip 0.1 h the corotational model is nearly linear: with Newton converged to
+    1e-8 the energy holds to 1e-7 over 8 periods (measured 2e-8 at dt = 2 ms). At the
+    default tolerance 1e-6 the unconverged residual, not the integrator, sets the error
+    (measured 9e-6)."""
+    _, history, energy = _free_vibration("corotational", 1.6e-4, 800, 2e-3, tol=1e-8)
+    assert np.abs(history).max() > 0.9 * 1.6e-4
+    assert np.abs(energy - 1).max() < 1e-7
+
+
+def test_undamped_corotational_large_vibration_energy_error_is_second_order():
+    """At tip 10 h Newmark's average acceleration is not exactly conservative for the
+    nonlinear model; the energy error over ~8 periods falls as dt^2 (measured 1.3e-5 at
+    2 ms and 3.3e-6 at 1 ms)."""
     errors = []
     for dt, n in ((2e-3, 800), (1e-3, 1600)):
-        _, history, energy = _free_vibration("corotational", amplitude, n, dt)
+        _, history, energy = _free_vibration("corotational", 1.6e-2, n, dt, tol=1e-8)
         errors.append(np.abs(energy - 1).max())
-    assert np.abs(history).max() > 0.9 * amplitude
-    assert errors[0] / errors[1] > 3.5
-    assert errors[1] < 5e-6                  # measured 2.4e-6 (0.1 h) and 3.1e-6 (10 h)
+    assert np.abs(history).max() > 0.9 * 1.6e-2
+    assert 3.5 < errors[0] / errors[1] < 4.5
+    assert errors[1] < 5e-6
 
 
 def test_free_vibration_frequency_matches_first_mode():
@@ -360,3 +370,16 @@ def test_static_divergence_reports_load_level():
     with pytest.raises(ConvergenceError) as info:
         model.static(pressure=np.full(model.n_nodes, 1e9), steps=1, max_iterations=3)
     assert info.value.load_level is not None
+
+
+def test_step_converges_after_a_single_node_pressure_pulse():
+    """A 2 kPa pulse on the tip node alone, then release, at a coarse dt: the modified
+    Newton must rebuild its matrix as often as needed (once failed with a residual of 6e3)."""
+    mesh, model = delta_wing_model(n_chord_elements=10)
+    tip = mesh.node_sets["tip"][0]
+    pulse = np.zeros(model.n_nodes)
+    pulse[tip] = 2000.0
+    state, _ = model.step(model.initial_state(), pulse, 4e-3)
+    state, info = model.step(state, np.zeros(model.n_nodes), 4e-3)
+    assert info.converged and info.refactorizations >= 1
+    assert np.all(np.isfinite(state.u))

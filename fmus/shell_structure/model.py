@@ -455,7 +455,10 @@ class ShellModel:
         return None
 
     def _small_correction(self, correction, u, tol: float) -> bool:
-        """Displacement criterion: the last Newton correction is below tol of the motion.
+        """Displacement criterion: the last Newton correction is below tol of the motion u.
+
+        Static solves pass the total displacement; time steps pass the step's increment,
+        since 4/dt^2 times a correction is an acceleration error.
 
         Rotations count times the mean element size; the floor 1e-6 h stops the test from
         demanding round-off-level corrections of a structure at rest. Needed besides the
@@ -507,7 +510,7 @@ class ShellModel:
         """One Newmark step (beta = 1/4, gamma = 1/2) -> (new_state, StepInfo).
 
         Modified Newton: the iteration matrix of the state is reused while Newton contracts
-        the residual by at least 4x per iteration, and rebuilt at the current iterate where
+        the residual by at least 0.3 per iteration, and rebuilt at the current iterate where
         it does not. Convergence: max |residual| <= tol * max(|load|, |inertia|, floor).
         Raises ConvergenceError; never returns NaN. ``state`` is not modified.
         """
@@ -522,8 +525,14 @@ class ShellModel:
         c_a = 4.0 / dt**2
 
         # predictor: unchanged acceleration
-        delta = dt * v_n + 0.25 * dt**2 * (a_n + a_n)
+        delta = dt * v_n + 0.5 * dt**2 * a_n
         delta.reshape(-1)[self.fixed] = 0.0
+        corotational = self.theory == "corotational"
+        if corotational:
+            # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
+            # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
+            # of the step's incremental rotation R R_n^T
+            R = rotation_matrix(delta[:, 3:]) @ R_n
         if state.tangent_dt == dt:
             ref = (state.tangent_u, state.tangent_v, state.tangent_p)
         else:
@@ -536,8 +545,7 @@ class ShellModel:
         while True:
             a = c_a * (delta - dt * v_n) - a_n
             v = v_n + 0.5 * dt * (a_n + a)
-            if self.theory == "corotational":
-                R = rotation_matrix(delta[:, 3:]) @ R_n
+            if corotational:
                 u = np.concatenate([u_n[:, :3] + delta[:, :3], rotation_vector(R)], axis=1)
                 f_int, _, _ = self.internal_forces(u, v, R=R)
             else:
@@ -551,20 +559,26 @@ class ShellModel:
             if not np.isfinite(norm):
                 raise ConvergenceError(f"step at t = {state.t:.6g} s: residual is not finite",
                                        iterations=iterations)
-            if norm <= tol or self._small_correction(last_correction, u, tol):
+            log.debug("t = %.6g s, Newton %d: relative residual %.3e", state.t, iterations, norm)
+            if norm <= tol or self._small_correction(last_correction, delta, tol):
                 break
             if iterations >= max_iterations:
                 raise ConvergenceError(f"step at t = {state.t:.6g} s, dt = {dt:.3g} s: Newton did "
                                        f"not converge in {iterations} iterations (relative "
                                        f"residual {norm:.3g} > {tol:.3g})", iterations=iterations)
-            if iterations > 0 and norm > 0.25 * prev_norm and refactorizations < 3:
+            if iterations > 0 and norm > 0.3 * prev_norm:
                 ref = (u, v, p)
                 lu, _ = self._iteration_matrix(u, v, p, dt)
                 refactorizations += 1
             correction = np.zeros(self.n_dof)
             correction[free] = lu.solve(-r)
             last_correction = correction.reshape(self.n_nodes, 6)
-            delta = delta + last_correction
+            if corotational:
+                delta[:, :3] += last_correction[:, :3]
+                R = rotation_matrix(last_correction[:, 3:]) @ R
+                delta[:, 3:] = rotation_vector(R @ R_n.transpose(0, 2, 1))
+            else:
+                delta = delta + last_correction
             prev_norm = norm
             iterations += 1
         new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt))
