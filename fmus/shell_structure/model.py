@@ -546,7 +546,8 @@ class ShellModel:
             a = c_a * (delta - dt * v_n) - a_n
             v = v_n + 0.5 * dt * (a_n + a)
             if corotational:
-                u = np.concatenate([u_n[:, :3] + delta[:, :3], rotation_vector(R)], axis=1)
+                # the rotation vectors of u are only needed for the new state (below)
+                u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
                 f_int, _, _ = self.internal_forces(u, v, R=R)
             else:
                 u = u_n + delta
@@ -567,8 +568,11 @@ class ShellModel:
                                        f"not converge in {iterations} iterations (relative "
                                        f"residual {norm:.3g} > {tol:.3g})", iterations=iterations)
             if iterations > 0 and norm > 0.3 * prev_norm:
-                ref = (u, v, p)
-                lu, _ = self._iteration_matrix(u, v, p, dt)
+                u_here = u.copy()
+                if corotational:
+                    u_here[:, 3:] = rotation_vector(R)
+                ref = (u_here, v, p)
+                lu, _ = self._iteration_matrix(u_here, v, p, dt)
                 refactorizations += 1
             correction = np.zeros(self.n_dof)
             correction[free] = lu.solve(-r)
@@ -581,6 +585,8 @@ class ShellModel:
                 delta = delta + last_correction
             prev_norm = norm
             iterations += 1
+        if corotational:
+            u[:, 3:] = rotation_vector(R)
         new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt))
         return new_state, StepInfo(iterations, True, float(norm), refactorizations)
 

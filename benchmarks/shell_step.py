@@ -1,0 +1,102 @@
+"""Shell core performance at the default delta-wing mesh; prints one JSON object.
+
+    python benchmarks/shell_step.py [--steps 400] [--dt 5e-4] [--n-chord 33]
+
+Measures milliseconds per Newmark step and Newton iterations per step for a free vibration
+in the first mode at tip amplitude 0.1 h (small) and 10 h (large, the LCO regime), and the
+pieces a step is made of: one residual (internal + pressure forces), one solve with the
+factored iteration matrix, one tangent assembly and one factorization.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+from fmus.shell_structure import delta_wing_model
+from fmus.shell_structure.model import _factorize
+from fmus.shell_structure.rotations import rotation_matrix
+
+
+def _best_ms(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def run_case(model, mesh, amplitude: float, steps: int, dt: float) -> dict:
+    tip = mesh.node_sets["tip"][0]
+    f_hz, shapes = model.modes(1)
+    shape = shapes[0] / shapes[0][tip, 2]
+    state = model.initial_state(v0=amplitude * 2 * np.pi * f_hz[0] * shape)
+    pressure = np.zeros(model.n_nodes)
+    state, _ = model.step(state, pressure, dt)            # first factorization
+    iterations, refactorizations, peak = [], 0, 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        state, info = model.step(state, pressure, dt)
+        iterations.append(info.newton_iterations)
+        refactorizations += info.refactorizations
+        peak = max(peak, abs(state.u[tip, 2]))
+    seconds = time.perf_counter() - t0
+    return {"tip_amplitude_over_h": amplitude / model.thickness,
+            "peak_tip_uz_over_h": peak / model.thickness,
+            "steps": steps, "seconds": seconds, "ms_per_step": 1e3 * seconds / steps,
+            "newton_iterations_per_step": float(np.mean(iterations)),
+            "max_newton_iterations": int(np.max(iterations)),
+            "refactorizations": refactorizations}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--dt", type=float, default=5e-4)
+    parser.add_argument("--n-chord", type=int, default=33)
+    args = parser.parse_args()
+
+    t0 = time.perf_counter()
+    mesh, model = delta_wing_model(n_chord_elements=args.n_chord)
+    setup_s = time.perf_counter() - t0
+
+    u = np.zeros((model.n_nodes, 6))
+    u[:, 2] = 0.02 * (mesh.nodes[:, 1] / 0.381) ** 2
+    R = rotation_matrix(u[:, 3:])
+    p = np.full(model.n_nodes, 50.0)
+    K = model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2)
+    lu = _factorize(K)
+    rhs = np.ones(K.shape[0])
+    pieces = {
+        "residual_ms": _best_ms(lambda: (model.internal_forces(u, None, R=R),
+                                         model.pressure_forces(u, p)), 50),
+        "internal_forces_ms": _best_ms(lambda: model.internal_forces(u, None, R=R), 50),
+        "pressure_forces_ms": _best_ms(lambda: model.pressure_forces(u, p), 50),
+        "solve_ms": _best_ms(lambda: lu.solve(rhs), 50),
+        "tangent_assembly_ms": _best_ms(
+            lambda: model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2), 10),
+        "factorization_ms": _best_ms(lambda: _factorize(K), 5),
+    }
+    cases = {name: run_case(model, mesh, amplitude, args.steps, args.dt)
+             for name, amplitude in (("small", 0.1 * model.thickness),
+                                     ("large", 10.0 * model.thickness))}
+    print(json.dumps({
+        "benchmark": "shell_step",
+        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                    "cpus": os.cpu_count(), "python": platform.python_version(),
+                    "numpy": np.__version__},
+        "sizes": {"n_nodes": model.n_nodes, "n_elements": len(model.elements),
+                  "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
+        "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
+        "pieces": pieces, "cases": cases}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
