@@ -142,8 +142,13 @@ def _shell_build_data(config: Config) -> dict:
 
 def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
     w, a = config.wing, config.aero
+    elements = None
     if interface_xy is None:
-        interface_xy = np.asarray(_shell_mesh(config).nodes, float)[:, :2]
+        mesh = _shell_mesh(config)
+        interface_xy = np.asarray(mesh.nodes, float)[:, :2]
+        # the shell's own elements make the pressure transfer conserve force on the
+        # shell's tributary areas (without them, the node cloud's triangulation is used)
+        elements = np.asarray(mesh.elements, int).tolist()
         source = "shell mesh"
     else:
         source = "interface-nodes CSV"
@@ -151,6 +156,7 @@ def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
         "wing": {"root_chord": w.root_chord, "span": w.span},
         "lattice": {"n_chord": a.n_chord, "n_span": a.n_span, "dt": a.dt},
         "nodes": np.asarray(interface_xy, float).tolist(),
+        "elements": elements,
         "nodes_source": source,
         "defaults": {"rho_air": a.rho_air, "alpha_deg": a.alpha_deg,
                      "wake_chords": a.wake_chords, "U_inf": 0.0},

@@ -22,8 +22,10 @@ def core():
     a, w = TEST_CONFIG.aero, TEST_CONFIG.wing
     vl = VortexLattice.delta_wing(root_chord=w.root_chord, span=w.span, n_chord=a.n_chord,
                                   n_span=a.n_span, wake_chords=a.wake_chords)
-    nodes = np.asarray(_aero_build_data(TEST_CONFIG, None)["nodes"])
-    return vl, Interface.for_lattice(vl, nodes), nodes
+    build = _aero_build_data(TEST_CONFIG, None)
+    nodes = np.asarray(build["nodes"])
+    elements = np.asarray(build["elements"])
+    return vl, Interface.for_lattice(vl, nodes, elements=elements), nodes
 
 
 def test_impulsive_start_approaches_the_steady_cl(aero_fmu):

@@ -76,6 +76,8 @@ class VlmAeroFmu(Fmi2Slave):
         self._guid = build.get("guid")
         nodes = np.asarray(build["nodes"], dtype=float)          # (n_nodes, 2) m
         self._nodes = nodes
+        self._elements = (None if build.get("elements") is None
+                          else np.asarray(build["elements"], dtype=np.int64))
         self._n_nodes = n = len(nodes)
         defaults = build["defaults"]
 
@@ -134,7 +136,8 @@ class VlmAeroFmu(Fmi2Slave):
                 root_chord=self._wing["root_chord"], span=self._wing["span"],
                 n_chord=self._lattice["n_chord"], n_span=self._lattice["n_span"],
                 wake_chords=self.ports.get("wake_chords"))
-            self._interface = Interface.for_lattice(self._vl, self._nodes)
+            self._interface = Interface.for_lattice(self._vl, self._nodes,
+                                                    elements=self._elements)
         except VlmError as err:
             self.log(f"vlm_aero: set-up failed: {err}", Fmi2Status.error)
             raise
