@@ -383,3 +383,32 @@ def test_step_converges_after_a_single_node_pressure_pulse():
     state, info = model.step(state, np.zeros(model.n_nodes), 4e-3)
     assert info.converged and info.refactorizations >= 1
     assert np.all(np.isfinite(state.u))
+
+
+@pytest.mark.parametrize("theory", ["corotational", "von_karman"])
+def test_tension_raises_the_bending_frequency_as_for_a_string_beam(theory):
+    """Modes about a preloaded state: a simply supported strip under axial tension N.
+
+    Exact (Euler-Bernoulli with tension): omega^2 = (pi/L)^4 EI/m + (pi/L)^2 N/m, m the
+    mass per length. The tension comes from a static solve; stress stiffening enters the
+    tangent (corotational: frame rotation of the membrane forces; von Karman: the
+    initial-stress matrix).
+    """
+    L, b, h, E, rho = 1.0, 0.05, 0.005, 7.0e10, 2700.0
+    mesh = rectangle_mesh(L, b, 40, 2)
+    model = ShellModel(mesh.nodes, mesh.elements, thickness=h, E=E, nu=0.0, rho=rho,
+                       theory=theory)
+    model.fix(mesh.node_sets["x_min"], "ux uy uz rx rz")
+    model.fix(mesh.node_sets["x_max"], "uy uz rx rz")
+    EI, m = E * b * h**3 / 12, rho * b * h
+    omega0 = (np.pi / L) ** 2 * np.sqrt(EI / m)
+    N = 2.0 * (np.pi / L) ** 2 * EI                  # doubles omega^2 of mode 1
+    forces = np.zeros((model.n_nodes, 6))
+    end = mesh.node_sets["x_max"]
+    weights = np.where(np.isin(end, mesh.node_sets["corners"]), 0.5, 1.0)
+    forces[end, 0] = N * weights / weights.sum()
+    u = model.static(forces=forces, steps=1)
+    f_free = model.modes(1)[0][0]
+    f_tension = model.modes(1, u=u)[0][0]
+    np.testing.assert_allclose(2 * np.pi * f_free, omega0, rtol=2e-3)
+    np.testing.assert_allclose(2 * np.pi * f_tension, omega0 * np.sqrt(3.0), rtol=2e-3)
