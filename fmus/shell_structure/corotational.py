@@ -200,82 +200,89 @@ def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray)
     n_el = f_loc.shape[0]
     R = fr.R
     _, F, m, Q = apply_JT(kin, f_loc, weights)
-    f_loc = f_loc.reshape(n_el, 4, 6)
     F_sum = F.sum(axis=1)
     G = fr.G                                                              # (e, 3, 12)
-    G4 = G.reshape(n_el, 3, 4, 3)
+    Gt = G.transpose(0, 2, 1)
+    G1 = G[:, None]                                                       # (e, 1, 3, 12)
 
     # d(H^T f)/d psi = L psi with L = -f theta^T - 1/2 Rd^T spin(f)
-    f_rot = f_loc[:, :, 3:]
-    L = (-np.einsum("eai,eaj->eaij", f_rot, kin.theta)
-         - 0.5 * np.einsum("eaki,eakj->eaij", kin.Rd, spin(f_rot)))
-    M = np.einsum("eij,eajk,elk->eail", R, L, R)                          # R L R^T
+    f_rot = f_loc.reshape(n_el, 4, 6)[:, :, 3:]
+    L = (-f_rot[..., :, None] * kin.theta[..., None, :]
+         - 0.5 * (kin.Rd.transpose(0, 1, 3, 2) @ spin(f_rot)))
+    M = R[:, None] @ L @ R.transpose(0, 2, 1)[:, None]                   # R L R^T
 
     K = np.zeros((n_el, 4, 6, 4, 6))
+    sF = spin(F)                                                          # (e, 4, 3, 3)
     # delta F_a = -spin(F_a) G dx
-    dF = -np.einsum("eaik,ekb->eaib", spin(F), G).reshape(n_el, 4, 3, 4, 3)
+    dF = -(sF @ G1)                                                       # (e, 4, 3, 12)
     # delta m_a = (-spin(m_a) - M_a) G dx + M_a dw_a
-    dm_x = -np.einsum("eaik,ekb->eaib", spin(m) + M, G).reshape(n_el, 4, 3, 4, 3)
-    K[:, :, 3:, :, :3] = dm_x
+    dm_x = -((spin(m) + M) @ G1)
+    K[:, :, 3:, :, :3] = dm_x.reshape(n_el, 4, 3, 4, 3)
     idx = np.arange(4)
     K[:, idx, 3:, idx, 3:] = M.transpose(1, 0, 2, 3)
 
     # delta Q on dx and dw
-    dQ_x = np.einsum("ebik,ebkl,elc->eic", spin(kin.r), spin(F), G)      # (e, 3, 12)
-    sF = spin(F)                                                          # (e, 4, 3, 3)
-    dQ_x = dQ_x + sF.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
-    dQ_x = dQ_x - np.einsum("eik,eb->eibk", spin(F_sum), weights).reshape(n_el, 3, 12)
-    dQ_x = dQ_x - dm_x.sum(axis=1).reshape(n_el, 3, 12)
+    s_F_sum = spin(F_sum)
+    dQ_x = (spin(kin.r) @ sF).sum(axis=1) @ G                             # (e, 3, 12)
+    dQ_x += sF.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+    dQ_x -= (s_F_sum[:, :, None, :] * weights[:, None, :, None]).reshape(n_el, 3, 12)
+    dQ_x -= dm_x.sum(axis=1)
     dQ_w = -M.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
 
-    dF_sum = -np.einsum("eik,ekb->eib", spin(F_sum), G)                   # (e, 3, 12)
-    Kxx = dF.reshape(n_el, 12, 12).copy()
-    Kxx -= np.einsum("ea,eib->eaib", weights, dF_sum).reshape(n_el, 12, 12)
-    Kxx += np.einsum("eiaj,eib->eajb", G4, dQ_x).reshape(n_el, 12, 12)
+    dF_sum = -(s_F_sum @ G)                                               # (e, 3, 12)
+    Kxx = dF.reshape(n_el, 12, 12)
+    Kxx -= (weights[:, :, None, None] * dF_sum[:, None]).reshape(n_el, 12, 12)
+    Kxx += Gt @ dQ_x
     Kxx += _frame_spin_derivative(fr, Q)
-    Kxw = np.einsum("eiaj,eib->eajb", G4, dQ_w).reshape(n_el, 12, 12)
     K[:, :, :3, :, :3] = Kxx.reshape(n_el, 4, 3, 4, 3)
-    K[:, :, :3, :, 3:] = Kxw.reshape(n_el, 4, 3, 4, 3)[:, :, :, :, :]
+    K[:, :, :3, :, 3:] = (Gt @ dQ_w).reshape(n_el, 4, 3, 4, 3)
     return K.reshape(n_el, 24, 24)
+
+
+# second derivative of alpha . (d13 x d24) in the node pair (a, b): _HESS_AB[a, b] spin(alpha)
+_HESS_AB = np.outer(_C24, _C13) - np.outer(_C13, _C24)
 
 
 def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
     """d(G^T Q)/dx at fixed Q (n_el, 3) -> (n_el, 12, 12).
 
-    G^T Q = Dn^T alpha + Dg^T b with alpha = A^T Q and b = B^T Q (see :func:`frames`).
+    G^T Q = Dn^T alpha + Dg^T b with alpha = A^T Q and b = B^T Q (see :func:`frames`);
+    Dg, the derivative of g, is the constant kron(_SIGN_G, I).
     """
     n_el = Q.shape[0]
-    e1, e2, e3 = fr.R[:, :, 0], fr.R[:, :, 1], fr.R[:, :, 2]
+    R = fr.R
+    Rt = R.transpose(0, 2, 1)                                             # rows e1, e2, e3
+    e1, e2 = R[:, :, 0], R[:, :, 1]
     nn, pgn, e3g = fr.n_norm, fr.pg_norm, fr.e3g
     Dn, G = fr.Dn, fr.G
-    Dg = np.broadcast_to(np.kron(_SIGN_G, np.eye(3))[None], (n_el, 3, 12))
-    q1, q2, q3 = (np.einsum("ei,ei->e", e, Q) for e in (e1, e2, e3))
+    q = (Q[:, None, :] @ R)[:, 0]                                         # q_k = e_k . Q
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
     gamma = e3g / (nn * pgn)
 
-    dE = [-np.einsum("eik,ekb->eib", spin(e), G) for e in (e1, e2, e3)]   # (e, 3, 12)
-    dq = [np.einsum("ei,eib->eb", cross(e, Q), G) for e in (e1, e2, e3)]
-    d_nn = np.einsum("ei,eib->eb", e3, Dn)
-    d_pgn = np.einsum("ei,eib->eb", e1, Dg) - (e3g / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn)
-    d_e3g = (pgn / nn)[:, None] * np.einsum("ei,eib->eb", e1, Dn) + np.einsum("ei,eib->eb", e3, Dg)
+    dE = -(spin(Rt) @ G[:, None])                                         # (e, k, 3, 12)
+    dq = cross(Rt, Q[:, None, :]) @ G                                     # (e, k, 12)
+    eDn = Rt @ Dn                                                         # (e, k, 12)
+    eDg = (_SIGN_G[None, None, :, None] * Rt[:, :, None, :]).reshape(n_el, 3, 12)
+    d_nn = eDn[:, 2]
+    d_pgn = eDg[:, 0] - (e3g / nn)[:, None] * eDn[:, 0]
+    d_e3g = (pgn / nn)[:, None] * eDn[:, 0] + eDg[:, 2]
     d_gamma = d_e3g / (nn * pgn)[:, None] - gamma[:, None] * (d_nn / nn[:, None]
                                                               + d_pgn / pgn[:, None])
 
     def outer(vec, row):
-        return np.einsum("ei,eb->eib", vec, row)
+        return vec[:, :, None] * row[:, None, :]
 
     t = (e1 * q2[:, None] - e2 * q1[:, None])
-    d_alpha = ((dE[0] * q2[:, None, None] + outer(e1, dq[1]) - dE[1] * q1[:, None, None]
-                - outer(e2, dq[0])) / nn[:, None, None]
+    d_alpha = ((dE[:, 0] * q2[:, None, None] + outer(e1, dq[:, 1]) - dE[:, 1] * q1[:, None, None]
+                - outer(e2, dq[:, 0])) / nn[:, None, None]
                - outer(t, d_nn) / (nn**2)[:, None, None]
-               - outer(e2, d_gamma * q3[:, None] + gamma[:, None] * dq[2])
-               - (gamma * q3)[:, None, None] * dE[1])
+               - outer(e2, d_gamma * q3[:, None] + gamma[:, None] * dq[:, 2])
+               - (gamma * q3)[:, None, None] * dE[:, 1])
     alpha = t / nn[:, None] - (gamma * q3)[:, None] * e2
-    d_b = ((outer(e2, dq[2]) + q3[:, None, None] * dE[1]) / pgn[:, None, None]
+    d_b = ((outer(e2, dq[:, 2]) + q3[:, None, None] * dE[:, 1]) / pgn[:, None, None]
            - outer(e2 * q3[:, None], d_pgn) / (pgn**2)[:, None, None])
 
-    K = np.einsum("eia,eib->eab", Dn, d_alpha) + np.einsum("eia,eib->eab", Dg, d_b)
-    # second derivative of alpha . (d13 x d24) at fixed alpha
-    s_alpha = spin(alpha)
-    hess = (-np.einsum("a,b,eij->eaibj", _C13, _C24, s_alpha)
-            + np.einsum("a,b,eij->eaibj", _C24, _C13, s_alpha))
+    K = Dn.transpose(0, 2, 1) @ d_alpha
+    K += (_SIGN_G[None, :, None, None] * d_b[:, None]).reshape(n_el, 12, 12)   # Dg^T d_b
+    hess = _HESS_AB[None, :, None, :, None] * spin(alpha)[:, None, :, None, :]
     return K + hess.reshape(n_el, 12, 12)
