@@ -36,6 +36,11 @@ _C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
 _C24 = np.array([0.0, -1.0, 0.0, 1.0])            # d24 = x4 - x2
 
 
+def _node_sum(a: np.ndarray) -> np.ndarray:
+    """Sum over the 4 node slots of (n_el, 4, ...); faster than a.sum(axis=1) there."""
+    return a[:, 0] + a[:, 1] + a[:, 2] + a[:, 3]
+
+
 @dataclass
 class Frames:
     """Current element frames and what their derivatives need; all arrays per element."""
@@ -102,15 +107,16 @@ def frame_spin(fr: Frames, dx: np.ndarray) -> np.ndarray:
 
 def frame_spin_transpose(fr: Frames, Q: np.ndarray) -> np.ndarray:
     """G^T @ Q for Q (n_el, 3) -> (n_el, 4, 3): the nodal forces of a frame moment Q."""
-    e1, e2, e3 = fr.R[:, :, 0], fr.R[:, :, 1], fr.R[:, :, 2]
-    q1, q2, q3 = dot(e1, Q), dot(e2, Q), dot(e3, Q)
+    e1, e2 = fr.R[:, :, 0], fr.R[:, :, 1]
+    q = (Q[:, None, :] @ fr.R)[:, 0]                       # q_k = e_k . Q
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
     gamma = fr.e3g / (fr.n_norm * fr.pg_norm)
     alpha = (e1 * q2[:, None] - e2 * q1[:, None]) / fr.n_norm[:, None] - (gamma * q3)[:, None] * e2
     b = e2 * (q3 / fr.pg_norm)[:, None]
-    a13, a24 = cross(fr.d24, alpha), cross(fr.d13, alpha)
+    a13_b = cross(fr.d24, alpha) + b
+    a24_b = cross(fr.d13, alpha) + b
     # node a gets c13_a (d24 x alpha) - c24_a (d13 x alpha) + s_a b
-    return (_C13[None, :, None] * a13[:, None] - _C24[None, :, None] * a24[:, None]
-            + _SIGN_G[None, :, None] * b[:, None])
+    return np.stack([-a13_b, a24_b, a13_b, -a24_b], axis=1)
 
 
 @dataclass
@@ -137,12 +143,21 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     R = fr.R
     Rt = R.transpose(0, 2, 1)
     r = x - fr.centroid[:, None, :]
-    u_loc = r @ R - X_loc
-    Rd = Rt[:, None] @ Rn @ R0[:, None]
-    theta = 0.5 * vee(Rd - Rd.transpose(0, 1, 3, 2))
-    trace = Rd[..., 0, 0] + Rd[..., 1, 1] + Rd[..., 2, 2]
-    H = 0.5 * (trace[..., None, None] * np.eye(3) - Rd)
-    d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
+    # Rd_a = R^T Rn_a R0 as two products over (3, 12) blocks: fewer, larger matmuls
+    Rn_R0 = (Rn.reshape(n_el, 12, 3) @ R0).reshape(n_el, 4, 3, 3)
+    Rd = np.ascontiguousarray((Rt @ Rn_R0.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)).reshape(
+        n_el, 3, 4, 3).transpose(0, 2, 1, 3))
+    theta = 0.5 * np.stack([Rd[..., 2, 1] - Rd[..., 1, 2], Rd[..., 0, 2] - Rd[..., 2, 0],
+                            Rd[..., 1, 0] - Rd[..., 0, 1]], axis=-1)
+    half_trace = 0.5 * (Rd[..., 0, 0] + Rd[..., 1, 1] + Rd[..., 2, 2])
+    H = -0.5 * Rd
+    for i in range(3):
+        H[..., i, i] += half_trace
+    d_loc = np.empty((n_el, 4, 6))
+    np.matmul(r, R, out=d_loc[:, :, :3])
+    d_loc[:, :, :3] -= X_loc
+    d_loc[:, :, 3:] = theta
+    d_loc = d_loc.reshape(n_el, 24)
     if not jacobian:
         return Kinematics(fr, d_loc, None, r, Rd, theta, H)
 
@@ -184,14 +199,18 @@ def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
     """
     n_el = f_loc.shape[0]
     f_loc = f_loc.reshape(n_el, 4, 6)
-    R = kin.frames.R
-    Rt = R.transpose(0, 2, 1)
-    F = f_loc[:, :, :3] @ Rt
-    m = (f_loc[:, :, None, 3:] @ kin.H)[:, :, 0] @ Rt
-    F_sum = F.sum(axis=1)
-    Q = cross(F, kin.r).sum(axis=1) - m.sum(axis=1)
-    f_x = F - weights[:, :, None] * F_sum[:, None] + frame_spin_transpose(kin.frames, Q)
-    return np.concatenate([f_x, m], axis=2).reshape(n_el, 24), F, m, Q
+    # local forces and H^T-mapped local moments, rotated to global axes in one product
+    Fm_loc = np.empty((n_el, 8, 3))
+    Fm_loc[:, :4] = f_loc[:, :, :3]
+    Fm_loc[:, 4:] = np.einsum("eai,eaij->eaj", f_loc[:, :, 3:], kin.H)
+    Fm = Fm_loc @ kin.frames.R.transpose(0, 2, 1)
+    F, m = Fm[:, :4], Fm[:, 4:]
+    F_sum = _node_sum(F)
+    Q = _node_sum(cross(F, kin.r)) - _node_sum(m)
+    f = np.empty((n_el, 4, 6))
+    f[:, :, :3] = F - weights[:, :, None] * F_sum[:, None] + frame_spin_transpose(kin.frames, Q)
+    f[:, :, 3:] = m
+    return f.reshape(n_el, 24), F, m, Q
 
 
 def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray) -> np.ndarray:
