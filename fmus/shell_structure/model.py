@@ -115,6 +115,53 @@ def _factorize(K: sp.csc_matrix):
     return spla.splu(K, permc_spec="COLAMD")
 
 
+class _AndersonMixing:
+    """Anderson acceleration of the modified Newton iteration (Walker & Ni 2011, SINUM 49).
+
+    With a stale iteration matrix K_s the correction g = -K_s^{-1} r is a fixed-point map
+    whose contraction is poor where the tangent has changed since K_s was formed (at large
+    amplitude the membrane-bending coupling turns with the slope). Anderson mixing applies
+    the combination of the last corrections that minimises the weighted norm of g; on a
+    linear map that is GMRES preconditioned by K_s, for a few vector operations per
+    iteration. Convergence is still judged on the true residual.
+
+    weights (n_free,) scale the dofs in the least-squares norm (rotations against
+    translations); depth is the number of correction differences kept.
+    """
+
+    def __init__(self, weights: np.ndarray, depth: int = 5):
+        self.weights, self.depth = weights, depth
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (the fixed-point map changes with a new matrix)."""
+        self._dg: list[np.ndarray] = []
+        self._dx: list[np.ndarray] = []
+        self._g = None
+        self._step = None
+
+    @property
+    def mixed(self) -> int:
+        """Number of correction differences the last step combined."""
+        return len(self._dg)
+
+    def step(self, g: np.ndarray) -> np.ndarray:
+        """Modified-Newton correction g (n_free,) at the current iterate -> the correction
+        to apply (g itself on the first call after a reset)."""
+        step = g
+        if self._g is not None:
+            self._dg.append(g - self._g)
+            self._dx.append(self._step)
+            if len(self._dg) > self.depth:
+                self._dg.pop(0)
+                self._dx.pop(0)
+            dG = np.stack(self._dg, axis=1)
+            gamma = np.linalg.lstsq(self.weights[:, None] * dG, self.weights * g, rcond=None)[0]
+            step = g - (np.stack(self._dx, axis=1) + dG) @ gamma
+        self._g, self._step = g, step
+        return step
+
+
 def _parse_dofs(dofs) -> np.ndarray:
     names = dofs.split() if isinstance(dofs, str) else list(dofs)
     if not names:
@@ -454,6 +501,13 @@ class ShellModel:
                 u[:, 3:] = rotation_vector(R)
         return None
 
+    def _correction_weights(self) -> np.ndarray:
+        """Weights of the free dofs in correction norms: 1 on translations, the mean
+        element size (m) on rotations, as in :meth:`_small_correction`."""
+        w = np.ones((self.n_nodes, 6))
+        w[:, 3:] = self._element_size
+        return w.reshape(-1)[self.assembler.free_ids]
+
     def _small_correction(self, correction, u, tol: float) -> bool:
         """Displacement criterion: the last Newton correction is below tol of the motion u.
 
@@ -509,9 +563,12 @@ class ShellModel:
              max_iterations: int = 25):
         """One Newmark step (beta = 1/4, gamma = 1/2) -> (new_state, StepInfo).
 
-        Modified Newton: the iteration matrix of the state is reused while Newton contracts
-        the residual by at least 0.3 per iteration, and rebuilt at the current iterate where
-        it does not. Convergence: max |residual| <= tol * max(|load|, |inertia|, floor).
+        Modified Newton with Anderson mixing of the corrections (:class:`_AndersonMixing`):
+        the iteration matrix of the state is reused while the residual contracts by at least
+        0.3 per iteration once three corrections are mixed, and rebuilt at the current
+        iterate where it does not (or where the residual grows). Convergence:
+        max |residual| <= tol * max(|load|, |inertia|, floor), or a modified-Newton
+        correction below tol of the step's increment.
         Raises ConvergenceError; never returns NaN. ``state`` is not modified.
         """
         if not (np.isfinite(dt) and dt > 0):
@@ -542,6 +599,7 @@ class ShellModel:
         prev_norm = np.inf
         iterations = 0
         last_correction = None
+        anderson = _AndersonMixing(self._correction_weights())
         while True:
             a = c_a * (delta - dt * v_n) - a_n
             v = v_n + 0.5 * dt * (a_n + a)
@@ -567,22 +625,33 @@ class ShellModel:
                 raise ConvergenceError(f"step at t = {state.t:.6g} s, dt = {dt:.3g} s: Newton did "
                                        f"not converge in {iterations} iterations (relative "
                                        f"residual {norm:.3g} > {tol:.3g})", iterations=iterations)
-            if iterations > 0 and norm > 0.3 * prev_norm:
+            # a stale matrix is kept while the residual contracts by 0.3 per iteration, or
+            # worse only until Anderson mixing has three corrections to combine: one slow
+            # iteration is typical after the first correction, and mixing mends it at a
+            # fraction of the cost of a new matrix
+            if iterations > 0 and (norm > prev_norm or (norm > 0.3 * prev_norm
+                                                        and anderson.mixed >= 2)):
                 u_here = u.copy()
                 if corotational:
                     u_here[:, 3:] = rotation_vector(R)
                 ref = (u_here, v, p)
                 lu, _ = self._iteration_matrix(u_here, v, p, dt)
                 refactorizations += 1
+                anderson.reset()
+            newton_correction = lu.solve(-r)
+            # the displacement criterion looks at the unmixed modified-Newton correction
+            last_correction = np.zeros(self.n_dof)
+            last_correction[free] = newton_correction
+            last_correction = last_correction.reshape(self.n_nodes, 6)
             correction = np.zeros(self.n_dof)
-            correction[free] = lu.solve(-r)
-            last_correction = correction.reshape(self.n_nodes, 6)
+            correction[free] = anderson.step(newton_correction)
+            correction = correction.reshape(self.n_nodes, 6)
             if corotational:
-                delta[:, :3] += last_correction[:, :3]
-                R = rotation_matrix(last_correction[:, 3:]) @ R
+                delta[:, :3] += correction[:, :3]
+                R = rotation_matrix(correction[:, 3:]) @ R
                 delta[:, 3:] = rotation_vector(R @ R_n.transpose(0, 2, 1))
             else:
-                delta = delta + last_correction
+                delta = delta + correction
             prev_norm = norm
             iterations += 1
         if corotational:
