@@ -48,9 +48,20 @@ def rotation_matrix(theta: np.ndarray) -> np.ndarray:
     a = np.where(small, 1.0 - angle2 / 6.0 + angle2**2 / 120.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - angle2 / 24.0 + angle2**2 / 720.0,
                  (1.0 - np.cos(safe)) / safe**2)
-    k = spin(theta)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+    # I + a K + b K^2 with K^2 = theta theta^T - |theta|^2 I, written out entry by entry
+    rot = b[..., None, None] * (theta[..., :, None] * theta[..., None, :])
+    diagonal = 1.0 - b * angle2
+    at = a[..., None] * theta
+    rot[..., 0, 0] += diagonal
+    rot[..., 1, 1] += diagonal
+    rot[..., 2, 2] += diagonal
+    rot[..., 0, 1] -= at[..., 2]
+    rot[..., 1, 0] += at[..., 2]
+    rot[..., 0, 2] += at[..., 1]
+    rot[..., 2, 0] -= at[..., 1]
+    rot[..., 1, 2] -= at[..., 0]
+    rot[..., 2, 1] += at[..., 0]
+    return rot
 
 
 def rotation_vector(rot: np.ndarray) -> np.ndarray:
@@ -62,8 +73,20 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     rot = np.asarray(rot, dtype=float)
     trace = rot[..., 0, 0] + rot[..., 1, 1] + rot[..., 2, 2]
     diag = np.stack([rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]], axis=-1)
-    q = np.zeros(rot.shape[:-2] + (4,))               # (w, x, y, z)
     use_w = trace >= diag.max(axis=-1)
+    if np.all(use_w):
+        # every angle below 2 pi / 3 (Newton increments, moderate rotations): the scalar
+        # component is the largest, and the branches for the others are not needed
+        s = np.sqrt(1.0 + trace) * 2.0
+        q_w = 0.25 * s
+        q_v = np.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
+                        rot[..., 1, 0] - rot[..., 0, 1]], axis=-1) / s[..., None]
+        vec_norm = np.sqrt(q_v[..., 0]**2 + q_v[..., 1]**2 + q_v[..., 2]**2)
+        small = vec_norm < 1e-12
+        scale = np.where(small, 2.0 / q_w,
+                         2.0 * np.arctan2(vec_norm, q_w) / np.where(small, 1.0, vec_norm))
+        return q_v * scale[..., None]
+    q = np.zeros(rot.shape[:-2] + (4,))               # (w, x, y, z)
     s = np.sqrt(np.maximum(1.0 + trace, 1e-300)) * 2.0
     q_w = np.stack([0.25 * s, (rot[..., 2, 1] - rot[..., 1, 2]) / s,
                     (rot[..., 0, 2] - rot[..., 2, 0]) / s,
