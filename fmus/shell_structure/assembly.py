@@ -46,6 +46,11 @@ class ReducedAssembler:
         self.nnz = len(unique_keys)
         self._position = position[: len(rows)]
         self._diag_position = position[len(rows):]
+        # element entry (flat index into (n_el, 24, 24)) -> pattern slot, as a 0/1 matrix:
+        # one sparse product sums all element matrices into the CSC data
+        self._scatter = sp.csr_matrix(
+            (np.ones(len(rows)), (self._position, np.flatnonzero(self._entry_mask))),
+            shape=(self.nnz, self._entry_mask.size))
         self.indices = (unique_keys % self.n_free).astype(np.int32)
         counts = np.bincount(unique_keys // self.n_free, minlength=self.n_free)
         self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
@@ -56,8 +61,7 @@ class ReducedAssembler:
 
     def matrix(self, ke: np.ndarray, diagonal: np.ndarray | None = None) -> sp.csc_matrix:
         """Element matrices (n_el, 24, 24) (+ full-length diagonal) -> reduced CSC matrix."""
-        data = np.bincount(self._position, weights=ke.reshape(-1)[self._entry_mask],
-                           minlength=self.nnz)
+        data = self._scatter @ ke.reshape(-1)
         if diagonal is not None:
             data[self._diag_position] += diagonal[self.free_ids]
         return sp.csc_matrix((data, self.indices, self.indptr),

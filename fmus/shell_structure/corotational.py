@@ -161,18 +161,19 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     if not jacobian:
         return Kinematics(fr, d_loc, None, r, Rd, theta, H)
 
-    G = fr.G.reshape(n_el, 3, 4, 3)                       # [e, i, b, j]
-    J = np.zeros((n_el, 4, 6, 4, 6))
     # translation rows: R^T [ (delta_ab - w_b) I + spin(r_a) G_b ]
-    eye_minus_w = np.eye(4)[None] - weights[:, None, :]  # (e, a, b)
-    Rt_spin_r = Rt[:, None] @ spin(r)                      # (e, a, 3, 3)
-    J[:, :, :3, :, :3] = (eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
-                          + (Rt_spin_r @ fr.G[:, None]).reshape(n_el, 4, 3, 4, 3))
     # rotation rows: H_a R^T (delta w_a - G delta x)
-    HRt = H @ Rt[:, None]
-    J[:, :, 3:, :, :3] = -(HRt @ fr.G[:, None]).reshape(n_el, 4, 3, 4, 3)
+    HRt = H @ Rt[:, None]                                  # (e, a, 3, 3)
+    spin_rows = np.empty((n_el, 4, 6, 3))                  # what multiplies G, per row
+    spin_rows[:, :, :3] = Rt[:, None] @ spin(r)
+    spin_rows[:, :, 3:] = -HRt
+    J = np.zeros((n_el, 24, 4, 6))
+    J[:, :, :, :3] = (spin_rows.reshape(n_el, 24, 3) @ fr.G).reshape(n_el, 24, 4, 3)
+    J5 = J.reshape(n_el, 4, 6, 4, 6)
+    eye_minus_w = np.eye(4)[None] - weights[:, None, :]  # (e, a, b)
+    J5[:, :, :3, :, :3] += eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
     idx = np.arange(4)
-    J[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
+    J5[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
     return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H)
 
 
@@ -213,12 +214,16 @@ def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
     return f.reshape(n_el, 24), F, m, Q
 
 
-def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """d(J^T f_loc)/dq at fixed local force f_loc (n_el, 24) -> (n_el, 24, 24)."""
+def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray,
+                        pulled_back=None) -> np.ndarray:
+    """d(J^T f_loc)/dq at fixed local force f_loc (n_el, 24) -> (n_el, 24, 24).
+
+    ``pulled_back``: the result of apply_JT(kin, f_loc, weights) where already at hand.
+    """
     fr = kin.frames
     n_el = f_loc.shape[0]
     R = fr.R
-    _, F, m, Q = apply_JT(kin, f_loc, weights)
+    _, F, m, Q = apply_JT(kin, f_loc, weights) if pulled_back is None else pulled_back
     F_sum = F.sum(axis=1)
     G = fr.G                                                              # (e, 3, 12)
     Gt = G.transpose(0, 2, 1)
@@ -302,6 +307,15 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
            - outer(e2 * q3[:, None], d_pgn) / (pgn**2)[:, None, None])
 
     K = Dn.transpose(0, 2, 1) @ d_alpha
-    K += (_SIGN_G[None, :, None, None] * d_b[:, None]).reshape(n_el, 12, 12)   # Dg^T d_b
-    hess = _HESS_AB[None, :, None, :, None] * spin(alpha)[:, None, :, None, :]
-    return K + hess.reshape(n_el, 12, 12)
+    K4 = K.reshape(n_el, 4, 3, 12)                 # Dg^T d_b: row block a gets _SIGN_G[a] d_b
+    K4[:, 1:3] += d_b[:, None]
+    K4[:, 0] -= d_b
+    K4[:, 3] -= d_b
+    s_alpha = spin(alpha)
+    K5 = K.reshape(n_el, 4, 3, 4, 3)
+    for a, b in zip(*np.nonzero(_HESS_AB)):        # 8 node pairs of the constant pattern
+        if _HESS_AB[a, b] > 0:
+            K5[:, a, :, b, :] += s_alpha
+        else:
+            K5[:, a, :, b, :] -= s_alpha
+    return K

@@ -37,12 +37,14 @@ def pressure_forces(x: np.ndarray, p: np.ndarray, stiffness: bool = False):
     forces = N.T @ (p_g[:, :, None] * area_vec)
     if not stiffness:
         return forces, None
-    # d(area_vec)/d x_b = -spin(x_t) N_s,b + spin(x_s) N_t,b
-    d_area = (-np.einsum("egij,gb->egibj", spin(x_t), N_S)
-              + np.einsum("egij,gb->egibj", spin(x_s), N_T))
-    k = -np.einsum("ga,eg,egibj->eaibj", N, p_g, d_area)
+    # d(area_vec)/d x_b = -spin(x_t) N_s,b + spin(x_s) N_t,b, at each Gauss point g
     n_el = x.shape[0]
-    return forces, k.reshape(n_el, 12, 12)
+    d_area = (spin(x_s)[:, :, :, None, :] * N_T[None, :, None, :, None]
+              - spin(x_t)[:, :, :, None, :] * N_S[None, :, None, :, None])   # (e, g, i, b, j)
+    # k_a = -sum_g N_ga p_g d_area_g: one (4 x 4) @ (4 x 36) product per element
+    weights = -(N[None] * p_g[:, :, None]).transpose(0, 2, 1)                 # (e, a, g)
+    k = weights @ d_area.reshape(n_el, 4, 36)
+    return forces, k.reshape(n_el, 4, 3, 4, 3).reshape(n_el, 12, 12)
 
 
 def reference_pressure_forces(x0: np.ndarray, p: np.ndarray, normal: np.ndarray) -> np.ndarray:

@@ -387,10 +387,13 @@ class ShellModel:
                        damping_coef: float = 0.0) -> sp.csc_matrix:
         """Reduced K_t + damping_coef * C + mass_coef * M at u (free dofs only)."""
         _, km, kg = self.internal_forces(u, v, tangent=True)
-        ke = km * (1.0 + damping_coef * self.beta) + kg
+        material_coef = 1.0 + damping_coef * self.beta
+        ke = km * material_coef + kg if material_coef != 1.0 else km + kg
         if pressure is not None and self.theory == "corotational":
-            _, kp = self.pressure_forces(u, pressure, tangent=True)
-            ke = ke + kp
+            n_el = len(self.elements)
+            x = self._x_rel + u[self.elements, :3]
+            _, kp = pressure_forces(x, pressure[self.elements], stiffness=True)
+            ke.reshape(n_el, 4, 6, 4, 6)[:, :, :3, :, :3] += kp.reshape(n_el, 4, 3, 4, 3)
         return self.assembler.matrix(ke, self.springs + mass_coef * self.mass)
 
     def _force_scale(self) -> float:

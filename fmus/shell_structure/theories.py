@@ -77,11 +77,12 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
     f_loc = (ed.K_loc @ d[:, :, None])[:, :, 0]
-    f = cr.apply_JT(kin, f_loc, ed.weights)[0]
+    pulled_back = cr.apply_JT(kin, f_loc, ed.weights)
+    f = pulled_back[0]
     if not tangent:
         return f, None, None
     k_mat = (kin.J.transpose(0, 2, 1) @ ed.K_loc @ kin.J)
-    k_geo = cr.geometric_stiffness(kin, f_loc, ed.weights)
+    k_geo = cr.geometric_stiffness(kin, f_loc, ed.weights, pulled_back)
     return f, k_mat, k_geo
 
 
