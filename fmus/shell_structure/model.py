@@ -90,7 +90,9 @@ def state_from_arrays(arrays, n_nodes: int | None = None) -> ShellState:
 class StepInfo:
     newton_iterations: int
     converged: bool
-    residual: float                 # final relative residual
+    residual: float                 # relative residual at the last evaluation: the final
+                                    # iterate's, or where a negligible correction ended the
+                                    # iteration, the iterate's before that correction
     refactorizations: int
 
 
@@ -609,9 +611,14 @@ class ShellModel:
             if corotational:
                 # the rotation vectors of u are only needed for the new state (below)
                 u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
-                f_int, _, _ = self.internal_forces(u, v, R=R)
             else:
                 u = u_n + delta
+            if self._small_correction(last_correction, delta, tol):
+                # accepted whatever its residual, so that residual is not evaluated
+                break
+            if corotational:
+                f_int, _, _ = self.internal_forces(u, v, R=R)
+            else:
                 f_int, _, _ = self.internal_forces(u, v)
             f_p, _ = self.pressure_forces(u, p)
             inertia = self.mass * a.ravel()
@@ -622,7 +629,7 @@ class ShellModel:
                 raise ConvergenceError(f"step at t = {state.t:.6g} s: residual is not finite",
                                        iterations=iterations)
             log.debug("t = %.6g s, Newton %d: relative residual %.3e", state.t, iterations, norm)
-            if norm <= tol or self._small_correction(last_correction, delta, tol):
+            if norm <= tol:
                 break
             if iterations >= max_iterations:
                 raise ConvergenceError(f"step at t = {state.t:.6g} s, dt = {dt:.3g} s: Newton did "
