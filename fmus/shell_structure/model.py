@@ -133,33 +133,33 @@ class _AndersonMixing:
 
     def __init__(self, weights: np.ndarray, depth: int = 5):
         self.weights, self.depth = weights, depth
+        # ring buffers of the last differences; their order does not matter to the fit
+        self._dg = np.empty((depth, len(weights)))
+        self._dx = np.empty((depth, len(weights)))
         self.reset()
 
     def reset(self) -> None:
         """Forget the history (the fixed-point map changes with a new matrix)."""
-        self._dg: list[np.ndarray] = []
-        self._dx: list[np.ndarray] = []
+        self.mixed = 0              # number of correction differences the last step combined
+        self._next = 0
         self._g = None
         self._step = None
-
-    @property
-    def mixed(self) -> int:
-        """Number of correction differences the last step combined."""
-        return len(self._dg)
 
     def step(self, g: np.ndarray) -> np.ndarray:
         """Modified-Newton correction g (n_free,) at the current iterate -> the correction
         to apply (g itself on the first call after a reset)."""
         step = g
         if self._g is not None:
-            self._dg.append(g - self._g)
-            self._dx.append(self._step)
-            if len(self._dg) > self.depth:
-                self._dg.pop(0)
-                self._dx.pop(0)
-            dG = np.stack(self._dg, axis=1)
-            gamma = np.linalg.lstsq(self.weights[:, None] * dG, self.weights * g, rcond=None)[0]
-            step = g - (np.stack(self._dx, axis=1) + dG) @ gamma
+            np.subtract(g, self._g, out=self._dg[self._next])
+            self._dx[self._next] = self._step
+            self._next = (self._next + 1) % self.depth
+            self.mixed = min(self.mixed + 1, self.depth)
+            dg, dx = self._dg[:self.mixed], self._dx[:self.mixed]
+            wdg = dg * self.weights
+            # least squares min |w (g - dg^T gamma)| through its small normal equations
+            gram = wdg @ wdg.T
+            gamma = np.linalg.lstsq(gram, wdg @ (self.weights * g), rcond=1e-12)[0]
+            step = g - gamma @ (dx + dg)
         self._g, self._step = g, step
         return step
 
