@@ -572,8 +572,8 @@ class ShellModel:
         the iteration matrix of the state is reused while the residual contracts by at least
         0.3 per iteration once three corrections are mixed, and rebuilt at the current
         iterate where it does not (or where the residual grows). Convergence:
-        max |residual| <= tol * max(|load|, |inertia|, floor), or a modified-Newton
-        correction below tol of the step's increment.
+        max |residual| <= tol * max(|load|, |inertia|, floor), or the last correction, mixed
+        and unmixed, below tol of the step's increment.
         Raises ConvergenceError; never returns NaN. ``state`` is not modified.
         """
         if not (np.isfinite(dt) and dt > 0):
@@ -603,7 +603,7 @@ class ShellModel:
         refactorizations = 0
         prev_norm = np.inf
         iterations = 0
-        last_correction = None
+        last_correction = last_newton_correction = None
         anderson = _AndersonMixing(self._correction_weights())
         while True:
             a = c_a * (delta - dt * v_n) - a_n
@@ -613,7 +613,8 @@ class ShellModel:
                 u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
             else:
                 u = u_n + delta
-            if self._small_correction(last_correction, delta, tol):
+            if (self._small_correction(last_correction, delta, tol)
+                    and self._small_correction(last_newton_correction, delta, tol)):
                 # accepted whatever its residual, so that residual is not evaluated
                 break
             if corotational:
@@ -649,13 +650,15 @@ class ShellModel:
                 refactorizations += 1
                 anderson.reset()
             newton_correction = lu.solve(-r)
-            # the displacement criterion looks at the unmixed modified-Newton correction
-            last_correction = np.zeros(self.n_dof)
-            last_correction[free] = newton_correction
-            last_correction = last_correction.reshape(self.n_nodes, 6)
+            # the displacement criterion asks both the applied (mixed) correction and the
+            # plain modified-Newton one to be negligible
+            last_newton_correction = np.zeros(self.n_dof)
+            last_newton_correction[free] = newton_correction
+            last_newton_correction = last_newton_correction.reshape(self.n_nodes, 6)
             correction = np.zeros(self.n_dof)
             correction[free] = anderson.step(newton_correction)
             correction = correction.reshape(self.n_nodes, 6)
+            last_correction = correction
             if corotational:
                 delta[:, :3] += correction[:, :3]
                 R = rotation_matrix(correction[:, 3:]) @ R
