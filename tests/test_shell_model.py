@@ -28,8 +28,11 @@ def _residual(model, u, R, p):
     return f_int - f_p
 
 
-@pytest.mark.parametrize("theory", ["corotational", "von_karman", "linear"])
-def test_tangent_matches_finite_differences_including_pressure(theory):
+@pytest.mark.parametrize("theory,local_strains", [("corotational", "linear"),
+                                                  ("corotational", "von_karman"),
+                                                  ("von_karman", "linear"),
+                                                  ("linear", "linear")])
+def test_tangent_matches_finite_differences_including_pressure(theory, local_strains):
     """Assembled K_t + load stiffness against central differences of the residual.
 
     Corotational rotations are perturbed multiplicatively (R <- exp(eps e_j) R), the
@@ -37,7 +40,8 @@ def test_tangent_matches_finite_differences_including_pressure(theory):
     """
     rng = np.random.default_rng(7)
     mesh = delta_wing_mesh(n_chord_elements=4)
-    model = ShellModel(mesh.nodes, mesh.elements, theory=theory, **PLEXIGLAS)
+    model = ShellModel(mesh.nodes, mesh.elements, theory=theory, local_strains=local_strains,
+                       **PLEXIGLAS)
     u = _random_configuration(model, rng)
     if theory != "corotational":
         u[:, :3] *= 0.1
@@ -319,7 +323,9 @@ def test_bad_parameters_are_named():
     mesh = delta_wing_mesh(n_chord_elements=4)
     for kwargs, word in [(dict(thickness=0.0), "thickness"), (dict(E=-1.0), "E"),
                          (dict(nu=0.5), "nu"), (dict(rho=np.nan), "rho"),
-                         (dict(theory="kirchhoff"), "theory"), (dict(beta=-1.0), "beta")]:
+                         (dict(theory="kirchhoff"), "theory"), (dict(beta=-1.0), "beta"),
+                         (dict(local_strains="green"), "local_strains"),
+                         (dict(theory="linear", local_strains="von_karman"), "corotational")]:
         params = dict(PLEXIGLAS, **kwargs)
         with pytest.raises(ShellInputError, match=word):
             ShellModel(mesh.nodes, mesh.elements, **params)
@@ -412,3 +418,21 @@ def test_tension_raises_the_bending_frequency_as_for_a_string_beam(theory):
     f_tension = model.modes(1, u=u)[0][0]
     np.testing.assert_allclose(2 * np.pi * f_free, omega0, rtol=2e-3)
     np.testing.assert_allclose(2 * np.pi * f_tension, omega0 * np.sqrt(3.0), rtol=2e-3)
+
+
+def test_local_green_strains_do_not_change_the_corotational_answer():
+    """The paper (sec. II.B): the Green-strain terms in the element frame speed Newton up
+    but do not affect the final answer. Tip at 20 h under 30 Pa: the two local strain
+    measures differ by 3e-4 (8 elements along the root) and 2e-5 (16) of the tip
+    deflection, the warp of the quads shrinking with the element size."""
+    differences = []
+    for n in (8, 16):
+        tips = []
+        for local in ("linear", "von_karman"):
+            mesh, model = delta_wing_model(n_chord_elements=n, local_strains=local)
+            tip = mesh.node_sets["tip"][0]
+            tips.append(model.static(pressure=np.full(model.n_nodes, 30.0), steps=3)[tip, :3])
+        assert tips[0][2] > 19 * 1.6e-3
+        differences.append(np.abs(tips[1] - tips[0]).max() / np.abs(tips[0]).max())
+    assert differences[1] < 1e-4
+    assert differences[1] < 0.2 * differences[0]

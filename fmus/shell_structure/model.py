@@ -32,6 +32,9 @@ from .von_karman import VonKarmanElements
 log = logging.getLogger(__name__)
 
 THEORIES = ("corotational", "von_karman", "linear")
+#: strain measure of the corotational local element: linear (small deformational
+#: displacements), or with the von Karman (Green) terms of the local w (paper eq. 23-25, 27)
+LOCAL_STRAINS = ("linear", "von_karman")
 
 
 @dataclass(frozen=True)
@@ -180,10 +183,16 @@ class ShellModel:
 
     nodes (n, 3) m; elements (m, 4) node ids, counter-clockwise seen from the side the
     positive pressure pushes towards; a triangle repeats its third node in column 4.
+    ``local_strains="von_karman"`` (corotational only) adds the Green-strain terms of the
+    element-frame deflections and their initial-stress matrix, both stress-stiffening
+    terms of the paper's eq. 27; the default linear local element keeps the frame-rotation
+    one only, which the paper finds decides the answer (its triangles have zero frame-
+    normal deflections, so the extra terms act on warped quads alone).
     """
 
     def __init__(self, nodes, elements, thickness: float, E: float, nu: float, rho: float,
-                 theory: str = "corotational", beta: float = 0.0, drill_factor: float = 1e-3):
+                 theory: str = "corotational", beta: float = 0.0, drill_factor: float = 1e-3,
+                 local_strains: str = "linear"):
         nodes = np.asarray(nodes, dtype=float)
         elements = np.asarray(elements)
         if nodes.ndim != 2 or nodes.shape[1] != 3 or len(nodes) < 3:
@@ -208,6 +217,13 @@ class ShellModel:
             raise ShellInputError(f"theory = {theory!r}: must be one of {', '.join(THEORIES)}")
         if not (np.isfinite(beta) and beta >= 0):
             raise ShellInputError(f"beta = {beta!r}: must be finite and >= 0 (s)")
+        if local_strains not in LOCAL_STRAINS:
+            raise ShellInputError(f"local_strains = {local_strains!r}: must be one of "
+                                  f"{', '.join(LOCAL_STRAINS)}")
+        if local_strains != "linear" and theory != "corotational":
+            raise ShellInputError(f"local_strains = {local_strains!r} applies to the "
+                                  f"corotational theory only (theory = {theory!r})")
+        self.local_strains = local_strains
 
         self.nodes = nodes
         self.elements = elements.astype(np.int64)
@@ -252,7 +268,7 @@ class ShellModel:
             T = theories.linear_transformation(fr0.R)
             self._k_linear = (T.transpose(0, 2, 1) @ K_loc @ T)
         self._vk = None
-        if theory == "von_karman":
+        if theory == "von_karman" or local_strains == "von_karman":
             self._vk = VonKarmanElements(self.ed, thickness, E, nu, drill_factor)
 
         self.fixed = np.zeros(self.n_dof, bool)
@@ -329,8 +345,9 @@ class ShellModel:
         if self.theory == "corotational":
             x = self._x_rel + u[self.elements, :3]
             Rn = rotation_matrix(u[:, 3:]) if R is None else R
-            fe, km, kg = theories.corotational_forces(self.ed, x, Rn[self.elements],
-                                                      v_el, self.beta, tangent)
+            fe, km, kg = theories.corotational_forces(
+                self.ed, x, Rn[self.elements], v_el, self.beta, tangent,
+                local=self._vk if self.local_strains == "von_karman" else None)
         elif self.theory == "linear":
             fe, km, kg = theories.linear_forces(self.ed, self._gather(u), v_el, self.beta,
                                                 tangent, self._k_linear)
@@ -687,7 +704,10 @@ class ShellModel:
             x = self._x_rel + u[self.elements, :3]
             Rn = rotation_matrix(u[:, 3:])[self.elements]
             d = cr.kinematics(x, Rn, self.ed.X_loc, self.ed.R0, self.ed.weights, jacobian=False).d_loc
-            elastic = 0.5 * np.einsum("ei,eij,ej->", d, self.ed.K_loc, d)
+            if self.local_strains == "von_karman":
+                elastic = self._vk.local_strain_energy(d)
+            else:
+                elastic = 0.5 * np.einsum("ei,eij,ej->", d, self.ed.K_loc, d)
         elif self.theory == "linear":
             q = self._gather(u)
             elastic = 0.5 * np.einsum("ei,eij,ej->", q, self._k_linear, q)

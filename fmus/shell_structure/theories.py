@@ -72,17 +72,34 @@ def linear_transformation(R0: np.ndarray) -> np.ndarray:
 
 
 def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.ndarray,
-                        beta: float, tangent: bool):
-    """x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn (n_el, 4, 3, 3) nodal rotations, v (n_el, 24) velocities."""
+                        beta: float, tangent: bool, local=None):
+    """Corotational element forces and tangents.
+
+    x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn
+    (n_el, 4, 3, 3) nodal rotations, v (n_el, 24) velocities. ``local``: None for the
+    linear local element K_loc, or a :class:`von_karman.VonKarmanElements` whose
+    ``local_forces`` adds the von Karman (Green) membrane terms of the deformational
+    displacements in the element frame: the second, stress-stiffening integral of the
+    paper's eq. 27 (its initial-stress matrix), with the frame rotation (third integral)
+    in :func:`corotational.geometric_stiffness` either way.
+    """
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
-    d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
-    f_loc = (ed.K_loc @ d[:, :, None])[:, :, 0]
+    if local is None:
+        d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
+        f_loc = (ed.K_loc @ d[:, :, None])[:, :, 0]
+        k_loc, k_sigma = ed.K_loc, None
+    else:
+        rate = cr.apply_J(kin, v, ed.weights) if beta else None
+        f_loc, k_loc, k_sigma = local.local_forces(kin.d_loc, rate, beta, tangent)
     pulled_back = cr.apply_JT(kin, f_loc, ed.weights)
     f = pulled_back[0]
     if not tangent:
         return f, None, None
-    k_mat = (kin.J.transpose(0, 2, 1) @ ed.K_loc @ kin.J)
+    Jt = kin.J.transpose(0, 2, 1)
+    k_mat = Jt @ k_loc @ kin.J
     k_geo = cr.geometric_stiffness(kin, f_loc, ed.weights, pulled_back)
+    if k_sigma is not None:
+        k_geo = k_geo + Jt @ k_sigma @ kin.J
     return f, k_mat, k_geo
 
 

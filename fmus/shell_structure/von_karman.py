@@ -66,23 +66,34 @@ class VonKarmanElements:
 
     def forces(self, q: np.ndarray, v: np.ndarray, beta: float, tangent: bool):
         """q, v (n_el, 24) global element vectors -> (f, k_mat, k_geo) as in theories.py."""
-        ql = _to_local(self.R0, q)
+        f_loc, k_mat_loc, k_geo_loc = self.local_forces(
+            _to_local(self.R0, q), _to_local(self.R0, v) if beta else None, beta, tangent)
+        f = _to_global(self.R0, f_loc)
+        if not tangent:
+            return f, None, None
+        T = self.T
+        return f, T.transpose(0, 2, 1) @ k_mat_loc @ T, T.transpose(0, 2, 1) @ k_geo_loc @ T
+
+    def local_forces(self, ql: np.ndarray, vl: np.ndarray | None, beta: float, tangent: bool):
+        """Element-frame vectors ql, vl (n_el, 24) -> (f_loc, k_mat_loc, k_geo_loc).
+
+        Also the local element of the corotational theory with ``local_strains =
+        "von_karman"``, where ql are the deformational displacements.
+        """
         q12 = ql[:, _DOFS12]
         grad, eps_c, b_hat = self._strains(q12)
         eps = eps_c + np.einsum("egij,ej->egi", self.Ba, self._modes(eps_c))
         N = np.einsum("eij,egj->egi", self.hD, eps)
-        f_rest = ql if not beta else ql + beta * _to_local(self.R0, v)
+        f_rest = ql if not beta else ql + beta * vl
         f_loc = np.einsum("eij,ej->ei", self.K_rest, f_rest)
         N_total = N
         if beta:
-            vl = _to_local(self.R0, v)[:, _DOFS12]
-            rate_c = np.einsum("egij,ej->egi", b_hat, vl)
+            rate_c = np.einsum("egij,ej->egi", b_hat, vl[:, _DOFS12])
             rate = rate_c + np.einsum("egij,ej->egi", self.Ba, self._modes(rate_c))
             N_total = N + beta * np.einsum("eij,egj->egi", self.hD, rate)
         f_loc[:, _DOFS12] += np.einsum("eg,egji,egj->ei", self.w, b_hat, N_total)
-        f = _to_global(self.R0, f_loc)
         if not tangent:
-            return f, None, None
+            return f_loc, None, None
         k_uu = np.einsum("eg,egki,ekl,eglj->eij", self.w, b_hat, self.hD, b_hat, optimize=True)
         k_ua = np.einsum("eg,egki,ekl,eglj->eij", self.w, b_hat, self.hD, self.Ba, optimize=True)
         k12 = k_uu - k_ua @ self.K_aa_inv @ k_ua.transpose(0, 2, 1)
@@ -93,13 +104,12 @@ class VonKarmanElements:
         k_mat_loc[:, _DOFS12[:, None], _DOFS12[None, :]] += k12
         k_geo_loc = np.zeros_like(k_mat_loc)
         k_geo_loc[:, _W_DOFS[:, None], _W_DOFS[None, :]] = k_sigma
-        T = self.T
-        k_mat = (T.transpose(0, 2, 1) @ k_mat_loc @ T)
-        k_geo = (T.transpose(0, 2, 1) @ k_geo_loc @ T)
-        return f, k_mat, k_geo
+        return f_loc, k_mat_loc, k_geo_loc
 
     def strain_energy(self, q: np.ndarray) -> float:
-        ql = _to_local(self.R0, q)
+        return self.local_strain_energy(_to_local(self.R0, q))
+
+    def local_strain_energy(self, ql: np.ndarray) -> float:
         _, eps_c, _ = self._strains(ql[:, _DOFS12])
         eps = eps_c + np.einsum("egij,ej->egi", self.Ba, self._modes(eps_c))
         membrane = 0.5 * np.einsum("eg,egi,eij,egj->", self.w, eps, self.hD, eps)
