@@ -30,7 +30,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Status
 
 if __package__:                       # imported from the project (fmus.shell_structure)
-    from . import delta_wing_model, state_from_arrays, state_to_arrays
+    from . import ROOT_BCS, THEORIES, delta_wing_model, state_from_arrays, state_to_arrays
     from .. import fmi_common
     from .errors import ShellError
 else:                                 # inside the FMU, imported by file name
@@ -39,13 +39,12 @@ else:                                 # inside the FMU, imported by file name
     _core = importlib.import_module(_prefix + "core")
     delta_wing_model = _core.delta_wing_model
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
+    THEORIES, ROOT_BCS = _core.THEORIES, _core.ROOT_BCS
     ShellError = importlib.import_module(_prefix + "core.errors").ShellError
     fmi_common = importlib.import_module(_prefix + "fmi")
 
 KIND = "shell_structure"
 BUILD_FILE = "aefmu_shell_build.json"
-THEORIES = ("corotational", "von_karman", "linear")
-ROOT_BCS = ("fixed", "springs")
 
 P, CP = Fmi2Causality.parameter, Fmi2Causality.calculatedParameter
 IN, OUT = Fmi2Causality.input, Fmi2Causality.output

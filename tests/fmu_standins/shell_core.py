@@ -18,6 +18,8 @@ from .errors import ConvergenceError, ShellError, ShellInputError  # noqa: F401 
 from .mesh import delta_wing_mesh
 
 FAIL_PRESSURE = 1.0e6
+THEORIES = ("corotational", "von_karman", "linear")
+ROOT_BCS = ("fixed", "springs")
 
 
 @dataclass(frozen=True)
