@@ -46,6 +46,8 @@ class Frames:
     """Current element frames and what their derivatives need; all arrays per element."""
 
     R: np.ndarray          # (n_el, 3, 3) columns e1, e2, e3
+    Rt: np.ndarray         # (n_el, 3, 3) R^T, rows e1, e2, e3, contiguous (batched matmuls
+                           # with a transposed view are about 2.5 times slower)
     centroid: np.ndarray   # (n_el, 3)
     d13: np.ndarray        # (n_el, 3) diagonals x3 - x1 and x4 - x2
     d24: np.ndarray
@@ -77,7 +79,8 @@ def frames(x: np.ndarray, weights: np.ndarray, derivatives: bool = True) -> Fram
     e1 = pg / pg_norm[:, None]
     e2 = cross(e3, e1)
     R = np.stack([e1, e2, e3], axis=2)
-    fr = Frames(R, centroid, d13, d24, n_norm, g_vec, pg_norm, e3g)
+    fr = Frames(R, np.stack([e1, e2, e3], axis=1), centroid, d13, d24, n_norm, g_vec, pg_norm,
+                e3g)
     if not derivatives:
         return fr
 
@@ -119,6 +122,20 @@ def frame_spin_transpose(fr: Frames, Q: np.ndarray) -> np.ndarray:
     return np.stack([-a13_b, a24_b, a13_b, -a24_b], axis=1)
 
 
+def rotation_gather_index(conn: np.ndarray) -> np.ndarray:
+    """Index (n_el, 3, 4, 3) into nodal rotations (n_nodes, 3, 3), flattened, for
+    :func:`gather_rotations`."""
+    return (9 * conn[:, None, :, None] + 3 * np.arange(3)[None, :, None, None]
+            + np.arange(3)[None, None, None, :])
+
+
+def gather_rotations(R_nodes: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Element nodal rotations (n_el, 4, 3, 3) = R_nodes[conn], stored in the memory layout
+    (e, i, a, j) that :func:`kinematics` multiplies without copying; index from
+    :func:`rotation_gather_index`."""
+    return np.take(R_nodes, index).transpose(0, 2, 1, 3)
+
+
 @dataclass
 class Kinematics:
     frames: Frames
@@ -141,23 +158,24 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     n_el = x.shape[0]
     fr = frames(x, weights, derivatives=jacobian)
     R = fr.R
-    Rt = R.transpose(0, 2, 1)
+    Rt = fr.Rt
     r = x - fr.centroid[:, None, :]
-    # Rd_a = R^T Rn_a R0 as two products over (3, 12) blocks: fewer, larger matmuls
-    Rn_R0 = (Rn.reshape(n_el, 12, 3) @ R0).reshape(n_el, 4, 3, 3)
-    Rd = np.ascontiguousarray((Rt @ Rn_R0.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)).reshape(
-        n_el, 3, 4, 3).transpose(0, 2, 1, 3))
+    # Rd_a = R^T Rn_a R0 as two products and no transposing copies, in the memory layout
+    # (e, i, a, k): R^T on the four Rn_a side by side, (3, 3) @ (3, 12), then R0 on the
+    # rows (i, a) of that, (12, 3) @ (3, 3). Rn_cols is a view if Rn was gathered in the
+    # memory layout (e, i, a, j) (:func:`gather_rotations`), a copy otherwise.
+    Rn_cols = Rn.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
+    Rd = ((Rt @ Rn_cols).reshape(n_el, 12, 3) @ R0).reshape(n_el, 3, 4, 3)
+    Rd = np.ascontiguousarray(Rd.transpose(0, 2, 1, 3))
     theta = 0.5 * np.stack([Rd[..., 2, 1] - Rd[..., 1, 2], Rd[..., 0, 2] - Rd[..., 2, 0],
                             Rd[..., 1, 0] - Rd[..., 0, 1]], axis=-1)
     half_trace = 0.5 * (Rd[..., 0, 0] + Rd[..., 1, 1] + Rd[..., 2, 2])
     H = -0.5 * Rd
     for i in range(3):
         H[..., i, i] += half_trace
-    d_loc = np.empty((n_el, 4, 6))
-    np.matmul(r, R, out=d_loc[:, :, :3])
-    d_loc[:, :, :3] -= X_loc
-    d_loc[:, :, 3:] = theta
-    d_loc = d_loc.reshape(n_el, 24)
+    u_loc = r @ R
+    u_loc -= X_loc                     # contiguous: the strided d_loc[..., :3] is 5 x slower
+    d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
     if not jacobian:
         return Kinematics(fr, d_loc, None, r, Rd, theta, H)
 
@@ -204,7 +222,7 @@ def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
     Fm_loc = np.empty((n_el, 8, 3))
     Fm_loc[:, :4] = f_loc[:, :, :3]
     Fm_loc[:, 4:] = np.einsum("eai,eaij->eaj", f_loc[:, :, 3:], kin.H)
-    Fm = Fm_loc @ kin.frames.R.transpose(0, 2, 1)
+    Fm = Fm_loc @ kin.frames.Rt
     F, m = Fm[:, :4], Fm[:, 4:]
     F_sum = _node_sum(F)
     Q = _node_sum(cross(F, kin.r)) - _node_sum(m)

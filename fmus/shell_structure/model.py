@@ -256,6 +256,7 @@ class ShellModel:
         K_loc = local_stiffness(X_loc[..., :2], is_tri, thickness, E, nu, drill_factor)
         self.ed = theories.ElementData(self.elements, is_tri, weights, X, fr0.R, X_loc, K_loc)
         self._x_rel = self.ed.X_rel
+        self._rotation_index = cr.rotation_gather_index(self.elements)
         edges = np.linalg.norm(X - np.roll(X, 1, axis=1), axis=2)
         self._element_size = float(edges[edges > 0].mean())
 
@@ -346,7 +347,8 @@ class ShellModel:
             x = self._x_rel + u[self.elements, :3]
             Rn = rotation_matrix(u[:, 3:]) if R is None else R
             fe, km, kg = theories.corotational_forces(
-                self.ed, x, Rn[self.elements], v_el, self.beta, tangent,
+                self.ed, x, cr.gather_rotations(Rn, self._rotation_index), v_el, self.beta,
+                tangent,
                 local=self._vk if self.local_strains == "von_karman" else None)
         elif self.theory == "linear":
             fe, km, kg = theories.linear_forces(self.ed, self._gather(u), v_el, self.beta,
