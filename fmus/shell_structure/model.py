@@ -603,6 +603,8 @@ class ShellModel:
         u_n, v_n, a_n = state.u, state.v, state.a
         if self.theory == "corotational":
             R_n = rotation_matrix(u_n[:, 3:])
+            R_n_t = np.ascontiguousarray(R_n.transpose(0, 2, 1))   # a transposed view
+                                                                  # would slow each product
         c_a = 4.0 / dt**2
 
         # predictor: unchanged acceleration
@@ -681,7 +683,7 @@ class ShellModel:
             if corotational:
                 delta[:, :3] += correction[:, :3]
                 R = rotation_matrix(correction[:, 3:]) @ R
-                delta[:, 3:] = rotation_vector(R @ R_n.transpose(0, 2, 1))
+                delta[:, 3:] = rotation_vector(R @ R_n_t)
             else:
                 delta = delta + correction
             prev_norm = norm

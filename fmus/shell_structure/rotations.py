@@ -40,27 +40,31 @@ def vee(a: np.ndarray) -> np.ndarray:
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:
     """Rodrigues: exp(spin(theta)) for rotation vectors (..., 3) -> (..., 3, 3)."""
     theta = np.asarray(theta, dtype=float)
-    angle2 = np.einsum("...i,...i->...", theta, theta)
-    angle = np.sqrt(angle2)
+    t0, t1, t2 = theta[..., 0], theta[..., 1], theta[..., 2]
+    angle2 = t0 * t0 + t1 * t1 + t2 * t2
     small = angle2 < 1e-8
-    safe = np.where(small, 1.0, angle)
     # series below 1e-4 rad keep full precision where the closed forms cancel
-    a = np.where(small, 1.0 - angle2 / 6.0 + angle2**2 / 120.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - angle2 / 24.0 + angle2**2 / 720.0,
-                 (1.0 - np.cos(safe)) / safe**2)
+    a = 1.0 - angle2 / 6.0 + angle2 * angle2 / 120.0
+    b = 0.5 - angle2 / 24.0 + angle2 * angle2 / 720.0
+    if not small.all():             # Newton corrections are all small: no trigonometry
+        safe = np.sqrt(np.where(small, 1.0, angle2))
+        a = np.where(small, a, np.sin(safe) / safe)
+        b = np.where(small, b, (1.0 - np.cos(safe)) / safe**2)
     # I + a K + b K^2 with K^2 = theta theta^T - |theta|^2 I, written out entry by entry
-    rot = b[..., None, None] * (theta[..., :, None] * theta[..., None, :])
+    rot = np.empty(theta.shape[:-1] + (3, 3))
     diagonal = 1.0 - b * angle2
-    at = a[..., None] * theta
-    rot[..., 0, 0] += diagonal
-    rot[..., 1, 1] += diagonal
-    rot[..., 2, 2] += diagonal
-    rot[..., 0, 1] -= at[..., 2]
-    rot[..., 1, 0] += at[..., 2]
-    rot[..., 0, 2] += at[..., 1]
-    rot[..., 2, 0] -= at[..., 1]
-    rot[..., 1, 2] -= at[..., 0]
-    rot[..., 2, 1] += at[..., 0]
+    b0, b1, b2 = b * t0, b * t1, b * t2
+    a0, a1, a2 = a * t0, a * t1, a * t2
+    rot[..., 0, 0] = b0 * t0 + diagonal
+    rot[..., 1, 1] = b1 * t1 + diagonal
+    rot[..., 2, 2] = b2 * t2 + diagonal
+    b01, b02, b12 = b0 * t1, b0 * t2, b1 * t2
+    rot[..., 0, 1] = b01 - a2
+    rot[..., 1, 0] = b01 + a2
+    rot[..., 0, 2] = b02 + a1
+    rot[..., 2, 0] = b02 - a1
+    rot[..., 1, 2] = b12 - a0
+    rot[..., 2, 1] = b12 + a0
     return rot
 
 
@@ -71,21 +75,30 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     accurate for every angle below pi, including near 0 and near pi.
     """
     rot = np.asarray(rot, dtype=float)
-    trace = rot[..., 0, 0] + rot[..., 1, 1] + rot[..., 2, 2]
-    diag = np.stack([rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]], axis=-1)
-    use_w = trace >= diag.max(axis=-1)
-    if np.all(use_w):
+    r00, r11, r22 = rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]
+    trace = r00 + r11 + r22
+    if np.all((trace >= r00) & (trace >= r11) & (trace >= r22)):
         # every angle below 2 pi / 3 (Newton increments, moderate rotations): the scalar
         # component is the largest, and the branches for the others are not needed
         s = np.sqrt(1.0 + trace) * 2.0
         q_w = 0.25 * s
-        q_v = np.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
-                        rot[..., 1, 0] - rot[..., 0, 1]], axis=-1) / s[..., None]
-        vec_norm = np.sqrt(q_v[..., 0]**2 + q_v[..., 1]**2 + q_v[..., 2]**2)
+        inv_s = 1.0 / s
+        q_v = np.empty(rot.shape[:-1])
+        q0, q1, q2 = q_v[..., 0], q_v[..., 1], q_v[..., 2]
+        np.subtract(rot[..., 2, 1], rot[..., 1, 2], out=q0)
+        np.subtract(rot[..., 0, 2], rot[..., 2, 0], out=q1)
+        np.subtract(rot[..., 1, 0], rot[..., 0, 1], out=q2)
+        q0 *= inv_s
+        q1 *= inv_s
+        q2 *= inv_s
+        vec_norm = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
         small = vec_norm < 1e-12
         scale = np.where(small, 2.0 / q_w,
                          2.0 * np.arctan2(vec_norm, q_w) / np.where(small, 1.0, vec_norm))
-        return q_v * scale[..., None]
+        q_v *= scale[..., None]
+        return q_v
+    diag = np.stack([r00, r11, r22], axis=-1)
+    use_w = trace >= diag.max(axis=-1)
     q = np.zeros(rot.shape[:-2] + (4,))               # (w, x, y, z)
     s = np.sqrt(np.maximum(1.0 + trace, 1e-300)) * 2.0
     q_w = np.stack([0.25 * s, (rot[..., 2, 1] - rot[..., 1, 2]) / s,
