@@ -145,6 +145,7 @@ class Kinematics:
     Rd: np.ndarray         # (n_el, 4, 3, 3) deformational nodal rotations
     theta: np.ndarray      # (n_el, 4, 3) rotation measure
     H: np.ndarray          # (n_el, 4, 3, 3) d theta / d psi
+    r_loc: np.ndarray      # (n_el, 4, 3) R^T (x_a - c), element-frame components
 
 
 def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
@@ -173,11 +174,11 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     H = -0.5 * Rd
     for i in range(3):
         H[..., i, i] += half_trace
-    u_loc = r @ R
-    u_loc -= X_loc                     # contiguous: the strided d_loc[..., :3] is 5 x slower
-    d_loc = np.concatenate([u_loc, theta], axis=2).reshape(n_el, 24)
+    r_loc = r @ R
+    # subtracted apart from d_loc: on the strided d_loc[..., :3] it is 5 x slower
+    d_loc = np.concatenate([r_loc - X_loc, theta], axis=2).reshape(n_el, 24)
     if not jacobian:
-        return Kinematics(fr, d_loc, None, r, Rd, theta, H)
+        return Kinematics(fr, d_loc, None, r, Rd, theta, H, r_loc)
 
     # translation rows: R^T [ (delta_ab - w_b) I + spin(r_a) G_b ]
     # rotation rows: H_a R^T (delta w_a - G delta x)
@@ -192,7 +193,7 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     J5[:, :, :3, :, :3] += eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
     idx = np.arange(4)
     J5[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
-    return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H)
+    return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H, r_loc)
 
 
 def apply_J(kin: Kinematics, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -210,26 +211,54 @@ def apply_J(kin: Kinematics, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.concatenate([du_loc, dtheta], axis=2).reshape(n_el, 24)
 
 
-def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray):
+def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray,
+             resultants: bool = True):
     """J^T @ f_loc (n_el, 24) -> (global element forces (n_el, 24), F, m, Q).
 
     F (n_el, 4, 3) nodal forces and m (n_el, 4, 3) nodal moments in global axes, Q (n_el, 3)
     their out-of-balance about the centroid, sum(F x r - m), which the frame spin carries.
+    Without ``resultants`` (residuals) F and Q are not formed and come back as None.
+
+    Everything is summed in the element frame, where e1, e2, e3 are the unit vectors and
+    cross products keep their form (R is proper), and rotated to global axes in one product
+    at the end: G^T Q of :func:`frame_spin_transpose` in element-frame components.
     """
     n_el = f_loc.shape[0]
+    fr = kin.frames
     f_loc = f_loc.reshape(n_el, 4, 6)
-    # local forces and H^T-mapped local moments, rotated to global axes in one product
-    Fm_loc = np.empty((n_el, 8, 3))
-    Fm_loc[:, :4] = f_loc[:, :, :3]
-    Fm_loc[:, 4:] = np.einsum("eai,eaij->eaj", f_loc[:, :, 3:], kin.H)
-    Fm = Fm_loc @ kin.frames.Rt
-    F, m = Fm[:, :4], Fm[:, 4:]
-    F_sum = _node_sum(F)
-    Q = _node_sum(cross(F, kin.r)) - _node_sum(m)
-    f = np.empty((n_el, 4, 6))
-    f[:, :, :3] = F - weights[:, :, None] * F_sum[:, None] + frame_spin_transpose(kin.frames, Q)
-    f[:, :, 3:] = m
-    return f.reshape(n_el, 24), F, m, Q
+    # contiguous arrays throughout: numpy is several times slower on strided 3-vectors
+    f_x = f_loc[:, :, :3].copy()
+    m_loc = np.einsum("eai,eaij->eaj", f_loc[:, :, 3:], kin.H)
+    r_loc = kin.r_loc
+    q = _node_sum(cross(f_x, r_loc) - m_loc)               # R^T Q
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    inv_nn = 1.0 / fr.n_norm
+    gamma = fr.e3g * inv_nn / fr.pg_norm
+    # alpha = (q2 / |n|, -(q1 / |n| + gamma q3), 0), b = (0, q3 / |pg|, 0); node a gets
+    # c13_a (d24 x alpha) - c24_a (d13 x alpha) + s_a b
+    alpha_1, alpha_2, b_2 = q2 * inv_nn, -(q1 * inv_nn + gamma * q3), q3 / fr.pg_norm
+    d13 = r_loc[:, 2] - r_loc[:, 0]
+    d24 = r_loc[:, 3] - r_loc[:, 1]
+
+    def cross_alpha_plus_b(d):
+        return np.stack([-d[:, 2] * alpha_2, d[:, 2] * alpha_1 + b_2,
+                         d[:, 0] * alpha_2 - d[:, 1] * alpha_1], axis=1)
+
+    a13_b, a24_b = cross_alpha_plus_b(d24), cross_alpha_plus_b(d13)
+    f_sum = _node_sum(f_x)
+    loc_x = f_x - weights[:, :, None] * f_sum[:, None]
+    loc_x[:, 0] -= a13_b
+    loc_x[:, 1] += a24_b
+    loc_x[:, 2] += a13_b
+    loc_x[:, 3] -= a24_b
+    glob = np.concatenate([loc_x, m_loc], axis=1) @ fr.Rt
+    f = np.concatenate([glob[:, :4], glob[:, 4:]], axis=2).reshape(n_el, 24)
+    m = glob[:, 4:]
+    if not resultants:
+        return f, None, m, None
+    F = f_x @ fr.Rt
+    Q = (fr.R @ q[:, :, None])[:, :, 0]
+    return f, F, m, Q
 
 
 def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray,

@@ -91,7 +91,7 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     else:
         rate = cr.apply_J(kin, v, ed.weights) if beta else None
         f_loc, k_loc, k_sigma = local.local_forces(kin.d_loc, rate, beta, tangent)
-    pulled_back = cr.apply_JT(kin, f_loc, ed.weights)
+    pulled_back = cr.apply_JT(kin, f_loc, ed.weights, resultants=tangent)
     f = pulled_back[0]
     if not tangent:
         return f, None, None
