@@ -30,6 +30,7 @@ class ReducedAssembler:
         self.free_ids = np.flatnonzero(self.free)
         self.n_free = len(self.free_ids)
         self.edofs = element_dofs(elements)
+        self._translation_dofs = self.edofs.reshape(-1, 4, 6)[:, :, :3].ravel()
         reduced = -np.ones(self.n_dof, dtype=np.int64)
         reduced[self.free_ids] = np.arange(self.n_free)
         er = reduced[self.edofs]                                  # (n_el, 24)
@@ -58,6 +59,10 @@ class ReducedAssembler:
     def vector(self, fe: np.ndarray) -> np.ndarray:
         """Element vectors (n_el, 24) -> full global vector (n_dof,)."""
         return np.bincount(self.edofs.ravel(), weights=fe.ravel(), minlength=self.n_dof)
+
+    def translation_vector(self, fe: np.ndarray) -> np.ndarray:
+        """Element nodal forces (n_el, 4, 3), translations only -> full global vector."""
+        return np.bincount(self._translation_dofs, weights=fe.ravel(), minlength=self.n_dof)
 
     def matrix(self, ke: np.ndarray, diagonal: np.ndarray | None = None) -> sp.csc_matrix:
         """Element matrices (n_el, 24, 24) (+ full-length diagonal) -> reduced CSC matrix."""

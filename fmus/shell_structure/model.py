@@ -378,9 +378,7 @@ class ShellModel:
         else:
             fe = reference_pressure_forces(self.ed.X, p_el, self.ed.normal0)
             k_full = None
-        f = np.zeros((n_el, 4, 6))
-        f[:, :, :3] = fe
-        return self.assembler.vector(f.reshape(n_el, 24)), k_full
+        return self.assembler.translation_vector(fe), k_full
 
     def _check_pressure(self, pressure) -> np.ndarray:
         if pressure is None:
