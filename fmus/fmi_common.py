@@ -302,6 +302,46 @@ def copy_arrays(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {key: np.array(value, copy=True) for key, value in arrays.items()}
 
 
+class FmuStateMixin:
+    """pythonfmu's FMU-state hooks (fmi2Get/Set/Serialize/DeSerializeFMUstate) for an
+    adapter, put before ``Fmi2Slave`` in its bases.
+
+    The adapter sets ``KIND`` and implements ``_core_ready()`` (set-up done),
+    ``_state_arrays()`` (everything a step depends on, as named arrays: ``core.*`` from the
+    core's own state_to_arrays, ``fmu.*`` the adapter's) and ``_restore_state(state)``
+    (called with a mapping already checked against ``_state_arrays()``).
+    """
+
+    KIND = "aefmu"
+
+    def _require_ready(self, call: str) -> None:
+        if not self._core_ready():
+            raise StateBlobError(f"{self.KIND}: {call} before exitInitializationMode")
+
+    def _get_fmu_state(self):
+        self._require_ready("fmi2GetFMUstate")
+        return copy_arrays(self._state_arrays())
+
+    def _set_fmu_state(self, state):
+        self._require_ready("fmi2SetFMUstate")
+        check_state_arrays(self.KIND, state, self._state_arrays())
+        self._restore_state(state)
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        return state_to_bytes(cls.KIND, state)
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, blob) -> dict:
+        return state_from_bytes(blob, cls.KIND)
+
+
+def core_arrays(state: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The ``core.*`` entries of an FMU state, prefix removed, copied."""
+    return {key[5:]: np.array(value, copy=True) for key, value in state.items()
+            if key.startswith("core.")}
+
+
 # ----------------------------------------------------------------------------- XML
 
 FIXED_GENERATION_DATE = "2024-01-01T00:00:00+00:00"

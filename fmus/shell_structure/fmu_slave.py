@@ -70,8 +70,10 @@ def read_build_file(resources: str | None) -> dict:
     return json.loads(path.read_text())
 
 
-class ShellStructureFmu(Fmi2Slave):
+class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
     """Corotational shell plate; all heavy set-up happens in exit_initialization_mode."""
+
+    KIND = KIND
 
     description = "Corotational shell FE model of the delta-wing plate (aefmu)"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=5.0e-4)
@@ -224,30 +226,13 @@ class ShellStructureFmu(Fmi2Slave):
         arrays["fmu.initialized"] = np.array(self._model is not None)
         return arrays
 
-    def _get_fmu_state(self):
-        if self._model is None:
-            raise fmi_common.StateBlobError("shell_structure: fmi2GetFMUstate before "
-                                            "exitInitializationMode")
-        return fmi_common.copy_arrays(self._state_arrays())
+    def _core_ready(self) -> bool:
+        return self._model is not None
 
-    def _set_fmu_state(self, state):
-        if self._model is None:
-            raise fmi_common.StateBlobError("shell_structure: fmi2SetFMUstate before "
-                                            "exitInitializationMode")
-        fmi_common.check_state_arrays(KIND, state, self._state_arrays())
-        core = {key[5:]: np.array(value, copy=True) for key, value in state.items()
-                if key.startswith("core.")}
+    def _restore_state(self, state) -> None:
         try:
-            self._state = state_from_arrays(core, self._n_nodes)
+            self._state = state_from_arrays(fmi_common.core_arrays(state), self._n_nodes)
         except ShellError as err:
-            raise fmi_common.StateBlobError(f"shell_structure: {err}") from None
+            raise fmi_common.StateBlobError(f"{KIND}: {err}") from None
         self.ports.values[:] = state["fmu.ports"]
         self._newton_iterations = int(state["fmu.newton_iterations"])
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return fmi_common.state_to_bytes(KIND, state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(blob) -> dict:
-        return fmi_common.state_from_bytes(blob, KIND)

@@ -62,8 +62,10 @@ def read_build_file(resources: str | None) -> dict:
     return json.loads((Path(resources or ".") / BUILD_FILE).read_text())
 
 
-class VlmAeroFmu(Fmi2Slave):
+class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
     """Unsteady vortex lattice of the delta wing on a fixed interface node cloud."""
+
+    KIND = KIND
 
     description = "Unsteady vortex-lattice aerodynamics of the delta wing (aefmu)"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=5.0e-4)
@@ -199,29 +201,12 @@ class VlmAeroFmu(Fmi2Slave):
         arrays["fmu.ports"] = self.ports.values
         return arrays
 
-    def _get_fmu_state(self):
-        if self._vl is None:
-            raise fmi_common.StateBlobError("vlm_aero: fmi2GetFMUstate before "
-                                            "exitInitializationMode")
-        return fmi_common.copy_arrays(self._state_arrays())
+    def _core_ready(self) -> bool:
+        return self._vl is not None
 
-    def _set_fmu_state(self, state):
-        if self._vl is None:
-            raise fmi_common.StateBlobError("vlm_aero: fmi2SetFMUstate before "
-                                            "exitInitializationMode")
-        fmi_common.check_state_arrays(KIND, state, self._state_arrays())
-        core = {key[5:]: value for key, value in state.items() if key.startswith("core.")}
+    def _restore_state(self, state) -> None:
         try:
-            restored = self._vl.state_from_arrays(core)
+            self._state = self._vl.state_from_arrays(fmi_common.core_arrays(state))
         except VlmError as err:
-            raise fmi_common.StateBlobError(f"vlm_aero: {err}") from None
-        self._state = restored
+            raise fmi_common.StateBlobError(f"{KIND}: {err}") from None
         self.ports.values[:] = state["fmu.ports"]
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return fmi_common.state_to_bytes(KIND, state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(blob) -> dict:
-        return fmi_common.state_from_bytes(blob, KIND)
