@@ -63,7 +63,7 @@ def frames(x: np.ndarray, weights: np.ndarray, derivatives: bool = True) -> Fram
     """Frames of elements with current node positions x (n_el, 4, 3).
 
     ``derivatives`` also forms the matrices Dn and G (for tangents); residuals do without
-    them through :func:`frame_spin` and :func:`frame_spin_transpose`.
+    them through :func:`frame_spin` and the element-frame sums of :func:`apply_JT`.
     """
     n_el = x.shape[0]
     centroid = (weights[:, None, :] @ x)[:, 0]
@@ -106,20 +106,6 @@ def frame_spin(fr: Frames, dx: np.ndarray) -> np.ndarray:
     e2dg = dot(e2, dg) / fr.pg_norm
     return ((e2 * n1[:, None] - e1 * n2[:, None]) / fr.n_norm[:, None]
             + e3 * (e2dg - gamma * n2)[:, None])
-
-
-def frame_spin_transpose(fr: Frames, Q: np.ndarray) -> np.ndarray:
-    """G^T @ Q for Q (n_el, 3) -> (n_el, 4, 3): the nodal forces of a frame moment Q."""
-    e1, e2 = fr.R[:, :, 0], fr.R[:, :, 1]
-    q = (Q[:, None, :] @ fr.R)[:, 0]                       # q_k = e_k . Q
-    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
-    gamma = fr.e3g / (fr.n_norm * fr.pg_norm)
-    alpha = (e1 * q2[:, None] - e2 * q1[:, None]) / fr.n_norm[:, None] - (gamma * q3)[:, None] * e2
-    b = e2 * (q3 / fr.pg_norm)[:, None]
-    a13_b = cross(fr.d24, alpha) + b
-    a24_b = cross(fr.d13, alpha) + b
-    # node a gets c13_a (d24 x alpha) - c24_a (d13 x alpha) + s_a b
-    return np.stack([-a13_b, a24_b, a13_b, -a24_b], axis=1)
 
 
 def rotation_gather_index(conn: np.ndarray) -> np.ndarray:
@@ -221,7 +207,7 @@ def apply_JT(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray,
 
     Everything is summed in the element frame, where e1, e2, e3 are the unit vectors and
     cross products keep their form (R is proper), and rotated to global axes in one product
-    at the end: G^T Q of :func:`frame_spin_transpose` in element-frame components.
+    at the end; G^T Q (the nodal forces of the frame moment Q) in element-frame components.
     """
     n_el = f_loc.shape[0]
     fr = kin.frames

@@ -573,13 +573,13 @@ class ShellModel:
         lu = self._factor_cache.get(key)
         if lu is not None:
             self._factor_cache.move_to_end(key)
-            return lu, False
+            return lu
         K = self.tangent_matrix(u, v, p, mass_coef=4.0 / dt**2, damping_coef=2.0 / dt)
         lu = _factorize(K)
         self._factor_cache[key] = lu
         while len(self._factor_cache) > 4:
             self._factor_cache.popitem(last=False)
-        return lu, True
+        return lu
 
     def step(self, state: ShellState, pressure, dt: float, tol: float = 1e-6,
              max_iterations: int = 25):
@@ -618,7 +618,7 @@ class ShellModel:
             ref = (state.tangent_u, state.tangent_v, state.tangent_p)
         else:
             ref = (u_n, v_n, p)
-        lu, _ = self._iteration_matrix(*ref, dt)
+        lu = self._iteration_matrix(*ref, dt)
         refactorizations = 0
         prev_norm = np.inf
         iterations = 0
@@ -665,7 +665,7 @@ class ShellModel:
                 if corotational:
                     u_here[:, 3:] = rotation_vector(R)
                 ref = (u_here, v, p)
-                lu, _ = self._iteration_matrix(u_here, v, p, dt)
+                lu = self._iteration_matrix(u_here, v, p, dt)
                 refactorizations += 1
                 anderson.reset()
             newton_correction = lu.solve(-r)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .elements import (BENDING_DOFS, MEMBRANE_DOFS, membrane_condensation,
+from .elements import (MEMBRANE_DOFS, membrane_condensation,
                        membrane_gauss_operators, plane_stress_matrix)
 from .theories import ElementData, _to_global, _to_local, linear_transformation
 
@@ -117,4 +117,4 @@ class VonKarmanElements:
         return float(membrane + rest)
 
 
-__all__ = ["VonKarmanElements", "BENDING_DOFS"]
+__all__ = ["VonKarmanElements"]
