@@ -18,22 +18,9 @@ import numpy as np
 
 from .config import ROOT_BCS, Config, load_config
 from .errors import AefmuError
+from .models import shell_model
 
 log = logging.getLogger(__name__)
-
-
-def shell_model_from_config(config: Config, root_bc: str | None = None,
-                            theory: str | None = None):
-    """(mesh, model) of the configured wing; ``root_bc``/``theory`` override the config."""
-    from fmus.shell_structure import delta_wing_model
-
-    w, m, s = config.wing, config.material, config.structure
-    return delta_wing_model(root_chord=w.root_chord, span=w.span,
-                            n_chord_elements=s.n_chord_elements, clamp_start=w.clamp_start,
-                            clamp_end=w.clamp_end, thickness=m.thickness, E=m.E, nu=m.nu,
-                            rho=m.rho, theory=theory or s.theory, beta=s.beta,
-                            root_bc=root_bc or s.root_bc, k_translation=s.k_translation,
-                            k_rotation=s.k_rotation)
 
 
 def describe_mode(shape: np.ndarray) -> str:
@@ -58,7 +45,7 @@ def describe_mode(shape: np.ndarray) -> str:
 def _cmd_modes(args) -> int:
     config = load_config(args.config)
     bc = args.bc or config.structure.root_bc
-    mesh, model = shell_model_from_config(config, root_bc=bc)
+    mesh, model = shell_model(config, root_bc=bc)
     f_hz, shapes = model.modes(args.n)
     words = [describe_mode(s) for s in shapes]
     if args.json:
