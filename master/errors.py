@@ -11,3 +11,8 @@ class ConfigError(AefmuError, ValueError):
 
 class FmuError(AefmuError):
     """An FMU call returned an error status or an FMU could not be built or loaded."""
+
+
+class CouplingError(AefmuError):
+    """A coupled simulation cannot go on: a step failed at the smallest allowed size, or
+    the coupling options are invalid."""

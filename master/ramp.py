@@ -1,0 +1,432 @@
+"""The speed-ramp experiment (``aefmu ramp``): the procedure of the paper's Figs. 18–20.
+
+The wing starts at the first speed in its static aeroelastic equilibrium at α. Each speed
+is held until the response is steady, then the speed steps to the next one:
+
+* at the start of every hold a small disturbance is applied — a uniform pressure pulse
+  of ``disturbance_pa`` (default 2 Pa) with a half-sine shape over ``disturbance_s``
+  (default 10 ms) on the structure — so that the damping can be fitted at every speed,
+  below flutter as well as above;
+* the hold ends when the tip deflection has **decayed** below ``decay_floor_h`` (default
+  0.01) thicknesses, or has settled into an **LCO** whose amplitude changes by less than
+  ``lco_change`` (default 1 %) per cycle, or after ``dwell`` seconds (default 2 s);
+  no verdict is taken before ``min_dwell`` (default 0.3 s);
+* with ``down`` the speeds are run again from the highest back to the lowest (the
+  ``down`` branch), to find LCO hysteresis as wind-tunnel tests do.
+
+At each speed the summary point has the mean tip deflection, the LCO amplitudes of tip
+velocity and deflection (over h), the dominant out-of-plane and in-plane frequencies, and
+the damping ratio and frequency of the dominant mode fitted on the transient by the
+matrix pencil method. The flutter onset is found where the fitted damping crosses zero
+and from the growth of the LCO amplitude (A² linear in U − U_f above a Hopf point).
+
+After each speed the FMU states and the master's history are checkpointed, so that
+``aefmu ramp --resume DIR`` continues an interrupted run and gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import postprocess as pp
+from .case import Case, OpenCase, open_case
+from .config import Config
+from .coupling import Coupling, CoupledRun, CouplingSettings
+from .errors import ConfigError, CouplingError
+from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
+                       write_json)
+
+log = logging.getLogger(__name__)
+
+BRANCHES = ("up", "down")
+
+
+def parse_speeds(text: str) -> tuple[float, ...]:
+    """``"20,22,24"`` or ``"start:stop:step"`` (stop included when on the grid), m/s."""
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if not (math.isfinite(step) and step > 0):
+                raise ConfigError(f"speeds {text!r}: the step {step!r} must be > 0")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            if n < 1:
+                raise ConfigError(f"speeds {text!r}: stop must not be below start")
+            if n > 10000:
+                raise ConfigError(f"speeds {text!r}: {n} speeds, at most 10000")
+            speeds = tuple(round(start + i * step, 12) for i in range(n))
+        else:
+            speeds = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        raise ConfigError(f"speeds {text!r}: expected a list like 20,22,24 or a range "
+                          f"start:stop:step (m/s)") from None
+    return check_speeds(speeds)
+
+
+def check_speeds(speeds) -> tuple[float, ...]:
+    speeds = tuple(float(u) for u in speeds)
+    if not speeds:
+        raise ConfigError("speeds: give at least one speed")
+    bad = [u for u in speeds if not (math.isfinite(u) and u > 0)]
+    if bad:
+        raise ConfigError(f"speeds: {bad[0]!r} m/s is not a positive finite speed")
+    if any(b <= a for a, b in zip(speeds, speeds[1:])):
+        raise ConfigError(f"speeds {', '.join(f'{u:g}' for u in speeds)}: a ramp's speeds "
+                          f"must increase strictly")
+    return speeds
+
+
+@dataclass(frozen=True)
+class RampOptions:
+    """The experiment's schedule and its steady-state rules (see the module docstring)."""
+
+    speeds: tuple[float, ...] = (20.0, 24.0, 28.0)
+    down: bool = False
+    dwell: float = 2.0
+    min_dwell: float = 0.3
+    decay_floor_h: float = 0.01
+    lco_change: float = 0.01
+    disturbance_pa: float = 2.0
+    disturbance_s: float = 0.01
+    check_interval: float = 0.1
+    vtu: bool = False
+    vtu_interval: float = 0.01
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speeds", check_speeds(self.speeds))
+        for name in ("dwell", "min_dwell", "decay_floor_h", "lco_change", "disturbance_s",
+                     "check_interval", "vtu_interval"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} = {value!r}: must be a finite number > 0")
+        if self.min_dwell > self.dwell:
+            raise ConfigError(f"min_dwell = {self.min_dwell} s must not exceed dwell = "
+                              f"{self.dwell} s")
+        if not (math.isfinite(self.disturbance_pa) and self.disturbance_pa >= 0):
+            raise ConfigError(f"disturbance_pa = {self.disturbance_pa!r}: must be >= 0")
+
+    def schedule(self) -> list[tuple[float, str]]:
+        up = [(u, "up") for u in self.speeds]
+        down = [(u, "down") for u in reversed(self.speeds[:-1])] if self.down else []
+        return up + down
+
+
+def _pulse(t0: float, amplitude: float, duration: float):
+    """Half-sine pressure pulse of ``amplitude`` Pa over [t0, t0 + duration]."""
+    def load(t: float) -> float:
+        s = (t - t0) / duration
+        return amplitude * math.sin(math.pi * s) if 0.0 < s < 1.0 else 0.0
+    return load
+
+
+class Progress:
+    """One line per check on stderr: time, speed, subiterations per step, wall, ETA."""
+
+    def __init__(self, stream=None, total_sim_s: float | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.total = total_sim_s
+        self.t_wall0 = time.perf_counter()
+
+    def report(self, t_sim: float, U: float, branch: str, subit: float, done_sim: float,
+               note: str = "") -> None:
+        wall = time.perf_counter() - self.t_wall0
+        eta = ""
+        if self.total and done_sim > 0:
+            eta = f", at most {max(0.0, (self.total - done_sim) * wall / done_sim):.0f} s left"
+        print(f"t = {t_sim:7.3f} s  U = {U:6.2f} m/s ({branch})  {subit:4.2f} subit/step  "
+              f"wall {wall:6.0f} s{eta}{(' ' + note) if note else ''}",
+              file=self.stream, flush=True)
+
+
+def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness: float,
+                    t_start: float, options: RampOptions, iterations: np.ndarray,
+                    rejections: np.ndarray, verdict: str) -> dict:
+    """The summary of one speed hold (keys of the ``aefmu ramp --json`` points)."""
+    uz, vz, ux = tips["tip_uz"], tips["tip_vz"], tips["tip_ux"]
+    point = {"U": U, "branch": branch, "state": verdict,
+             "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
+             "frequency_hz": None, "inplane_frequency_hz": None, "damping_ratio": None,
+             "damping_frequency_hz": None,
+             "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
+             "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
+             "t_end": float(t[-1]) if len(t) else t_start}
+    if len(t) < 16:
+        return point
+    after = t >= t_start + options.disturbance_s
+    ta, uza = t[after], uz[after]
+    point["mean_tip_uz"] = float(np.mean(uza[-max(8, len(uza) // 4):]))
+    amp = _safe(pp.lco_amplitude, ta, uza)
+    amp_v = _safe(pp.lco_amplitude, ta, vz[after])
+    if amp is not None:
+        point["mean_tip_uz"] = float(amp.mean)
+        point["tip_uz_amplitude_over_h"] = float(amp.amplitude) / thickness
+    if amp_v is not None:
+        point["tip_vz_amplitude"] = float(amp_v.amplitude)
+    f = _safe(pp.dominant_frequency, ta, uza)
+    point["frequency_hz"] = None if f is None else float(f)
+    f_in = _safe(pp.dominant_frequency, ta, ux[after])
+    point["inplane_frequency_hz"] = None if f_in is None else float(f_in)
+    fit = _fit_transient(ta, uza, thickness, verdict)
+    if fit is not None:
+        point["damping_ratio"] = float(fit.damping_ratio)
+        point["damping_frequency_hz"] = float(fit.frequency_hz)
+    return point
+
+
+def _safe(fn, *args):
+    try:
+        return fn(*args)
+    except pp.PostprocessError as err:
+        log.info("%s: %s", fn.__name__, err)
+        return None
+
+
+def _fit_transient(t, uz, thickness, verdict):
+    """Matrix-pencil fit on the linear part of the transient: for a growing response,
+    the samples before the amplitude reaches half its final value."""
+    if verdict == "lco":
+        envelope = np.abs(uz - np.mean(uz[-max(8, len(uz) // 4):]))
+        final = float(np.max(envelope[-max(8, len(uz) // 4):]))
+        reach = np.flatnonzero(envelope > 0.5 * final)
+        if len(reach) and reach[0] > 32:
+            t, uz = t[:reach[0]], uz[:reach[0]]
+    return _safe(pp.fit_damping, t, uz)
+
+
+def flutter_onsets(points: list[dict]) -> dict:
+    """Onset from the damping crossing (up branch) and from the LCO amplitude growth."""
+    up = [p for p in points if p["branch"] == "up"]
+    U = np.array([p["U"] for p in up])
+    zeta = np.array([np.nan if p["damping_ratio"] is None else p["damping_ratio"] for p in up])
+    freq = np.array([np.nan if p["damping_frequency_hz"] is None
+                     else p["damping_frequency_hz"] for p in up])
+    result = {"flutter_speed": None, "flutter_frequency_hz": None,
+              "flutter_speed_from_amplitude": None}
+    ok = np.isfinite(zeta)
+    if ok.sum() >= 2:
+        crossing = _safe(pp.flutter_onset_from_damping, U[ok], zeta[ok], freq[ok])
+        if crossing is not None and crossing.speed is not None:
+            result["flutter_speed"] = float(crossing.speed)
+            result["flutter_frequency_hz"] = (None if crossing.frequency_hz is None
+                                              else float(crossing.frequency_hz))
+    lco = [p for p in up if p["state"] == "lco" and p["tip_vz_amplitude"]]
+    if len(lco) >= 2:
+        fit = _safe(pp.flutter_onset_from_amplitude, np.array([p["U"] for p in lco]),
+                    np.array([p["tip_vz_amplitude"] for p in lco]))
+        if fit is not None and fit.speed is not None:
+            result["flutter_speed_from_amplitude"] = float(fit.speed)
+    return result
+
+
+class Ramp:
+    """One ramp experiment writing into ``out``; :meth:`run` does the whole schedule."""
+
+    def __init__(self, config: Config, case: Case, options: RampOptions,
+                 settings: CouplingSettings, out: Path, *, fmus: dict | None = None,
+                 progress: Progress | None = None, start_equilibrium: bool = True) -> None:
+        self.config, self.case, self.options, self.settings = config, case, options, settings
+        self.out = Path(out)
+        self.fmus = fmus
+        self.progress = progress
+        self.start_equilibrium = start_equilibrium
+        self.history = History()
+        self.points: list[dict] = []
+        self.index = 0                        # next schedule entry
+        self.wall_seconds_before = 0.0        # of the runs before a resume
+        self._open: OpenCase | None = None
+        self._run: CoupledRun | None = None
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _options_json(self) -> dict:
+        return {"case": dataclasses.asdict(self.case),
+                "options": dataclasses.asdict(self.options),
+                "settings": dataclasses.asdict(self.settings),
+                "config": dataclasses.asdict(self.config),
+                "start_equilibrium": self.start_equilibrium,
+                "fmus": {k: str(v) for k, v in (self.fmus or {}).items()}}
+
+    def _static_start(self, U0: float):
+        if not self.start_equilibrium or self.case.alpha_deg == 0.0:
+            return None
+        from .equilibrium import static_aeroelastic
+        solution = static_aeroelastic(self.config, self.case.alpha_deg, U0,
+                                      root_bc=self.case.bc, theory=self.case.theory)
+        return {"p": solution.p, "uz": solution.uz}
+
+    def _open_case(self, start) -> None:
+        U0 = self.options.schedule()[0][0]
+        self._open = open_case(self.config, self.case, U0, fmus=self.fmus, start=start)
+        oc = self._open
+        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings)
+        self._run = CoupledRun(coupling, h0=oc.aero_dt, on_failure=self._save_failure)
+
+    def _save_failure(self, t: float, norms: dict) -> str | None:
+        """The participants are back at the last accepted state: save it."""
+        try:
+            folder = self.out / "failure_state"
+            self._checkpoint(folder, reason=f"step at t = {t:.9g} s failed")
+            return str(folder)
+        except Exception as err:  # noqa: BLE001 - reporting the coupling error matters more
+            log.error("could not save the last accepted state: %s", err)
+            return None
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def _checkpoint(self, folder: Path, reason: str = "speed completed") -> None:
+        oc, run = self._open, self._run
+        blobs = []
+        for participant in (oc.aero, oc.structure):
+            token = participant.save()
+            try:
+                blobs.append(participant.serialize(token))
+            finally:
+                participant.free(token)
+        grid = run.grid
+        master = dict(run.coupling.predictor.to_arrays())
+        master["grid"] = np.array([grid.n, grid.level, grid.successes], dtype=np.int64)
+        history = self.history.arrays()
+        master.update({f"history.{k}": v for k, v in history.items()})
+        meta = {"index": self.index, "points": self.points, "reason": reason,
+                "t": grid.t, "wall_seconds": self._wall()}
+        save_checkpoint(folder, blobs[0], blobs[1], master, meta)
+
+    def _resume_from(self, folder: Path) -> None:
+        aero_blob, structure_blob, master, meta = load_checkpoint(folder)
+        oc, run = self._open, self._run
+        for participant, blob in ((oc.aero, aero_blob), (oc.structure, structure_blob)):
+            token = participant.deserialize(blob)
+            try:
+                participant.restore(token)
+            finally:
+                participant.free(token)
+        run.coupling.predictor.load_arrays(master)
+        n, level, successes = (int(x) for x in master["grid"])
+        run.grid.n, run.grid.level, run.grid.successes = n, level, successes
+        self.history.load({k[8:]: v for k, v in master.items() if k.startswith("history.")})
+        self.points = list(meta["points"])
+        self.index = int(meta["index"])
+        self.wall_seconds_before = float(meta.get("wall_seconds", 0.0))
+
+    # -- the experiment --------------------------------------------------------------------
+    def _wall(self) -> float:
+        return self.wall_seconds_before + (time.perf_counter() - self._t_wall0)
+
+    def run(self, resume: bool = False) -> dict:
+        self._t_wall0 = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        schedule = self.options.schedule()
+        if resume:
+            self._open_case(None)
+            self._resume_from(self.out / "checkpoint")
+        else:
+            write_json(self.out / "run.json", self._options_json())
+            self._open_case(self._static_start(schedule[0][0]))
+            self._run.coupling.start()
+        try:
+            while self.index < len(schedule):
+                U, branch = schedule[self.index]
+                self._hold(U, branch)
+                self.index += 1
+                write_history(self.out, self.history)
+                self._checkpoint(self.out / "checkpoint")
+                write_json(self.out / "summary.json", self.summary())
+                write_json(self.out / "points.json", self.points)
+        finally:
+            self._open.close()
+        summary = self.summary()
+        write_json(self.out / "summary.json", summary)
+        self._plots()
+        return summary
+
+    def _hold(self, U: float, branch: str) -> None:
+        o, run, h = self.options, self._run, self.history
+        coupling = run.coupling
+        coupling.reset_acceleration()
+        t_start = run.t
+        first = len(h)
+        if o.disturbance_pa > 0:
+            coupling.external_pressure = _pulse(t_start, o.disturbance_pa, o.disturbance_s)
+        branch_id = BRANCHES.index(branch)
+        verdict = "transient"
+        next_check = t_start + max(o.min_dwell, o.check_interval)
+        while True:
+            run.run_until(min(next_check, t_start + o.dwell), lambda t: U)
+            for record in run.records:
+                h.append(record, branch_id)
+            run.records.clear()
+            t = h.array("t", first)
+            elapsed = run.t - t_start
+            if elapsed >= o.min_dwell - 1e-12:
+                verdict = self._verdict(t, h.array("tip_uz", first), t_start)
+            if self.progress:
+                it = h.array("iterations", first)
+                self.progress.report(run.t, U, branch, float(np.mean(it)) if len(it) else 0.0,
+                                     self._done_sim(), note=verdict if verdict != "transient"
+                                     else "")
+            if verdict in ("decayed", "lco") or elapsed >= o.dwell - 1e-12:
+                break
+            next_check += o.check_interval
+        coupling.external_pressure = None
+        tips = {k: h.array(k, first) for k in ("tip_uz", "tip_vz", "tip_ux")}
+        point = summarize_point(h.array("t", first), tips, U, branch,
+                                self._open.thickness, t_start, o,
+                                h.array("iterations", first), h.array("rejections", first),
+                                verdict)
+        self.points.append(point)
+
+    def _done_sim(self) -> float:
+        return float(self.history.columns["t"][-1]) if len(self.history) else 0.0
+
+    def _verdict(self, t: np.ndarray, uz: np.ndarray, t_start: float) -> str:
+        o = self.options
+        after = t >= t_start + o.disturbance_s
+        if after.sum() < 16:
+            return "transient"
+        result = _safe(pp.steady_state, t[after], uz[after],
+                       decay_floor=o.decay_floor_h * self._open.thickness,
+                       lco_change=o.lco_change, min_cycles=4)
+        return "transient" if result is None else result.verdict
+
+    def summary(self) -> dict:
+        onset = flutter_onsets(self.points)
+        keys = ("U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",
+                "frequency_hz", "inplane_frequency_hz", "damping_ratio",
+                "subiterations_mean", "rejected_steps")
+        return {"alpha_deg": self.case.alpha_deg, "bc": self.case.bc,
+                "theory": self.case.theory, "tol": self.settings.tol,
+                "method": self.settings.method, **onset,
+                "points": [{k: p.get(k) for k in keys} for p in self.points],
+                "wall_seconds": round(self._wall(), 3),
+                "simulated_seconds": self._done_sim(), "out": str(self.out)}
+
+    def _plots(self) -> None:
+        try:
+            from . import plots
+        except ImportError as err:                   # matplotlib is optional
+            log.warning("no plots: %s", err)
+            return
+        try:
+            a = self.history.arrays()
+            plots.ramp_time_history(self.out / "tip_time_history.png", a["t"], a["tip_uz"],
+                                    a["tip_vz"], a["U"], self._open.thickness)
+            plots.lco_curves(self.out / "lco_vs_speed.png", [self.summary()])
+        except Exception as err:  # noqa: BLE001 - a failed plot must not lose the results
+            log.warning("plotting failed: %s", err)
+
+
+def load_run_options(out: Path) -> dict:
+    path = Path(out) / "run.json"
+    if not path.is_file():
+        raise ConfigError(f"{out}: not a ramp output folder (no run.json); cannot resume")
+    return json.loads(path.read_text())
