@@ -194,14 +194,11 @@ def _safe(fn, *args):
 
 
 def _fit_transient(t, uz, thickness, verdict):
-    """Matrix-pencil fit on the linear part of the transient: for a growing response,
-    the samples before the amplitude reaches half its final value."""
-    if verdict == "lco":
-        envelope = np.abs(uz - np.mean(uz[-max(8, len(uz) // 4):]))
-        final = float(np.max(envelope[-max(8, len(uz) // 4):]))
-        reach = np.flatnonzero(envelope > 0.5 * final)
-        if len(reach) and reach[0] > 32:
-            t, uz = t[:reach[0]], uz[:reach[0]]
+    """Matrix-pencil fit on the linear part of the transient: for a response growing
+    toward a limit cycle, the samples before the amplitude reaches half its maximum."""
+    window = _safe(pp.growth_window, t, uz)
+    if window is not None and window.stop - (window.start or 0) >= 32:
+        t, uz = t[window], uz[window]
     return _safe(pp.fit_damping, t, uz)
 
 

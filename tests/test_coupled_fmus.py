@@ -1,0 +1,129 @@
+"""The coupling master on the real FMUs (coarse wing: 8 shell elements along the root,
+an 8 x 8 lattice): rollback, the tolerance meaning what it says, the static aeroelastic
+equilibrium kept, theories agreeing where they must, and resume equal to an
+uninterrupted ramp."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
+from master.case import Case, open_case
+from master.coupling import CoupledRun, Coupling, CouplingSettings
+from master.ramp import Ramp, RampOptions, _pulse
+
+
+@pytest.fixture()
+def fmus(shell_fmu, aero_fmu):  # noqa: F811
+    return {"shell_structure": shell_fmu, "vlm_aero": aero_fmu}
+
+
+def coupled(fmus, case, U, steps, settings, start=None, pulse=5.0):
+    oc = open_case(TEST_CONFIG, case, U, fmus=fmus, start=start)
+    try:
+        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings)
+        coupling.start()
+        if pulse:
+            coupling.external_pressure = _pulse(0.0, pulse, 0.01)
+        loop = CoupledRun(coupling, h0=oc.aero_dt)
+        tips = [loop.step(U).tips["tip_uz"] for _ in range(steps)]
+        return np.array(tips), oc.structure.get("uz"), coupling.stats
+    finally:
+        oc.close()
+
+
+def test_rollback_repeats_a_step_bitwise(fmus):
+    oc = open_case(TEST_CONFIG, Case(alpha_deg=2.0), 22.0, fmus=fmus)
+    try:
+        a, s, n = oc.aero, oc.structure, oc.n_nodes
+        uz = 1e-4 * np.linspace(0, 1, n)
+        saved = (a.save(), s.save())
+        results = []
+        for _ in range(2):
+            a.set_inputs({"U_inf": 22.0, "uz": uz, "vz": 0 * uz})
+            assert a.advance(0.0, oc.aero_dt)
+            s.set_inputs({"p": a.get("p")})
+            assert s.advance(0.0, oc.aero_dt)
+            results.append((a.get("p"), s.get("uz"), s.get("vz")))
+            a.restore(saved[0])
+            s.restore(saved[1])
+        for first, second in zip(*results):
+            np.testing.assert_array_equal(first, second)
+        a.free(saved[0])
+        s.free(saved[1])
+    finally:
+        oc.close()
+
+
+def test_coupled_error_is_proportional_to_the_tolerance(fmus):
+    case, U, steps = Case(alpha_deg=1.0), 22.0, 40
+    reference, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=1e-11))
+    errors = []
+    for tol in (1e-3, 1e-4, 1e-5):
+        tips, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=tol))
+        errors.append(np.abs(tips - reference).max() / np.abs(reference).max())
+    # each decade of tolerance buys about a decade of accuracy, and the error never
+    # exceeds the tolerance by more than the contraction factor allows
+    ratios = [errors[i] / errors[i + 1] for i in range(2)]
+    assert all(3.0 < r < 30.0 for r in ratios), (errors, ratios)
+    assert errors[0] < 1e-2 and errors[2] < 1e-4, errors
+
+
+def test_static_equilibrium_is_kept(fmus):
+    from master.equilibrium import static_aeroelastic
+    case, U = Case(alpha_deg=2.0), 20.0
+    solution = static_aeroelastic(TEST_CONFIG, case.alpha_deg, U, root_bc=case.bc,
+                                  theory=case.theory)
+    start = {"p": solution.p, "uz": solution.uz}
+    tips, uz, _ = coupled(fmus, case, U, 40, CouplingSettings(tol=1e-8), start=start,
+                          pulse=0.0)
+    scale = np.abs(solution.uz).max()
+    assert np.abs(uz - solution.uz).max() < 1e-5 * scale
+    assert np.ptp(tips) < 1e-5 * scale
+
+
+def test_linear_and_corotational_agree_at_small_amplitude(fmus):
+    out = {}
+    for theory in ("linear", "corotational"):
+        tips, _, _ = coupled(fmus, Case(alpha_deg=0.0, theory=theory), 20.0, 60,
+                             CouplingSettings(tol=1e-8), pulse=0.5)
+        out[theory] = tips
+    scale = np.abs(out["linear"]).max()
+    assert scale > 0
+    assert np.abs(out["linear"] - out["corotational"]).max() < 1e-3 * scale
+
+
+def test_resume_gives_the_same_numbers(fmus, tmp_path):
+    case = Case(alpha_deg=1.0)
+    options = RampOptions(speeds=(18.0, 20.0, 22.0), dwell=0.03, min_dwell=0.03,
+                          check_interval=0.01)
+    settings = CouplingSettings(tol=1e-6)
+    whole = Ramp(TEST_CONFIG, case, options, settings, tmp_path / "whole", fmus=fmus).run()
+
+    class Interrupt(Exception):
+        pass
+
+    part = Ramp(TEST_CONFIG, case, options, settings, tmp_path / "part", fmus=fmus)
+    original_hold = part._hold
+
+    def hold_then_stop(U, branch):
+        if U == 22.0:
+            raise Interrupt
+        original_hold(U, branch)
+
+    part._hold = hold_then_stop
+    with pytest.raises(Interrupt):
+        part.run()
+    resumed = Ramp(TEST_CONFIG, case, options, settings, tmp_path / "part",
+                   fmus=fmus).run(resume=True)
+    keys = [k for k in whole["points"][0] if k not in ("subiterations_mean",)]
+    for p_whole, p_resumed in zip(whole["points"], resumed["points"]):
+        for k in keys:
+            assert p_whole[k] == p_resumed[k], k
+    a = np.load(tmp_path / "whole" / "history.npz")
+    b = np.load(tmp_path / "part" / "history.npz")
+    np.testing.assert_array_equal(a["tip_uz"], b["tip_uz"])
+    assert json.loads((tmp_path / "part" / "summary.json").read_text())["points"]
