@@ -288,7 +288,7 @@ def test_columns_never_exceed_max_columns_and_old_windows_leave():
             x = acc.update(x, problem(x))
             assert acc.columns <= 7
         acc.end_window(accepted=True)
-        assert np.all(acc._tag >= acc._window - 2)
+        assert np.all(acc.column_windows >= acc._window - 2)
     acc = IQNILS(problem.fields, reuse=0)
     run_window(acc, problem, x0, N_NODE)
     assert acc.columns == 0
@@ -299,10 +299,10 @@ def assert_valid_qr(acc):
     """Q orthonormal, R upper triangular, Q R = the kept scaled columns of V."""
     qr = acc._qr
     m = qr.m
-    assert acc._V.shape[0] == acc._W.shape[0] == acc._tag.size == m
+    assert acc.V.shape[0] == acc.W.shape[0] == acc.column_windows.size == m
     np.testing.assert_allclose(qr.Q.T @ qr.Q, np.eye(m), atol=1e-13)
     np.testing.assert_array_equal(np.tril(qr.R, -1), 0.0)
-    scaled = (acc._V * acc.scaling.weights).T
+    scaled = (acc.V * acc.scaling.weights).T
     np.testing.assert_allclose(qr.Q @ qr.R, scaled, rtol=0, atol=1e-12 * np.abs(scaled).max())
 
 
@@ -329,8 +329,8 @@ def test_filter_drops_exactly_dependent_columns(filter_, limit):
     assert acc.columns == 2
     assert_valid_qr(acc)
     # newest first: e0 + e1 and e1 are kept; the oldest, e0 = (e0 + e1) - e1, left
-    np.testing.assert_array_equal(acc._V[0], e[0] + e[1])
-    np.testing.assert_array_equal(acc._V[1], e[1])
+    np.testing.assert_array_equal(acc.V[0], e[0] + e[1])
+    np.testing.assert_array_equal(acc.V[1], e[1])
 
 
 def test_filter_keeps_independent_columns_and_drops_a_repeat():
@@ -375,12 +375,16 @@ def test_newest_of_two_equal_columns_is_used():
     np.testing.assert_allclose(x_next, xt[2] - 2 * e[2], atol=1e-15)
 
 
-def test_column_qr_updates_match_a_factorization_from_scratch():
+@pytest.mark.parametrize("n,inserts", [(50, 25), (6, 14)])
+def test_column_qr_updates_match_a_factorization_from_scratch(n, inserts):
+    """Insertions at the front, deletions anywhere and at the back, up to m = n columns."""
     rng = np.random.default_rng(11)
-    n = 50
     qr = ColumnQR(n)
     columns = []
-    for k in range(25):
+    for k in range(inserts):
+        if len(columns) == n:
+            qr.delete(n // 2)
+            columns.pop(n // 2)
         v = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 3)
         qr.push_front(v)
         columns.insert(0, v)

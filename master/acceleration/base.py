@@ -118,15 +118,20 @@ class FieldScaling:
 
     ``scaling``:
 
-    - ``"residual"``: ``scale_f`` = RMS of the field's residual at the first pass of each
-      window (updated by :meth:`from_residual`); a field whose residual is exactly zero
-      keeps its previous scale (1.0 before any is known);
+    - ``"residual"``: ``scale_f`` = RMS of the field's residual at the first pass of a
+      window (see :meth:`from_residual`). Only the ratios between the fields' scales
+      matter, so the scales are refreshed only when those ratios move by more than
+      ``REFRESH_RATIO`` (a QR built on the old ones stays valid otherwise). A field whose
+      residual is exactly zero keeps its previous scale (1.0 before any is known);
     - ``"none"``: all scales 1;
     - a mapping ``{field name: typical magnitude}`` (every field, each finite and > 0):
       fixed scales.
     """
 
     KINDS = ("residual", "none")
+    # refresh "residual" scales when their ratios change by more than this factor: the
+    # least-squares solution barely changes within it, and each refresh costs a new QR
+    REFRESH_RATIO = 2.0
 
     def __init__(self, fields: Fields, scaling: str | Mapping[str, float] = "residual"):
         self.fields = validate_fields(fields)
@@ -152,6 +157,7 @@ class FieldScaling:
                                     "mapping from field name to scale")
         self._scales = scales
         self.weights = self._expand(scales)
+        self._known = False
 
     def _expand(self, scales: np.ndarray) -> np.ndarray:
         """Per-entry weights (n,) from per-field scales (n_fields,)."""
@@ -164,7 +170,11 @@ class FieldScaling:
         return {name: float(s) for (name, _), s in zip(self.fields, self._scales)}
 
     def from_residual(self, residual: np.ndarray) -> bool:
-        """Set the scales from a first-pass residual (``"residual"`` only); True if changed."""
+        """Update ``"residual"`` scales from a first-pass residual (n,); True if changed.
+
+        The first call sets them; later calls only when the ratio between two fields'
+        scales has moved by more than ``REFRESH_RATIO``.
+        """
         if self.kind != "residual":
             return False
         new = self._scales.copy()
@@ -175,6 +185,11 @@ class FieldScaling:
             else:
                 logger.debug("field %s: zero first-pass residual, keeping scale %g",
                              name, new[i])
+        if self._known:
+            change = new / self._scales
+            if change.max() <= self.REFRESH_RATIO * change.min():
+                return False
+        self._known = True
         if np.array_equal(new, self._scales):
             return False
         self._scales = new
@@ -183,6 +198,7 @@ class FieldScaling:
 
     def reset(self) -> None:
         """Back to unit scales for ``"residual"`` (fixed scales stay)."""
+        self._known = False
         if self.kind == "residual":
             self._scales = np.ones(len(self.fields))
             self.weights = self._expand(self._scales)

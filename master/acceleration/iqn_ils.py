@@ -14,8 +14,8 @@ With residuals ``r = x_tilde - x`` and, from the passes so far (newest first),
 the update is ``x_next = x_tilde_k + W alpha`` with ``alpha = argmin ||P (V alpha + r_k)||``
 and P the diagonal per-field scaling. Columns of the last ``reuse`` accepted windows stay in
 V and W. The least-squares problem is solved with a thin QR factorization of P V that is
-updated, not recomputed, when a column enters (at the front) or leaves: each update is one
-small QR of an (m+1, m+1) matrix plus one (n, m) product, O(n m) work and memory.
+updated, not recomputed, when a column enters (at the front) or leaves, by Givens rotations
+(``scipy.linalg.qr_insert`` / ``qr_delete``): O(n m) work and memory per update.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import math
 from typing import Mapping
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import qr_delete, qr_insert, solve_triangular
 
 from .base import (AccelerationError, Accelerator, Fields, FieldScaling, check_integer,
                    check_real)
@@ -65,46 +65,49 @@ class ColumnQR:
         self.Q, self.R = np.linalg.qr(columns, mode="reduced")
 
     def push_front(self, v: np.ndarray) -> None:
-        """Insert column v (n,) before column 0."""
-        Q, R, m = self.Q, self.R, self.m
-        if m >= self.n:
+        """Insert column v (n,) before column 0 (Givens update, O(n m))."""
+        if self.m >= self.n:
             raise AccelerationError(f"cannot hold more than n = {self.n} columns")
-        # classical Gram-Schmidt twice: orthogonal to working precision
+        if self.m == 0:
+            self.reset(v[:, None])
+            return
+        try:
+            self.Q, self.R = qr_insert(self.Q, self.R, v, 0, which="col", rcond=_DEPENDENT,
+                                       check_finite=False)
+        except np.linalg.LinAlgError:
+            self._push_front_dependent(v)
+
+    def _push_front_dependent(self, v: np.ndarray) -> None:
+        """Insert a column lying in span(Q): extend Q by any unit vector orthogonal to it.
+
+        [v, V] = [Q, q] H with H = [[c, R], [0, 0]], c = Q^T v; re-triangularizing H leaves
+        a zero pivot that the filter removes.
+        """
+        Q, R, m = self.Q, self.R, self.m
         c = Q.T @ v
-        w = v - Q @ c
-        c2 = Q.T @ w
-        w -= Q @ c2
-        c += c2
-        rho = float(np.linalg.norm(w))
-        if rho > _DEPENDENT * float(np.linalg.norm(v)):
-            q = w / rho
-        else:
-            q, rho = self._orthogonal_unit_vector(), 0.0
-        # [v, V] = [Q, q] H with H = [[c, R], [rho, 0]]: re-triangularize H
+        c += Q.T @ (v - Q @ c)  # second Gram-Schmidt pass
         H = np.zeros((m + 1, m + 1))
         H[:m, 0] = c
-        H[m, 0] = rho
         H[:m, 1:] = R
         Qs, Rs = np.linalg.qr(H)
+        q = self._orthogonal_unit_vector()
         self.Q = Q @ Qs[:m] + np.outer(q, Qs[m])
         self.R = Rs
 
     def delete(self, j: int) -> None:
-        """Remove column j."""
-        m = self.m
-        if j == m - 1:
-            self.pop_back(1)
+        """Remove column j (Givens update, O(n m))."""
+        if self.m == 1:
+            self.clear()
             return
-        H = np.delete(self.R, j, axis=1)  # (m, m-1), upper Hessenberg from column j on
-        Qs, Rs = np.linalg.qr(H, mode="reduced")
-        self.Q = self.Q @ Qs
-        self.R = Rs
+        Q, R = qr_delete(self.Q, self.R, j, 1, which="col", check_finite=False)
+        # a square Q is taken as a full factorization: R comes back (n, n-1); keep it thin
+        self.Q, self.R = Q[:, : self.m - 1], R[: self.m - 1]
 
     def pop_back(self, k: int) -> None:
         """Remove the last k columns (the leading block of a QR is the QR of the block)."""
         keep = self.m - k
-        self.Q = self.Q[:, :keep].copy()
-        self.R = self.R[:keep, :keep].copy()
+        self.Q = self.Q[:, :keep]
+        self.R = self.R[:keep, :keep]
 
     def least_squares(self, rhs: np.ndarray) -> np.ndarray:
         """argmin_a ||Q R a - rhs||, (m,)."""
@@ -167,18 +170,38 @@ class IQNILS(Accelerator):
         self._reset()
 
     # --------------------------------------------------------------- state
+    # Columns live in fixed rows ("slots") of preallocated (max_columns, n) buffers; the
+    # order newest-first is the slot list, so that inserting or dropping a column never
+    # moves the (n,) rows.
     def _reset(self) -> None:
-        n = self.size
-        self._V = np.zeros((0, n))  # rows are the columns of V, newest first
-        self._W = np.zeros((0, n))
-        self._tag = np.zeros(0, dtype=int)  # accepted-window index of each column
+        n, cap = self.size, self.max_columns
+        self._V_rows = np.zeros((cap, n))  # residual differences, unscaled
+        self._W_rows = np.zeros((cap, n))  # x_tilde differences
+        self._tag_of_row = np.zeros(cap, dtype=int)  # accepted-window index of each row
+        self._slots = np.zeros(0, dtype=np.intp)  # rows in use, newest first
+        self._coefficients = np.zeros(cap)
         self._qr = ColumnQR(n)
         self._window = 0  # index of the current window = accepted windows so far
-        self._stale = False  # QR no longer matches scaled V
+        self._stale = False  # QR no longer matches the scaled columns
         self._previous_r: np.ndarray | None = None
         self._previous_x_tilde: np.ndarray | None = None
         self.scaling.reset()
         self.dropped_columns_total = 0
+
+    @property
+    def V(self) -> np.ndarray:
+        """(m, n) copy: row j is column j of V (residual differences), newest first."""
+        return self._V_rows[self._slots]
+
+    @property
+    def W(self) -> np.ndarray:
+        """(m, n) copy: row j is column j of W (x_tilde differences), newest first."""
+        return self._W_rows[self._slots]
+
+    @property
+    def column_windows(self) -> np.ndarray:
+        """(m,) index of the accepted window each column comes from (0 = first)."""
+        return self._tag_of_row[self._slots]
 
     def _start_window(self) -> None:
         self._previous_r = None
@@ -187,25 +210,24 @@ class IQNILS(Accelerator):
     def _end_window(self, accepted: bool) -> None:
         if accepted:
             self._window += 1
-            old = self._tag < self._window - self.reuse
+            old = self.column_windows < self._window - self.reuse
             if np.any(old):
                 # the oldest windows are at the back
-                self._keep(np.flatnonzero(~old).size)
+                self._keep(int(np.count_nonzero(~old)))
         else:
-            fresh = self._tag == self._window
+            fresh = self.column_windows == self._window
             if np.any(fresh):
                 # this window's columns are at the front: drop them, refactor at next use
-                self._V, self._W = self._V[~fresh], self._W[~fresh]
-                self._tag = self._tag[~fresh]
+                self._slots = self._slots[~fresh]
                 self._stale = True
-        self.columns = self._V.shape[0]
+        self.columns = self._slots.size
         self._previous_r = None
         self._previous_x_tilde = None
 
     def _keep(self, k: int) -> None:
         """Keep the k newest columns."""
-        drop = self._V.shape[0] - k
-        self._V, self._W, self._tag = self._V[:k], self._W[:k], self._tag[:k]
+        drop = self._slots.size - k
+        self._slots = self._slots[:k]
         if not self._stale:
             self._qr.pop_back(drop)
 
@@ -219,13 +241,17 @@ class IQNILS(Accelerator):
             self._insert(r - self._previous_r, x_tilde - self._previous_x_tilde)
         self._previous_r = r
         self._previous_x_tilde = x_tilde.copy()
-        self.columns = self._V.shape[0]
+        self.columns = self._slots.size
         if self.columns == 0:
             self.last_relaxation = self.initial_omega
             return x + self.initial_omega * r
         self.last_relaxation = None
-        alpha = -self._qr.least_squares(r * self.scaling.weights)
-        return x_tilde + alpha @ self._W
+        alpha = self._qr.least_squares(r * self.scaling.weights)
+        # x_tilde + W alpha with alpha = -argmin; unused rows get a zero coefficient
+        c = self._coefficients
+        c[:] = 0.0
+        c[self._slots] = -alpha
+        return x_tilde + c @ self._W_rows
 
     def _insert(self, dr: np.ndarray, dx_tilde: np.ndarray) -> None:
         """Put the newest secant pair in front; drop the oldest if full; filter."""
@@ -235,40 +261,43 @@ class IQNILS(Accelerator):
             return
         if self._stale:
             self._refactor()
-        if self._V.shape[0] >= self.max_columns:
+        if self._slots.size >= self.max_columns:
             self._keep(self.max_columns - 1)
-        self._V = np.concatenate([dr[None], self._V])
-        self._W = np.concatenate([dx_tilde[None], self._W])
-        self._tag = np.concatenate([[self._window], self._tag])
+        used = np.zeros(self.max_columns, dtype=bool)
+        used[self._slots] = True
+        row = int(np.argmin(used))
+        self._V_rows[row] = dr
+        self._W_rows[row] = dx_tilde
+        self._tag_of_row[row] = self._window
+        self._slots = np.concatenate([[row], self._slots])
         self._qr.push_front(scaled)
         self._filter()
 
     def _refactor(self) -> None:
         """QR of the scaled V from scratch (scales changed or columns discarded), filtered."""
-        self._qr.reset((self._V * self.scaling.weights).T)
+        self._qr.reset((self.V * self.scaling.weights).T)
         self._stale = False
         self._filter()
 
     def _filter(self) -> None:
-        """Drop near-dependent columns, scanning from the newest (column 0)."""
-        i = 0
-        while i < self._qr.m:
+        """Drop near-dependent columns, the first (newest) offending one at a time."""
+        while self._qr.m:
             R = self._qr.R
-            pivot = abs(R[i, i])
-            own = float(np.linalg.norm(R[: i + 1, i]))  # = ||P v_i||
+            pivot = np.abs(np.diag(R))
+            own = np.sqrt(np.einsum("ij,ij->j", R, R))  # ||P v_i||
             if self.filter == "QR1":
-                bad = pivot < self.singularity_limit * float(np.linalg.norm(R))
+                limit = self.singularity_limit * math.sqrt(float(np.dot(own, own)))
             else:
-                bad = pivot < self.singularity_limit * own
-            if bad or pivot <= _DEPENDENT * own:
-                self._qr.delete(i)
-                self._V = np.delete(self._V, i, axis=0)
-                self._W = np.delete(self._W, i, axis=0)
-                self._tag = np.delete(self._tag, i)
-                self.dropped_columns += 1
-                self.dropped_columns_total += 1
-            else:
-                i += 1
+                limit = self.singularity_limit * own
+            bad = (pivot < limit) | (pivot <= _DEPENDENT * own)
+            if not np.any(bad):
+                return
+            # deleting column i leaves columns < i untouched: rescanning is exact
+            i = int(np.argmax(bad))
+            self._qr.delete(i)
+            self._slots = np.delete(self._slots, i)
+            self.dropped_columns += 1
+            self.dropped_columns_total += 1
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()
