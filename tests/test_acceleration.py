@@ -178,9 +178,11 @@ def test_iqn_ils_needs_fewer_passes_than_constant_and_aitken():
 def test_iqn_ils_solves_a_rank_m_problem_in_m_plus_one_quasi_newton_steps(rank):
     """Passes: x0, the relaxed x1, then m+1 quasi-Newton iterates; the last one is exact.
 
-    For x_tilde = A x + b the quasi-Newton residual is r_{k+1} = A (r_k + V alpha), and
-    r_k + V alpha is a GMRES residual of (I - A), which vanishes once the Krylov space of
-    dimension m + 1 (degree of the minimal polynomial of I - A) is spanned.
+    For x_tilde = A x + b the next residual is r_{k+1} = A (r_k + V alpha), and the
+    minimised r_k + V alpha is the minimal residual of (I - A) y = b over x_0 plus the
+    Krylov space the steps span (GMRES's residual); it vanishes once that space has
+    dimension m + 1, the degree of the minimal polynomial of I - A. The limit 1e-8 keeps
+    the filter out of the way; the default 1e-2 can cost one pass more.
     """
     problem = linear_stand_in(np.linspace(-1.8, -0.3, rank), seed=rank)
     acc = IQNILS(problem.fields, singularity_limit=1e-8)
@@ -415,13 +417,16 @@ def test_rejected_window_leaves_no_trace():
         run_window(acc, problem, starts[0], N_NODE)
     kept = with_reject.columns
     assert kept > 0
+    scales = with_reject.scaling.scales
     with_reject.start_window()
-    x = starts[1]
+    x = starts[1] * np.repeat([1.0, 1e3], N_NODE)  # v_z far off: its scale is refreshed
     for _ in range(4):
         x = with_reject.update(x, problem(x))
     assert with_reject.columns > kept
+    assert with_reject.scaling.scales != scales
     with_reject.end_window(accepted=False)
     assert with_reject.columns == kept
+    assert with_reject.scaling.scales == scales
     for acc in (with_reject, clean):
         acc.start_window()
     x = starts[2]
@@ -505,15 +510,21 @@ def test_residual_scaling_makes_iterates_independent_of_units(scheme):
     c = np.concatenate([np.full(N_NODE, 1e6), np.ones(N_NODE)])
     micro = LinearStandIn(problem.Ka / c[None, :], c[:, None] * problem.Ks, problem.pa,
                           c * problem.bs, N_NODE)
-    a, b = build(scheme, problem.fields), build(scheme, problem.fields)
-    for acc in (a, b):
-        acc.start_window()
-    x = problem.units.copy()
-    for _ in range(8):
-        xa = a.update(x, problem(x))
-        xb = b.update(c * x, micro(c * x))
-        np.testing.assert_allclose(xb, c * xa, rtol=1e-8, atol=1e-8 * np.abs(c * xa).max())
-        x = xa
+    deviation = {}
+    for scaling in ("residual", "none"):
+        a, b = (build(scheme, problem.fields, scaling=scaling) for _ in range(2))
+        for acc in (a, b):
+            acc.start_window()
+        x = problem.units.copy()
+        deviation[scaling] = 0.0
+        for _ in range(8):
+            xa = a.update(x, problem(x))
+            xb = b.update(c * x, micro(c * x))
+            deviation[scaling] = max(deviation[scaling],
+                                     np.max(np.abs(xb / c - xa) / problem.units))
+            x = xa
+    assert deviation["residual"] <= 1e-13  # round-off only
+    assert deviation["none"] > 1e-2  # unscaled, the micrometres dominate
 
 
 def test_fixed_scaling_is_used_as_given():

@@ -60,9 +60,11 @@ class AitkenRelaxation(Accelerator):
         self._omega_accepted: float | None = None
         self._previous: np.ndarray | None = None
         self.scaling.reset()
+        self._scales_at_start = self.scaling.save()
 
     def _start_window(self) -> None:
         self._previous = None
+        self._scales_at_start = self.scaling.save()
 
     def _update(self, x: np.ndarray, x_tilde: np.ndarray) -> np.ndarray:
         r = x_tilde - x
@@ -90,4 +92,6 @@ class AitkenRelaxation(Accelerator):
     def _end_window(self, accepted: bool) -> None:
         if accepted:
             self._omega_accepted = self._omega
+        else:
+            self.scaling.restore(self._scales_at_start)
         self._previous = None

@@ -196,6 +196,19 @@ class FieldScaling:
         self.weights = self._expand(new)
         return True
 
+    def save(self) -> tuple:
+        """The current scales, for :meth:`restore` (e.g. when a window is rejected)."""
+        return self._scales.copy(), self._known
+
+    def restore(self, saved: tuple) -> bool:
+        """Return to scales from :meth:`save`; True if they differ from the current ones."""
+        scales, known = saved
+        changed = not np.array_equal(scales, self._scales)
+        self._scales, self._known = scales.copy(), known
+        if changed:
+            self.weights = self._expand(self._scales)
+        return changed
+
     def reset(self) -> None:
         """Back to unit scales for ``"residual"`` (fixed scales stay)."""
         self._known = False

@@ -186,6 +186,7 @@ class IQNILS(Accelerator):
         self._previous_r: np.ndarray | None = None
         self._previous_x_tilde: np.ndarray | None = None
         self.scaling.reset()
+        self._scales_at_start = self.scaling.save()
         self.dropped_columns_total = 0
 
     @property
@@ -206,8 +207,11 @@ class IQNILS(Accelerator):
     def _start_window(self) -> None:
         self._previous_r = None
         self._previous_x_tilde = None
+        self._scales_at_start = self.scaling.save()
 
     def _end_window(self, accepted: bool) -> None:
+        if not accepted and self.scaling.restore(self._scales_at_start):
+            self._stale = True
         if accepted:
             self._window += 1
             old = self.column_windows < self._window - self.reuse
