@@ -727,3 +727,19 @@ def test_bad_vectors_and_protocol_misuse():
     with pytest.raises(AccelerationError, match=r"x_tilde has non-finite.*\['vz'\]"):
         acc.update(np.zeros(6), bad)
     assert acc.iterations == 0  # rejected calls leave no trace
+
+
+def test_iqn_ils_memory_is_linear_in_the_interface_size():
+    """No (n, n) array anywhere: the state is O(n * max_columns)."""
+    n = 1200
+    fields = field_slices([("uz", n // 2), ("vz", n // 2)])
+    acc = IQNILS(fields, max_columns=20, reuse=100)
+    rng = np.random.default_rng(0)
+    acc.start_window()
+    for _ in range(30):
+        acc.update(np.zeros(n), rng.standard_normal(n))
+    assert acc.columns == 20
+    arrays = [v for obj in (acc, acc._qr, acc.scaling) for v in vars(obj).values()
+              if isinstance(v, np.ndarray)]
+    assert max(a.size for a in arrays) <= n * 20
+    assert sum(a.size for a in arrays) <= n * 70

@@ -139,8 +139,9 @@ class IQNILS(Accelerator):
         whole block, which also drops the small columns of a nearly converged window).
         The newest column is tested against nothing, so near-dependent older ones go.
     singularity_limit : the filter's epsilon, in (0, 1).
-    scaling : ``"residual"`` (default; each field scaled by the RMS of its residual at the
-        window's first pass), ``"none"``, or ``{field: typical magnitude}``.
+    scaling : ``"residual"`` (default; each field scaled by the RMS of its residual at a
+        window's first pass, refreshed when the ratios between fields move by more than
+        ``FieldScaling.REFRESH_RATIO``), ``"none"``, or ``{field: typical magnitude}``.
 
     Diagnostics: ``columns`` (in use at the last update), ``dropped_columns`` (dropped by
     the filter in the current window), ``last_relaxation`` (``initial_omega`` for a
@@ -151,7 +152,7 @@ class IQNILS(Accelerator):
     FILTERS = ("QR1", "QR2")
 
     def __init__(self, fields: Fields, initial_omega: float = 0.5, reuse: int = 8,
-                 max_columns: int = 40, filter: str = "QR2",  # noqa: A002 (preCICE's name)
+                 max_columns: int = 40, filter: str = "QR2",
                  singularity_limit: float = 1e-2,
                  scaling: str | Mapping[str, float] = "residual"):
         super().__init__(fields)
