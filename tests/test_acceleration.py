@@ -637,12 +637,12 @@ def test_nonlinear_cubic_stand_in_converges_with_every_scheme(scheme, options):
 
 def test_nonlinear_time_stepping_with_reuse_converges_faster():
     """Ten steps of the cubic toy: every step matches the monolithic one; reuse pays."""
-    totals = {}
+    counts = {}
     for reuse in (0, 8):
         toy = CubicStandIn()
         acc = IQNILS(toy.fields, reuse=reuse)
         x0 = np.zeros(2 * toy.n)
-        total = 0
+        counts[reuse] = []
         for step in range(10):
             toy.p0 = toy.p0 * 1.02
             x_tilde, passes, status = run_window(acc, toy, x0, toy.n, 1e-10)
@@ -653,9 +653,10 @@ def test_nonlinear_time_stepping_with_reuse_converges_faster():
             assert error <= error_bound(J, x_tilde, toy.units, 1e-10) * 1.01
             toy.u_n, toy.v_n = x_tilde[: toy.n].copy(), x_tilde[toy.n:].copy()
             x0 = x_tilde
-            total += passes
-        totals[reuse] = total
-    assert totals[8] < 0.7 * totals[0], totals
+            counts[reuse].append(passes)
+    # measured: 156 passes without reuse (14 per late step), 107 with (7-9 per late step)
+    assert sum(counts[8]) < 0.75 * sum(counts[0]), counts
+    assert max(counts[8][5:]) < min(counts[0][5:]), counts
 
 
 # ------------------------------------------------------------------ options and misuse
