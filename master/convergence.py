@@ -36,11 +36,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .errors import AefmuError
+
 KINDS = ("change", "residual")
 STATUSES = ("converged", "continue", "give_up")
 
 
-class ConvergenceSetupError(ValueError):
+class ConvergenceSetupError(AefmuError, ValueError):
     """A convergence measure or test built with a bad value, or fed malformed values."""
 
 
@@ -200,10 +202,17 @@ class ConvergenceTest:
         self.iteration = 0
         self._previous: dict[str, np.ndarray] = {}
 
-    def start_window(self) -> None:
-        """Forget the previous subiterations (a new step or a retry of one)."""
+    def start_window(self, previous: Mapping[str, np.ndarray] | None = None) -> None:
+        """Forget the previous subiterations (a new step or a retry of one).
+
+        ``previous`` (field -> values) stands in for the subiteration before the first:
+        the coupling passes its prediction, so that the first pass's change is measured
+        against the predicted values and a well-predicted step can converge in one pass.
+        """
         self.iteration = 0
-        self._previous = {}
+        self._previous = {} if previous is None else {
+            name: self._vector(f"previous[{name!r}]", v, name).copy()
+            for name, v in previous.items()}
 
     def check(self, values: Mapping[str, np.ndarray],
               inputs: Mapping[str, np.ndarray] | None = None) -> ConvergenceReport:

@@ -29,16 +29,18 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from ..errors import AefmuError
+
 logger = logging.getLogger(__name__)
 
 Fields = Sequence[tuple[str, slice]]
 
 
-class AccelerationError(ValueError):
+class AccelerationError(AefmuError, ValueError):
     """A bad option, field layout or interface vector given to an accelerator."""
 
 
-class AccelerationUsageError(RuntimeError):
+class AccelerationUsageError(AefmuError, RuntimeError):
     """The accelerator's window protocol was broken (e.g. ``update`` outside a window)."""
 
 
