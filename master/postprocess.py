@@ -1,0 +1,744 @@
+"""Post-processing of oscillating time histories: cycles, steady state, frequency, damping,
+limit-cycle amplitude and flutter onset.
+
+Pure functions of numpy arrays; no FMI, no files. Signals are 1-D: ``t`` (n,) in s, strictly
+increasing, and ``y`` (n,) in any unit (m for a tip deflection, m/s for a tip velocity);
+amplitudes come back in the unit of ``y``. Functions that need uniform sampling
+(:func:`dominant_frequency`, :func:`fit_damping`) say so and check it; a record on a
+non-uniform grid (after step rejection, say) goes through :func:`resample_uniform` first.
+
+Conventions:
+
+- the amplitude of a cycle is half its peak-to-peak excursion;
+- the damping ratio of a pole s = -ζω_n + iω_d is ζ = -Re(s)/|s|: positive for a decaying
+  oscillation, negative for a growing one (toward a limit cycle above flutter);
+- frequencies are in Hz; a fitted mode's ``frequency_hz`` is its damped frequency ω_d/2π,
+  the one the signal shows.
+
+The damping fit is the matrix pencil method of Hua & Sarkar (IEEE Trans. ASSP 38, 1990),
+in its SVD form (Sarkar & Pereira, IEEE Antennas Propag. Mag. 37, 1995).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import AefmuError
+
+log = logging.getLogger(__name__)
+
+#: relative deviation of a step from the mean step below which a grid counts as uniform
+UNIFORM_RTOL = 1e-6
+
+
+class PostprocessError(AefmuError, ValueError):
+    """A signal handed to post-processing is malformed or too short for what was asked."""
+
+
+# --------------------------------------------------------------------------- validation
+
+def _signal(t, y, *, min_samples: int = 3, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) as float arrays (n,), checked: 1-D, same length, finite, t increasing."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.ndim != 1:
+        raise PostprocessError(f"t and {name} must be 1-D arrays: got shapes {t.shape} and "
+                               f"{y.shape}")
+    if t.shape != y.shape:
+        raise PostprocessError(f"t and {name} must have the same length: got {t.size} and "
+                               f"{y.size}")
+    if t.size < min_samples:
+        raise PostprocessError(f"{name} has {t.size} samples: at least {min_samples} needed")
+    for label, a in (("t", t), (name, y)):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise PostprocessError(f"{label} must be finite: {label}[{i}] = {a[i]}")
+    steps = np.diff(t)
+    if np.any(steps <= 0.0):
+        i = int(np.argmax(steps <= 0.0))
+        raise PostprocessError(f"t must increase strictly: t[{i}] = {t[i]!r}, t[{i + 1}] = "
+                               f"{t[i + 1]!r}")
+    return t, y
+
+
+def _uniform_step(t: np.ndarray) -> float:
+    """The step (s) of a uniform grid t (n,); PostprocessError if it is not uniform."""
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    worst = float(np.max(np.abs(np.diff(t) - dt)))
+    if worst > UNIFORM_RTOL * dt:
+        raise PostprocessError(
+            f"t must be uniformly sampled: a step differs from the mean step {dt:.6g} s by "
+            f"{worst:.3g} s (allowed {UNIFORM_RTOL:g} relative); use resample_uniform(t, y)")
+    return float(dt)
+
+
+def _positive(name: str, value, *, integer: bool = False, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise PostprocessError(f"{name} must be a number: got {value!r}") from None
+    if not np.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise PostprocessError(f"{name} must be finite and {bound}: got {value!r}")
+    if integer and v != int(v):
+        raise PostprocessError(f"{name} must be an integer: got {value!r}")
+    return int(v) if integer else v
+
+
+def resample_uniform(t, y, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Resample a record onto the uniform grid t0 + k·dt by cubic spline interpolation.
+
+    t (n,) s, y (n,); dt in s, default the median step of t. Returns (t_u, y_u), both (m,),
+    with t_u[-1] <= t[-1]. Accuracy is that of a not-a-knot cubic spline (error ~ h⁴·y'''').
+    """
+    from scipy.interpolate import CubicSpline
+
+    t, y = _signal(t, y, min_samples=4)
+    step = float(np.median(np.diff(t))) if dt is None else _positive("dt", dt)
+    m = int(np.floor((t[-1] - t[0]) / step * (1.0 + 1e-12))) + 1
+    t_u = t[0] + step * np.arange(m)
+    return t_u, CubicSpline(t, y)(t_u)
+
+
+def noise_level(y) -> float:
+    """Robust estimate of the standard deviation of white noise on a smooth signal y (n,).
+
+    From the third differences (a smooth signal sampled finely has small ones; white noise
+    of deviation σ gives deviation σ·√20) through the median absolute deviation. A signal
+    with few samples per cycle reads as noisy: the estimate is an upper bound.
+    """
+    y = np.asarray(y, dtype=float)
+    if y.size < 8:
+        return 0.0
+    d3 = np.diff(y, 3)
+    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
+
+
+# --------------------------------------------------------------------------- cycles
+
+@dataclass(frozen=True)
+class CyclePeaks:
+    """Extrema and cycles of an oscillating signal (units: s, and the unit of y).
+
+    A cycle runs from one maximum to the next; n_c = max(n_max - 1, 0) cycles.
+    ``amplitude[k]`` is half the drop from the mean of the cycle's two maxima to its
+    minimum; ``mean[k]`` the midpoint between them; ``time[k]`` the time of the minimum.
+    """
+
+    t_max: np.ndarray       # (n_max,) s, times of the maxima (sub-sample, parabolic)
+    y_max: np.ndarray       # (n_max,) values at the maxima
+    t_min: np.ndarray       # (n_min,) s
+    y_min: np.ndarray       # (n_min,)
+    time: np.ndarray        # (n_c,) s, centre (minimum) of each cycle
+    amplitude: np.ndarray   # (n_c,) half peak-to-peak
+    period: np.ndarray      # (n_c,) s, time between the two maxima
+    mean: np.ndarray        # (n_c,) centre line of each cycle
+    hysteresis: float       # the excursion (unit of y) that confirmed an extremum
+
+    @property
+    def n_cycles(self) -> int:
+        return int(self.amplitude.size)
+
+
+def _confirmed_extrema(v: np.ndarray, delta: float) -> tuple[list[int], list[int]]:
+    """Indices of maxima and minima of v (n,) confirmed by a reversal of more than delta.
+
+    Extrema alternate. The last, unconfirmed extremum is not returned.
+    """
+    # only local extrema of the samples can be confirmed extrema: scan those
+    d = np.diff(v)
+    cand = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1])) + 1
+    cand = np.concatenate(([0], cand, [v.size - 1]))
+    maxima, minima = [], []
+    hi_i = lo_i = cand[0]
+    hi = lo = v[cand[0]]
+    looking_for_max = None            # undecided until the first reversal
+    for i in cand[1:]:
+        x = v[i]
+        if x > hi:
+            hi, hi_i = x, i
+        if x < lo:
+            lo, lo_i = x, i
+        if looking_for_max is not False and x < hi - delta:
+            maxima.append(hi_i)
+            lo, lo_i = x, i
+            looking_for_max = False
+        elif looking_for_max is not True and x > lo + delta:
+            minima.append(lo_i)
+            hi, hi_i = x, i
+            looking_for_max = True
+    return maxima, minima
+
+
+def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-sample (time, value) of extrema at sample indices idx (k,).
+
+    A parabola fitted by least squares to the 2·half_width+1 samples around each extremum
+    (through three samples when half_width = 1). Falls back to the sample where the
+    vertex leaves the window.
+    """
+    if idx.size == 0:
+        return np.empty(0), np.empty(0)
+    w = np.arange(-half_width, half_width + 1)
+    win = np.clip(idx[:, None] + w[None, :], 0, t.size - 1)          # (k, 2w+1)
+    tc = t[idx][:, None]
+    tau = t[win] - tc
+    scale = np.max(np.abs(tau), axis=1, keepdims=True)
+    scale[scale == 0.0] = 1.0
+    s = tau / scale                                                   # (k, 2w+1) in [-1, 1]
+    basis = np.stack([np.ones_like(s), s, s * s], axis=-1)            # (k, 2w+1, 3)
+    ata = np.einsum("kni,knj->kij", basis, basis)
+    aty = np.einsum("kni,kn->ki", basis, y[win])
+    c = np.linalg.solve(ata, aty[..., None])[..., 0]                  # (k, 3)
+    t_out, y_out = t[idx].astype(float), y[idx].astype(float)
+    ok = np.abs(c[:, 2]) > 0.0
+    vertex = np.where(ok, -c[:, 1] / np.where(ok, 2.0 * c[:, 2], 1.0), 0.0)
+    ok &= np.abs(vertex) <= 1.0
+    t_out[ok] = tc[ok, 0] + vertex[ok] * scale[ok, 0]
+    y_out[ok] = c[ok, 0] + c[ok, 1] * vertex[ok] + c[ok, 2] * vertex[ok] ** 2
+    return t_out, y_out
+
+
+def cycle_peaks(t, y, *, hysteresis: float | None = None,
+                half_width: int | None = None) -> CyclePeaks:
+    """Maxima, minima and per-cycle amplitude, period and mean of an oscillating signal.
+
+    t (n,) s, strictly increasing (need not be uniform); y (n,). An extremum counts once the
+    signal has turned back from it by more than ``hysteresis`` (unit of y; default 8× the
+    noise level of :func:`noise_level`, at least 1e-9 of the range of y), so noise and a
+    nonzero or drifting mean do not make spurious peaks; extrema on the first or last
+    sample are dropped (they are the record's ends). Each extremum is refined by a parabola
+    through the 2·half_width+1 samples around it (default: 3 samples on a clean signal,
+    1/16 of a period each side on a noisy one). On a clean sinusoid sampled 20 times per
+    period the amplitude is exact to ~1e-5 relative.
+    """
+    t, y = _signal(t, y)
+    span = float(np.ptp(y))
+    sigma = noise_level(y)
+    if hysteresis is None:
+        delta = max(8.0 * sigma, 1e-9 * span)
+    else:
+        delta = _positive("hysteresis", hysteresis, allow_zero=True)
+    empty = np.empty(0)
+    if span == 0.0:
+        return CyclePeaks(empty, empty, empty, empty, empty, empty, empty, empty, delta)
+    imax, imin = _confirmed_extrema(y, delta)
+    imax = np.array([i for i in imax if 0 < i < y.size - 1], dtype=int)
+    imin = np.array([i for i in imin if 0 < i < y.size - 1], dtype=int)
+    if half_width is None:
+        spacing = np.median(np.diff(imax)) if imax.size > 1 else 0.0
+        noisy = sigma > 1e-4 * span
+        half_width = max(1, int(round(spacing / 16.0))) if noisy else 1
+    else:
+        half_width = int(_positive("half_width", half_width, integer=True))
+    t_max, y_max = _refine(t, y, imax, half_width)
+    t_min, y_min = _refine(t, y, imin, half_width)
+    if t_max.size < 2:
+        return CyclePeaks(t_max, y_max, t_min, y_min, empty, empty, empty, empty, delta)
+    # the one minimum between two consecutive maxima (extrema alternate)
+    j = np.searchsorted(t_min, t_max[:-1], side="right")
+    valid = (j < t_min.size)
+    valid[valid] &= t_min[j[valid]] < t_max[1:][valid]
+    k = np.flatnonzero(valid)
+    j = j[k]
+    top = 0.5 * (y_max[k] + y_max[k + 1])
+    return CyclePeaks(t_max=t_max, y_max=y_max, t_min=t_min, y_min=y_min, time=t_min[j],
+                      amplitude=0.5 * (top - y_min[j]), period=t_max[k + 1] - t_max[k],
+                      mean=0.5 * (top + y_min[j]), hysteresis=delta)
+
+
+# --------------------------------------------------------------------------- steady state
+
+DECAYED, LCO, TRANSIENT = "decayed", "lco", "transient"
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """Verdict on the end of a record, and the numbers behind it (unit of y, s)."""
+
+    verdict: str                     # "decayed" | "lco" | "transient"
+    amplitude: float                 # half the range of y over the last cycle to the end
+    change_per_cycle: float | None   # relative amplitude change per cycle, last cycles
+    n_cycles: int                    # complete cycles found in the record
+    period: float | None             # s, mean period of the last cycles
+    mean: float                      # centre line over the last cycle(s)
+    reason: str
+
+
+def steady_state(t, y, *, decay_floor: float, lco_change: float,
+                 min_cycles: int = 3) -> SteadyState:
+    """Classify the end of a record t (n,) s, y (n,) as decayed, limit cycle or transient.
+
+    - ``decayed``: half the range of y from the start of the last complete cycle to the
+      end (the last half of the record when no cycle is complete) is below
+      ``decay_floor`` (absolute, unit of y);
+    - ``lco``: over the last ``min_cycles`` cycles (>= 2) the amplitude changes by less
+      than ``lco_change`` (a fraction, e.g. 0.01) per cycle, from a least-squares line
+      through log amplitude against cycle number;
+    - ``transient``: otherwise (growing, decaying above the floor, or too few cycles).
+
+    A slow decay that changes less than ``lco_change`` per cycle counts as a limit cycle:
+    choose ``lco_change`` below the smallest decay per cycle that should count as decay.
+    """
+    t, y = _signal(t, y)
+    floor = _positive("decay_floor", decay_floor)
+    change_tol = _positive("lco_change", lco_change)
+    m = int(_positive("min_cycles", min_cycles, integer=True))
+    if m < 2:
+        raise PostprocessError(f"min_cycles must be >= 2: got {min_cycles!r}")
+    peaks = cycle_peaks(t, y)
+    n = peaks.n_cycles
+    if n >= 1:
+        start = peaks.t_max[-2] if peaks.t_max.size >= 2 else t[0]
+        tail = y[t >= start]
+    else:
+        tail = y[t >= t[0] + 0.5 * (t[-1] - t[0])]
+    amplitude = 0.5 * float(np.ptp(tail))
+    period = float(np.mean(peaks.period[-m:])) if n else None
+    mean = float(np.mean(peaks.mean[-m:])) if n else float(np.mean(tail))
+    if amplitude < floor:
+        return SteadyState(DECAYED, amplitude, None, n, period, mean,
+                           f"amplitude {amplitude:.3g} below the floor {floor:.3g}")
+    if n < m:
+        return SteadyState(TRANSIENT, amplitude, None, n, period, mean,
+                           f"{n} complete cycles, {m} needed to judge a limit cycle")
+    a = peaks.amplitude[-m:]
+    slope = np.polyfit(np.arange(m, dtype=float), np.log(np.maximum(a, 1e-300)), 1)[0]
+    change = float(np.expm1(slope))
+    if abs(change) < change_tol:
+        return SteadyState(LCO, amplitude, change, n, period, mean,
+                           f"amplitude changes {change:+.2%} per cycle over the last {m} "
+                           f"cycles (limit {change_tol:.2%})")
+    word = "grows" if change > 0 else "decays"
+    return SteadyState(TRANSIENT, amplitude, change, n, period, mean,
+                       f"amplitude {word} {abs(change):.2%} per cycle over the last {m} "
+                       f"cycles (limit {change_tol:.2%})")
+
+
+# --------------------------------------------------------------------------- frequency
+
+def _spectrum_band(n: int, dt: float, f_min, f_max) -> tuple[float, float]:
+    duration = n * dt
+    lo = 2.0 / duration if f_min is None else _positive("f_min", f_min, allow_zero=True)
+    hi = 0.5 / dt if f_max is None else _positive("f_max", f_max)
+    if hi <= lo:
+        raise PostprocessError(f"frequency band is empty: f_min = {lo:.6g} Hz, f_max = "
+                               f"{hi:.6g} Hz")
+    return lo, hi
+
+
+def dominant_frequency(t, y, *, f_min: float | None = None,
+                       f_max: float | None = None) -> float:
+    """Frequency (Hz) of the strongest spectral line of y, to a small fraction of a bin.
+
+    t (n,) s, uniformly sampled; y (n,). The mean and a linear trend are removed, a Hann
+    window applied, the peak located on a 4× zero-padded FFT and then refined by maximising
+    the windowed discrete-time Fourier transform |Y(f)| (bounded scalar search). Searched
+    band: [f_min, f_max], default [2/T, Nyquist] with T the record length (the lowest
+    bins hold the window's leakage of the trend). On a pure sinusoid with 5 or more cycles
+    in the record the error is below 1e-6 relative (measured in tests/test_postprocess.py);
+    a damped or growing sinusoid or a second line within a few bins biases it by a part of
+    a bin 1/T. Raises PostprocessError when the band holds no line.
+    """
+    from scipy.optimize import minimize_scalar
+
+    t, y = _signal(t, y, min_samples=8)
+    dt = _uniform_step(t)
+    n = t.size
+    lo, hi = _spectrum_band(n, dt, f_min, f_max)
+    tau = t - t[0]
+    trend = np.polyfit(tau, y, 1)
+    yw = (y - np.polyval(trend, tau)) * np.hanning(n)
+    if not np.any(yw):
+        raise PostprocessError("y has no oscillation (constant or linear): no frequency")
+    n_fft = 1 << int(np.ceil(np.log2(4 * n)))
+    mag = np.abs(np.fft.rfft(yw, n_fft))
+    f = np.fft.rfftfreq(n_fft, dt)
+    band = np.flatnonzero((f >= lo) & (f <= hi))
+    if band.size == 0:
+        raise PostprocessError(f"no FFT bin between f_min = {lo:.6g} Hz and f_max = "
+                               f"{hi:.6g} Hz (record {n * dt:.6g} s, step {dt:.6g} s)")
+    k = band[np.argmax(mag[band])]
+    if (k == band[0] and k > 0 and mag[k - 1] > mag[k]) or (
+            k == band[-1] and k + 1 < f.size and mag[k + 1] > mag[k]):
+        raise PostprocessError(
+            f"the strongest line lies outside [{lo:.6g}, {hi:.6g}] Hz (record "
+            f"{n * dt:.6g} s): too short a record for its frequency, or the band is wrong")
+    df = f[1] - f[0]
+
+    def neg_power(freq: float) -> float:
+        return -abs(np.dot(yw, np.exp(-2j * np.pi * freq * tau))) ** 2
+
+    res = minimize_scalar(neg_power, bounds=(max(f[k] - df, 0.0), f[k] + df),
+                          method="bounded", options={"xatol": 1e-10 * max(f[k], df)})
+    return float(res.x)
+
+
+def harmonic_amplitudes(t, y, frequency_hz: float, n_harmonics: int = 3) -> np.ndarray:
+    """Amplitudes (n_harmonics,) of y at frequency_hz·(1, 2, …, n_harmonics).
+
+    Least-squares fit of a mean plus cosines and sines at the harmonics to t (n,) s, y (n,)
+    (any sampling). For the in-plane tip motion the ratio of the second to the first
+    harmonic tells whether it oscillates at the out-of-plane frequency or at twice it.
+    The record should hold whole cycles, or many of them, for the fit to be clean.
+    """
+    t, y = _signal(t, y)
+    f0 = _positive("frequency_hz", frequency_hz)
+    nh = int(_positive("n_harmonics", n_harmonics, integer=True))
+    phase = 2.0 * np.pi * f0 * (t - t[0])[:, None] * np.arange(1, nh + 1)[None, :]
+    basis = np.concatenate([np.ones((t.size, 1)), np.cos(phase), np.sin(phase)], axis=1)
+    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
+    return np.hypot(coef[1:nh + 1], coef[nh + 1:])
+
+
+# --------------------------------------------------------------------------- LCO amplitude
+
+@dataclass(frozen=True)
+class LcoAmplitude:
+    """The last steady cycles of a record (unit of y, s, Hz)."""
+
+    amplitude: float      # mean half peak-to-peak over the cycles used
+    mean: float           # mean centre line over the cycles used
+    period: float         # s
+    frequency_hz: float   # 1/period
+    n_cycles: int         # cycles used
+    spread: float         # (max - min)/mean of the per-cycle amplitudes used
+
+
+def lco_amplitude(t, y, *, n_cycles: int = 3) -> LcoAmplitude:
+    """Amplitude, mean and period of the last ``n_cycles`` complete cycles of y.
+
+    t (n,) s, y (n,): call it once with the tip velocity (amplitude in m/s, the paper's
+    Figs. 5–9) and once with the tip deflection (amplitude and mean tip deflection in m).
+    Raises PostprocessError when the record has fewer complete cycles.
+    """
+    m = int(_positive("n_cycles", n_cycles, integer=True))
+    peaks = cycle_peaks(t, y)
+    if peaks.n_cycles < m:
+        raise PostprocessError(f"the record holds {peaks.n_cycles} complete cycles: "
+                               f"n_cycles = {m} requested")
+    a = peaks.amplitude[-m:]
+    period = float(np.mean(peaks.period[-m:]))
+    amp = float(np.mean(a))
+    return LcoAmplitude(amplitude=amp, mean=float(np.mean(peaks.mean[-m:])), period=period,
+                        frequency_hz=1.0 / period, n_cycles=m,
+                        spread=float(np.ptp(a) / amp) if amp > 0 else 0.0)
+
+
+def growth_window(t, y, *, max_fraction: float = 0.5) -> slice:
+    """Samples of a growing record before its amplitude reaches max_fraction of its maximum.
+
+    t (n,) s, y (n,). For a record that grows toward a limit cycle, the damping fitted on
+    this window is the small-amplitude (linear) one; the saturation beyond it is not an
+    exponential. A record whose per-cycle amplitude does not grow returns slice(0, n).
+    """
+    t, y = _signal(t, y)
+    frac = _positive("max_fraction", max_fraction)
+    if frac > 1.0:
+        raise PostprocessError(f"max_fraction must be in (0, 1]: got {max_fraction!r}")
+    peaks = cycle_peaks(t, y)
+    a = peaks.amplitude
+    if a.size < 2 or a[-1] <= a[0]:
+        return slice(0, t.size)
+    above = np.flatnonzero(a >= frac * a.max())
+    return slice(0, int(np.searchsorted(t, peaks.time[above[0]], side="right")))
+
+
+# --------------------------------------------------------------------------- damping
+
+@dataclass(frozen=True)
+class Pole:
+    """One exponential of a matrix-pencil model (a conjugate pair counts once)."""
+
+    frequency_hz: float      # damped frequency Im(s)/2π, 0 for a real pole
+    damping_ratio: float     # -Re(s)/|s|
+    decay_rate: float        # -Re(s), 1/s (negative when growing)
+    amplitude: float         # at the first sample, unit of y (2|R| for a pair)
+    energy_fraction: float   # share of the model's energy over the record
+
+
+@dataclass(frozen=True)
+class DampingFit:
+    """Dominant mode of a transient fitted by the matrix pencil method."""
+
+    damping_ratio: float     # ζ, > 0 decaying, < 0 growing
+    frequency_hz: float      # damped frequency, Hz
+    decay_rate: float        # ζ·ω_n, 1/s
+    amplitude: float         # at the first sample, unit of y
+    poles: tuple[Pole, ...]  # every pole of the model, strongest first (dominant included)
+    order: int               # model order (complex poles, pairs counting twice)
+    singular_values: np.ndarray  # (k,) normalised singular values of the data matrix
+    n_samples: int           # samples the pencil used (after decimation)
+    decimation: int          # every decimation-th sample, after a linear-phase low-pass
+    residual: float          # rms(y - model)/rms(y) on the full record
+
+
+def _decimation_factor(n: int, dt: float, f_dominant: float | None, max_samples: int,
+                       samples_per_period: float) -> int:
+    q_size = int(np.ceil(n / max_samples))
+    if f_dominant is None or f_dominant <= 0.0:
+        return 1
+    q_period = int(np.floor(1.0 / (f_dominant * dt * samples_per_period)))
+    return max(1, min(q_size, q_period))
+
+
+def _lowpass_decimate(y: np.ndarray, q: int) -> tuple[np.ndarray, int]:
+    """Every q-th sample of y after a linear-phase FIR low-pass, 'valid' part only.
+
+    An FIR filter maps a sum of damped exponentials to a sum of the same exponentials with
+    new amplitudes, so the poles, hence damping and frequency, are unchanged. Returns the
+    decimated samples and the index of the original sample the first one belongs to.
+    """
+    if q == 1:
+        return y, 0
+    from scipy.signal import firwin
+
+    taps = firwin(8 * q + 1, 0.8 / q)
+    filtered = np.convolve(y, taps, mode="valid")      # sample i ↔ original i + 4q
+    return filtered[::q], 4 * q
+
+
+def _pencil_poles(x: np.ndarray, max_order: int, sv_tol: float,
+                  order: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete poles z (M,) of x (N,) by the SVD matrix pencil; and the normalised
+    singular values of the Hankel data matrix."""
+    n = x.size
+    pencil = n // 3
+    hankel = np.lib.stride_tricks.sliding_window_view(x, pencil + 1)   # (N-L, L+1)
+    _, s, vh = np.linalg.svd(hankel, full_matrices=False)
+    s_norm = s / s[0]
+    if order is None:
+        # white noise spreads its singular values evenly: the median is a noise level, and
+        # the largest noise value stays within ~2× of it (Marchenko–Pastur, here)
+        floor = max(sv_tol, 2.5 * float(np.median(s_norm)))
+        m = int(np.count_nonzero(s_norm > floor))
+        m = min(m, max_order, pencil)
+    else:
+        m = int(order)
+        if not 1 <= m <= pencil:
+            raise PostprocessError(f"order must be in [1, {pencil}] for {n} samples: "
+                                   f"got {order!r}")
+    v = vh[:m].conj().T                                                # (L+1, M)
+    z = np.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:])
+    return z, s_norm
+
+
+def fit_damping(t, y, *, max_order: int = 16, sv_tol: float = 1e-3,
+                order: int | None = None, max_samples: int = 600,
+                samples_per_period: float = 16.0, f_min: float | None = None,
+                remove_mean: bool = True) -> DampingFit:
+    """Damping ratio and frequency of the dominant mode of a transient (matrix pencil).
+
+    t (n,) s, uniformly sampled; y (n,). Steps:
+
+    1. the mean is removed (``remove_mean``); what stays of an offset is fitted by a real
+       pole near z = 1 and never chosen as dominant;
+    2. a long record is low-passed and decimated by an integer factor so that at most
+       ``max_samples`` samples remain, but no fewer than ``samples_per_period`` per period
+       of the dominant frequency (:func:`dominant_frequency`); the filter changes no pole;
+    3. the SVD matrix pencil with pencil parameter N/3: the model order is the number of
+       singular values above ``sv_tol`` times the largest (at most ``max_order``), or
+       ``order`` when given;
+    4. amplitudes by least squares on the full record; the dominant mode is the
+       oscillatory pole (frequency above ``f_min``, default one cycle per record) with the
+       largest energy over the record.
+
+    Accuracy: exact to round-off (~1e-9) on noise-free sums of damped sinusoids;
+    see tests/test_postprocess.py for the measured effect of noise. Raises
+    PostprocessError when no oscillatory pole is found.
+    """
+    t, y = _signal(t, y, min_samples=12)
+    dt = _uniform_step(t)
+    m_max = int(_positive("max_order", max_order, integer=True))
+    tol = _positive("sv_tol", sv_tol)
+    n_cap = int(_positive("max_samples", max_samples, integer=True))
+    spp = _positive("samples_per_period", samples_per_period)
+    if n_cap < 12:
+        raise PostprocessError(f"max_samples must be >= 12: got {max_samples!r}")
+    if spp < 3.0:
+        raise PostprocessError(f"samples_per_period must be >= 3: got {samples_per_period!r}")
+    duration = t[-1] - t[0]
+    lowest = 1.0 / duration if f_min is None else _positive("f_min", f_min, allow_zero=True)
+    x = y - np.mean(y) if remove_mean else y.copy()
+    scale = float(np.sqrt(np.mean(x * x)))
+    if scale == 0.0:
+        raise PostprocessError("y has no variation: no mode to fit")
+    try:
+        f_dom = dominant_frequency(t, x, f_min=lowest) if t.size > n_cap else None
+    except PostprocessError:
+        f_dom = None
+    q = _decimation_factor(t.size, dt, f_dom, n_cap, spp)
+    xd, first = _lowpass_decimate(x / scale, q)
+    if xd.size < 12:
+        raise PostprocessError(f"{xd.size} samples after decimation by {q}: too few")
+    dt_d = dt * q
+    z, s_norm = _pencil_poles(xd, m_max, tol, order)
+    s_cont = np.log(z.astype(complex)) / dt_d                          # (M,) 1/s
+    # amplitudes on the full record, with the poles at the original step
+    tau = (t - t[0])
+    basis = np.exp(np.outer(tau, s_cont))                              # (n, M)
+    r, *_ = np.linalg.lstsq(basis, x.astype(complex), rcond=None)
+    model = (basis @ r).real
+    residual = float(np.sqrt(np.mean((x - model) ** 2)) / scale)
+    energy = np.sum(np.abs(basis * r[None, :]) ** 2, axis=0)           # (M,)
+    keep = s_cont.imag >= 0.0                 # one of each conjugate pair, and real poles
+    pair = s_cont.imag > 0.0
+    energy_kept = np.where(pair, 2.0, 1.0) * energy
+    total = float(np.sum(energy_kept[keep])) or 1.0
+    poles = []
+    for i in np.flatnonzero(keep)[np.argsort(-energy_kept[keep])]:
+        s_i = s_cont[i]
+        freq = float(s_i.imag / (2.0 * np.pi)) if pair[i] else 0.0
+        ratio = float(-s_i.real / abs(s_i)) if abs(s_i) > 0.0 else 0.0
+        poles.append((Pole(frequency_hz=freq, damping_ratio=ratio,
+                           decay_rate=float(-s_i.real),
+                           amplitude=float((2.0 if pair[i] else 1.0) * abs(r[i])),
+                           energy_fraction=float(energy_kept[i] / total)), i))
+    oscillatory = [(p, i) for p, i in poles if p.frequency_hz > lowest]
+    if not oscillatory:
+        raise PostprocessError(
+            f"no oscillatory pole above {lowest:.6g} Hz among {len(poles)} fitted "
+            f"(model order {z.size}); record too short or not oscillating")
+    dominant, _ = oscillatory[0]
+    log.debug("matrix pencil: order %d, decimation %d, %d samples, residual %.2e",
+              z.size, q, xd.size, residual)
+    return DampingFit(damping_ratio=dominant.damping_ratio,
+                      frequency_hz=dominant.frequency_hz, decay_rate=dominant.decay_rate,
+                      amplitude=dominant.amplitude, poles=tuple(p for p, _ in poles),
+                      order=int(z.size), singular_values=s_norm[:max(m_max, z.size) + 4],
+                      n_samples=int(xd.size), decimation=q, residual=residual)
+
+
+# --------------------------------------------------------------------------- flutter onset
+
+@dataclass(frozen=True)
+class FlutterOnset:
+    """Flutter speed and frequency from a ramp; ``speed`` None (with ``reason``) if none."""
+
+    speed: float | None          # m/s
+    frequency_hz: float | None
+    method: str                  # "damping" | "amplitude"
+    reason: str
+    bracket: tuple[float | None, float] | None = None  # m/s, speeds either side
+    slope: float | None = None   # amplitude method: d(A²)/dU, (unit of A)²·s/m
+    residual: float | None = None  # amplitude method: rms misfit of A² / max A²
+    n_points: int = 0            # points the estimate rests on
+
+
+def _speed_series(U, values: dict[str, object]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """U (n,) and same-length series, as float arrays (None → NaN); U finite, > 0, distinct,
+    returned sorted by U."""
+    u = np.asarray(U, dtype=float)
+    if u.ndim != 1 or u.size == 0:
+        raise PostprocessError(f"U must be a non-empty 1-D array: got shape {u.shape}")
+    if not np.all(np.isfinite(u)) or np.any(u <= 0.0):
+        raise PostprocessError(f"U must be finite and > 0 m/s: got {u.tolist()}")
+    if np.unique(u).size != u.size:
+        raise PostprocessError(f"U must not repeat a speed (one branch at a time): got "
+                               f"{u.tolist()}")
+    out = {}
+    for name, v in values.items():
+        a = np.array([np.nan if x is None else x for x in np.atleast_1d(
+            np.asarray(v, dtype=object))], dtype=float)
+        if a.shape != u.shape:
+            raise PostprocessError(f"{name} must have the length of U ({u.size}): got "
+                                   f"{a.size}")
+        if np.any(np.isinf(a)):
+            raise PostprocessError(f"{name} must be finite or None/NaN: got {a.tolist()}")
+        out[name] = a
+    order = np.argsort(u)
+    return u[order], {k: a[order] for k, a in out.items()}
+
+
+def flutter_onset_from_damping(U, zeta, freq) -> FlutterOnset:
+    """Speed where the fitted damping ratio first falls through zero as U increases.
+
+    U (n,) m/s, distinct (one branch: pass the up branch); zeta (n,) damping ratios and
+    freq (n,) Hz of the dominant mode; None or NaN marks a point without a fit and is
+    skipped. Linear interpolation between the two bracketing points for the speed, and at
+    the same fraction for the frequency. A point with zeta exactly 0 is the onset.
+    """
+    u, s = _speed_series(U, {"zeta": zeta, "freq": freq})
+    ok = np.isfinite(s["zeta"])
+    u, z, f = u[ok], s["zeta"][ok], s["freq"][ok]
+    if u.size < 2:
+        return FlutterOnset(None, None, "damping", f"{u.size} points with a damping fit: "
+                            "2 needed", n_points=int(u.size))
+    zero = np.flatnonzero(z == 0.0)
+    cross = np.flatnonzero((z[:-1] > 0.0) & (z[1:] < 0.0))
+    first_zero = zero[0] if zero.size and (cross.size == 0 or zero[0] <= cross[0]) else None
+    if first_zero is not None:
+        i = int(first_zero)
+        return FlutterOnset(float(u[i]), float(f[i]) if np.isfinite(f[i]) else None,
+                            "damping", f"damping ratio is zero at U = {u[i]:.6g} m/s",
+                            bracket=(float(u[i]), float(u[i])), n_points=int(u.size))
+    if cross.size == 0:
+        sign = "positive" if np.all(z > 0) else "negative" if np.all(z < 0) else "mixed"
+        return FlutterOnset(None, None, "damping",
+                            f"damping ratio does not fall through zero between U = "
+                            f"{u[0]:.6g} and {u[-1]:.6g} m/s (all {sign})",
+                            n_points=int(u.size))
+    i = int(cross[0])
+    w = z[i] / (z[i] - z[i + 1])
+    speed = float(u[i] + w * (u[i + 1] - u[i]))
+    fi = f[i] + w * (f[i + 1] - f[i])
+    return FlutterOnset(speed, float(fi) if np.isfinite(fi) else None, "damping",
+                        f"damping ratio {z[i]:+.3g} at {u[i]:.6g} m/s, {z[i + 1]:+.3g} at "
+                        f"{u[i + 1]:.6g} m/s", bracket=(float(u[i]), float(u[i + 1])),
+                        n_points=int(u.size))
+
+
+def flutter_onset_from_amplitude(U, A, *, is_lco=None, freq=None) -> FlutterOnset:
+    """Onset speed from limit-cycle amplitude growth: A² = slope·(U − U_f) (supercritical Hopf).
+
+    U (n,) m/s, distinct; A (n,) LCO amplitudes (any unit); ``is_lco`` (n,) bool marks the
+    limit-cycle points (default: A finite and > 0; a decayed point has A None, NaN or 0).
+    Least squares of A² on U over the LCO points; ``residual`` is the rms misfit over
+    max A². ``freq`` (n,) Hz, optional: the frequency at onset is then extrapolated by a
+    line through the LCO frequencies. ``bracket`` is (highest non-LCO speed below U_f, or
+    None, lowest LCO speed); U_f outside it hints at a subcritical branch or a poor fit.
+    """
+    series = {"A": A}
+    if freq is not None:
+        series["freq"] = freq
+    if is_lco is not None:
+        mask = np.asarray(is_lco)
+        if mask.dtype != bool:
+            raise PostprocessError(f"is_lco must be booleans: got dtype {mask.dtype}")
+        series["is_lco"] = mask.astype(float)
+    u, s = _speed_series(U, series)
+    a = s["A"]
+    lco = (s["is_lco"] > 0.5) if is_lco is not None else (np.isfinite(a) & (a > 0.0))
+    lco &= np.isfinite(a)
+    n = int(np.count_nonzero(lco))
+    if n < 2:
+        return FlutterOnset(None, None, "amplitude",
+                            f"{n} limit-cycle point{'s' if n != 1 else ''}: 2 needed",
+                            n_points=n)
+    ul, a2 = u[lco], a[lco] ** 2
+    slope, intercept = np.polyfit(ul, a2, 1)
+    if slope <= 0.0:
+        return FlutterOnset(None, None, "amplitude",
+                            f"A² does not grow with U over the limit cycles (slope "
+                            f"{slope:.3g})", slope=float(slope), n_points=n)
+    speed = float(-intercept / slope)
+    residual = float(np.sqrt(np.mean((a2 - (slope * ul + intercept)) ** 2)) / a2.max())
+    below = u[~lco & (u < ul.min())]
+    bracket = (float(below.max()) if below.size else None, float(ul.min()))
+    f_on = None
+    if freq is not None:
+        fl = s["freq"][lco]
+        good = np.isfinite(fl)
+        if np.count_nonzero(good) >= 2:
+            f_on = float(np.polyval(np.polyfit(ul[good], fl[good], 1), speed))
+        elif np.count_nonzero(good) == 1:
+            f_on = float(fl[good][0])
+    return FlutterOnset(speed, f_on, "amplitude",
+                        f"A² linear in U over {n} limit cycles (U = {ul.min():.6g} to "
+                        f"{ul.max():.6g} m/s)", bracket=bracket, slope=float(slope),
+                        residual=residual, n_points=n)
