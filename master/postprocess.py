@@ -214,8 +214,9 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
     nonzero or drifting mean do not make spurious peaks; extrema on the first or last
     sample are dropped (they are the record's ends). Each extremum is refined by a parabola
     through the 2·half_width+1 samples around it (default: 3 samples on a clean signal,
-    1/16 of a period each side on a noisy one). On a clean sinusoid sampled 20 times per
-    period the amplitude is exact to ~1e-5 relative.
+    1/16 of a period each side on a noisy one). On a clean sinusoid the amplitude error is
+    ~1.4e-4 relative at 20 samples per period and falls as (samples per period)⁻⁴
+    (measured: 1.8e-8 at 177).
     """
     t, y = _signal(t, y)
     span = float(np.ptp(y))
@@ -340,10 +341,12 @@ def dominant_frequency(t, y, *, f_min: float | None = None,
     window applied, the peak located on a 4× zero-padded FFT and then refined by maximising
     the windowed discrete-time Fourier transform |Y(f)| (bounded scalar search). Searched
     band: [f_min, f_max], default [2/T, Nyquist] with T the record length (the lowest
-    bins hold the window's leakage of the trend). On a pure sinusoid with 5 or more cycles
-    in the record the error is below 1e-6 relative (measured in tests/test_postprocess.py);
-    a damped or growing sinusoid or a second line within a few bins biases it by a part of
-    a bin 1/T. Raises PostprocessError when the band holds no line.
+    bins hold the window's leakage of the trend). The peak is refined by a Hann-weighted
+    least-squares fit of a line plus one sinusoid, maximised over the frequency. On a
+    sinusoid plus a linear trend the result is exact to ~1e-8 relative with 3 or more cycles
+    in the record (measured in tests/test_postprocess.py); a damped or growing sinusoid or
+    a second line within a few bins 1/T biases it by a small part of a bin. Raises
+    PostprocessError when the band holds no line.
     """
     from scipy.optimize import minimize_scalar
 
@@ -370,11 +373,22 @@ def dominant_frequency(t, y, *, f_min: float | None = None,
             f"the strongest line lies outside [{lo:.6g}, {hi:.6g}] Hz (record "
             f"{n * dt:.6g} s): too short a record for its frequency, or the band is wrong")
     df = f[1] - f[0]
+    # refine: weighted least squares of a line plus one sinusoid, weights the Hann window;
+    # maximise the energy the fit explains (variable projection over f). The line is
+    # fitted jointly, so a trend does not leak into the sinusoid; the window keeps other
+    # lines out.
+    sw = np.sqrt(np.hanning(n + 2)[1:-1])
+    yw_ = sw * (y - np.mean(y))
+    scale_t = tau / tau[-1]
 
-    def neg_power(freq: float) -> float:
-        return -abs(np.dot(yw, np.exp(-2j * np.pi * freq * tau))) ** 2
+    def neg_explained(freq: float) -> float:
+        ph = 2.0 * np.pi * freq * tau
+        basis = sw[:, None] * np.stack([np.ones(n), scale_t, np.cos(ph), np.sin(ph)], 1)
+        coef = np.linalg.lstsq(basis, yw_, rcond=None)[0]
+        return -float(np.sum((basis @ coef) ** 2))
 
-    res = minimize_scalar(neg_power, bounds=(max(f[k] - df, 0.0), f[k] + df),
+    res = minimize_scalar(neg_explained, bounds=(max(f[k] - 2.0 * df, 0.5 * f[k]),
+                                                 f[k] + 2.0 * df),
                           method="bounded", options={"xatol": 1e-10 * max(f[k], df)})
     return float(res.x)
 

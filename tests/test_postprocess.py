@@ -1,0 +1,365 @@
+"""master.postprocess on synthetic signals with known answers.
+
+References are analytic: damped sinusoids y = A e^{-ζω_n t} cos(ω_d t + φ) with
+ω_d = ω_n √(1 − ζ²); the Stuart–Landau oscillator dz/dt = (σ + iω) z − (l + ic)|z|² z, whose
+amplitude r(t) and phase have a closed form (checked here against scipy's solve_ivp), with
+limit cycle r = √(σ/l) at the frequency (ω − cσ/l)/2π and small-amplitude damping ratio
+−σ/√(σ² + ω²); and A = k√(U − U_f) for a supercritical Hopf bifurcation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from master import postprocess as pp
+from master.postprocess import PostprocessError
+
+
+def damped(t, f_damped, zeta, amplitude=1.0, phase=0.3):
+    """Damped (ζ > 0) or growing (ζ < 0) sinusoid with damped frequency f_damped (Hz)."""
+    omega_n = 2.0 * np.pi * f_damped / np.sqrt(1.0 - zeta ** 2)
+    return amplitude * np.exp(-zeta * omega_n * t) * np.cos(2.0 * np.pi * f_damped * t + phase)
+
+
+# Stuart–Landau: growth rate σ (1/s), ω (rad/s), cubic saturation l, c (1/(m² s))
+SL = dict(sigma=1.5, omega=2.0 * np.pi * 9.0, l=4.0e3, c=2.0e4)
+SL_R = np.sqrt(SL["sigma"] / SL["l"])                                    # m
+SL_F = (SL["omega"] - SL["c"] * SL["sigma"] / SL["l"]) / (2.0 * np.pi)   # Hz
+SL_ZETA = -SL["sigma"] / np.hypot(SL["sigma"], SL["omega"])
+
+
+def stuart_landau(t, r0, offset=0.0):
+    """Re z(t) + offset of the Stuart–Landau oscillator started at z(0) = r0 (closed form)."""
+    s, l, c, om = SL["sigma"], SL["l"], SL["c"], SL["omega"]
+    k = s / (l * r0 ** 2) - 1.0
+    decay = np.exp(-2.0 * s * t)
+    r2 = (s / l) / (1.0 + k * decay)
+    r2_integral = (s / l) * (t + np.log((1.0 + k * decay) / (1.0 + k)) / (2.0 * s))
+    return np.sqrt(r2) * np.cos(om * t - c * r2_integral) + offset
+
+
+def test_stuart_landau_closed_form_matches_numerical_integration():
+    from scipy.integrate import solve_ivp
+
+    s, l, c, om = SL["sigma"], SL["l"], SL["c"], SL["omega"]
+
+    def rhs(_, u):
+        z = u[0] + 1j * u[1]
+        dz = (s + 1j * om) * z - (l + 1j * c) * abs(z) ** 2 * z
+        return [dz.real, dz.imag]
+
+    t = np.linspace(0.0, 8.0, 401)
+    r0 = 1e-3 * SL_R
+    sol = solve_ivp(rhs, (0.0, 8.0), [r0, 0.0], t_eval=t, rtol=1e-11, atol=1e-16,
+                    method="DOP853")
+    assert np.max(np.abs(sol.y[0] - stuart_landau(t, r0))) < 1e-7 * SL_R
+
+
+# --------------------------------------------------------------------------- cycle_peaks
+
+def test_cycle_peaks_of_a_sinusoid_with_offset():
+    f, dt = 11.3, 5e-4
+    t = np.arange(0.0, 2.0, dt)
+    y = 0.01 * np.cos(2 * np.pi * f * t) + 0.05
+    c = pp.cycle_peaks(t, y)
+    assert c.n_cycles == 21        # 23 maxima in (0, 2 s); the one at t = 0 is an end
+    np.testing.assert_allclose(c.amplitude, 0.01, rtol=1e-7)
+    np.testing.assert_allclose(c.period, 1 / f, rtol=1e-8)
+    np.testing.assert_allclose(c.mean, 0.05, rtol=1e-7)
+    np.testing.assert_allclose(c.t_max, np.arange(1, c.t_max.size + 1) / f, atol=1e-8)
+
+
+def test_cycle_peaks_accuracy_at_coarse_sampling():
+    """A three-point parabola: amplitude error ~1.4e-4 at 20 samples per period."""
+    f = 11.3
+    t = np.arange(0.0, 2.0, 1.0 / (20.0 * f))
+    c = pp.cycle_peaks(t, np.cos(2 * np.pi * f * t + 0.2))
+    assert c.n_cycles == 21
+    assert np.max(np.abs(c.amplitude - 1.0)) < 2e-4
+    np.testing.assert_allclose(c.period, 1 / f, rtol=1e-6)
+
+
+def test_cycle_peaks_ignore_noise_and_track_a_decay():
+    rng = np.random.default_rng(0)
+    f, dt = 11.3, 5e-4
+    t = np.arange(0.0, 2.0, dt)
+    clean = damped(t, f, 0.01) + 0.7
+    y = clean + 1e-3 * rng.standard_normal(t.size)
+    c = pp.cycle_peaks(t, y)
+    # no spurious extremum: the noisy record has the clean record's cycles
+    assert c.n_cycles == pp.cycle_peaks(t, clean).n_cycles == 21
+    envelope = np.exp(-0.01 * 2 * np.pi * f / np.sqrt(1 - 1e-4) * c.time)
+    # 1e-3 noise on amplitudes 1 to 0.25: per-cycle amplitudes within 1 % of the envelope
+    # (the envelope itself is sampled 1/2 cycle either side: bias ~ (ζωT)²/16 = 2e-4)
+    np.testing.assert_allclose(c.amplitude, envelope, rtol=1e-2)
+    np.testing.assert_allclose(c.mean, 0.7, atol=2e-3)
+
+
+def test_cycle_peaks_of_a_flat_signal_are_empty():
+    c = pp.cycle_peaks(np.arange(10.0), np.full(10, 3.0))
+    assert c.n_cycles == 0 and c.t_max.size == 0
+
+
+# --------------------------------------------------------------------------- steady_state
+
+def test_steady_state_verdicts_on_a_decay():
+    f, dt, zeta = 12.0, 5e-4, 0.02
+    t = np.arange(0.0, 6.0, dt)
+    y = 1e-2 * damped(t, f, zeta) - 3e-3
+    early = t < 1.0
+    s = pp.steady_state(t[early], y[early], decay_floor=1e-5, lco_change=0.01)
+    assert s.verdict == "transient"
+    # decay per cycle exp(-2πζ/√(1-ζ²)) - 1
+    assert s.change_per_cycle == pytest.approx(np.expm1(-2 * np.pi * zeta / np.sqrt(1 - zeta ** 2)),
+                                               rel=1e-3)
+    assert "decays" in s.reason
+    s = pp.steady_state(t, y, decay_floor=1e-5, lco_change=0.01)
+    assert s.verdict == "decayed" and s.amplitude < 1e-5
+    assert s.mean == pytest.approx(-3e-3, abs=1e-6)
+
+
+def test_steady_state_of_growth_to_a_limit_cycle():
+    dt = 5e-4
+    t = np.arange(0.0, 14.0, dt)
+    y = stuart_landau(t, 1e-3 * SL_R, offset=0.3 * SL_R)
+    floor = 1e-3 * SL_R
+    growing = pp.steady_state(t[t < 5.0], y[t < 5.0], decay_floor=floor, lco_change=2e-3)
+    assert growing.verdict == "transient" and growing.change_per_cycle > 0.05
+    assert "grows" in growing.reason
+    final = pp.steady_state(t, y, decay_floor=floor, lco_change=2e-3)
+    assert final.verdict == "lco"
+    assert abs(final.change_per_cycle) < 1e-6
+    assert final.period == pytest.approx(1 / SL_F, rel=1e-6)
+    assert final.mean == pytest.approx(0.3 * SL_R, rel=1e-6)
+
+
+def test_steady_state_with_too_few_cycles_or_no_motion():
+    t = np.linspace(0.0, 0.25, 501)
+    y = np.sin(2 * np.pi * 10.0 * t)            # maxima at 0.025, 0.125, 0.225 s: 2 cycles
+    s = pp.steady_state(t, y, decay_floor=1e-6, lco_change=0.01, min_cycles=3)
+    assert s.verdict == "transient" and "2 complete cycles, 3 needed" in s.reason
+    still = pp.steady_state(t, 2.0 + 1e-9 * t, decay_floor=1e-6, lco_change=0.01)
+    assert still.verdict == "decayed" and still.n_cycles == 0
+
+
+# --------------------------------------------------------------------------- frequency
+
+@pytest.mark.parametrize("cycles", [3.0, 5.0, 10.0, 30.0])
+def test_dominant_frequency_of_a_sinusoid_on_a_trend(cycles):
+    f, dt = 17.37, 5e-4
+    t = np.arange(0.0, cycles / f, dt)
+    y = 0.2 * np.cos(2 * np.pi * f * t + 1.1) + 3.0 + 0.5 * t
+    assert pp.dominant_frequency(t, y) == pytest.approx(f, rel=2e-8)
+
+
+def test_dominant_frequency_of_a_damped_and_of_a_two_line_signal():
+    f, dt = 11.3, 5e-4
+    t = np.arange(0.0, 2.0, dt)
+    assert pp.dominant_frequency(t, damped(t, f, 0.02)) == pytest.approx(f, rel=1e-6)
+    two = np.cos(2 * np.pi * f * t) + 0.3 * np.cos(2 * np.pi * 2.7 * f * t)
+    assert pp.dominant_frequency(t, two) == pytest.approx(f, rel=1e-7)
+    assert pp.dominant_frequency(t, two, f_min=2 * f) == pytest.approx(2.7 * f, rel=1e-7)
+
+
+def test_inplane_frequency_once_or_twice_the_outofplane_one():
+    """Corotational: in-plane tip motion at the bending frequency; von Kármán: in-plane
+    shortening ∝ u_z², at twice it."""
+    f, dt = 11.3, 5e-4
+    t = np.arange(0.0, 2.0, dt)
+    uz = 0.02 * np.sin(2 * np.pi * f * t)
+    ux_corotational = 1e-3 * np.sin(2 * np.pi * f * t + 0.4) - 2e-4
+    ux_von_karman = -2.0 * uz ** 2
+    f_out = pp.dominant_frequency(t, uz)
+    assert pp.dominant_frequency(t, ux_corotational) / f_out == pytest.approx(1.0, rel=1e-7)
+    assert pp.dominant_frequency(t, ux_von_karman) / f_out == pytest.approx(2.0, rel=1e-7)
+    h = pp.harmonic_amplitudes(t, ux_von_karman, f_out)
+    np.testing.assert_allclose(h, [0.0, 4e-4, 0.0], atol=1e-12)
+    h = pp.harmonic_amplitudes(t, ux_corotational, f_out)
+    np.testing.assert_allclose(h, [1e-3, 0.0, 0.0], atol=1e-12)
+
+
+# --------------------------------------------------------------------------- LCO amplitude
+
+def test_lco_amplitude_of_the_stuart_landau_limit_cycle():
+    dt = 5e-4
+    t = np.arange(0.0, 14.0, dt)
+    y = stuart_landau(t, 1e-3 * SL_R, offset=0.3 * SL_R)
+    a = pp.lco_amplitude(t, y, n_cycles=4)
+    assert a.amplitude == pytest.approx(SL_R, rel=1e-7)
+    assert a.mean == pytest.approx(0.3 * SL_R, rel=1e-6)
+    assert a.frequency_hz == pytest.approx(SL_F, rel=1e-6)
+    assert a.n_cycles == 4 and a.spread < 1e-6
+    # velocity by central differences: on the limit cycle r·sin(ω dt)/dt exactly
+    v = np.gradient(y, dt, edge_order=2)
+    omega = 2 * np.pi * SL_F
+    assert pp.lco_amplitude(t, v).amplitude == pytest.approx(SL_R * np.sin(omega * dt) / dt,
+                                                             rel=1e-7)
+
+
+def test_lco_amplitude_needs_the_cycles():
+    t = np.linspace(0.0, 0.25, 501)
+    with pytest.raises(PostprocessError, match="2 complete cycles: n_cycles = 3"):
+        pp.lco_amplitude(t, np.sin(2 * np.pi * 10.0 * t))
+
+
+# --------------------------------------------------------------------------- damping
+
+@pytest.mark.parametrize("zeta", [0.05, 0.01, -0.01, -0.03])
+def test_fit_damping_exact_on_clean_damped_sinusoids(zeta):
+    dt, f = 1e-3, 12.5
+    t = np.arange(0.0, 2.0, dt)
+    fit = pp.fit_damping(t, damped(t, f, zeta) + 0.4)
+    assert fit.damping_ratio == pytest.approx(zeta, rel=1e-9)
+    assert fit.frequency_hz == pytest.approx(f, rel=1e-12)
+    assert fit.amplitude == pytest.approx(1.0, rel=1e-9)
+    assert fit.decimation > 1 and fit.n_samples <= 600      # 2000 samples decimated
+    assert fit.residual < 1e-10
+    assert np.sign(fit.decay_rate) == np.sign(zeta)
+
+
+@pytest.mark.parametrize("zeta,bound", [(0.05, 6e-4), (0.02, 2e-4), (-0.02, 1e-5)])
+def test_fit_damping_with_one_percent_noise(zeta, bound):
+    """White noise of 1 % of the initial amplitude. Measured over 30 seeds: |Δζ| at most
+    3.2e-4, 8.2e-5 and 3.5e-6 for ζ = 0.05, 0.02, -0.02 (a fast decay leaves the least
+    signal above the noise); |Δf|/f at most 2.9e-4, 8.1e-5, 3.7e-6."""
+    dt, f = 1e-3, 12.5
+    t = np.arange(0.0, 2.0, dt)
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        y = damped(t, f, zeta) + 0.4 + 0.01 * rng.standard_normal(t.size)
+        fit = pp.fit_damping(t, y)
+        assert abs(fit.damping_ratio - zeta) < bound
+        assert fit.frequency_hz == pytest.approx(f, rel=bound)
+
+
+def test_fit_damping_two_modes():
+    dt = 1e-3
+    t = np.arange(0.0, 2.0, dt)
+    y = damped(t, 10.0, 0.02) + 0.3 * damped(t, 37.0, 0.05, phase=1.0)
+    fit = pp.fit_damping(t, y)
+    assert fit.frequency_hz == pytest.approx(10.0, rel=1e-12)
+    assert fit.damping_ratio == pytest.approx(0.02, rel=1e-9)
+    second = [p for p in fit.poles if abs(p.frequency_hz - 37.0) < 0.1]
+    assert len(second) == 1
+    assert second[0].damping_ratio == pytest.approx(0.05, rel=1e-9)
+    assert second[0].amplitude == pytest.approx(0.3, rel=1e-9)
+    assert fit.poles[0].frequency_hz == fit.frequency_hz       # strongest first
+    assert sum(p.energy_fraction for p in fit.poles) == pytest.approx(1.0)
+
+
+def test_fit_damping_on_the_growth_toward_a_limit_cycle():
+    """On the small-amplitude part of the growth the linear damping −σ/√(σ²+ω²) comes
+    back; the cubic term shifts it by ~(r/r_lco)²: measured 5.6e-5 relative here."""
+    dt = 5e-4
+    t = np.arange(0.0, 14.0, dt)
+    y = stuart_landau(t, 1e-3 * SL_R, offset=0.3 * SL_R)
+    window = pp.growth_window(t, y, max_fraction=0.1)
+    assert 0 < window.stop < t.size
+    fit = pp.fit_damping(t[window], y[window])
+    assert fit.damping_ratio < 0.0
+    assert fit.damping_ratio == pytest.approx(SL_ZETA, rel=1e-3)
+    assert fit.frequency_hz == pytest.approx(SL["omega"] / (2 * np.pi), rel=1e-4)
+
+
+def test_growth_window_keeps_a_decay_whole():
+    t = np.arange(0.0, 2.0, 1e-3)
+    assert pp.growth_window(t, damped(t, 10.0, 0.02)) == slice(0, t.size)
+
+
+def test_fit_damping_explicit_order_and_no_oscillation():
+    t = np.arange(0.0, 1.0, 1e-3)
+    # without mean removal a pure damped sinusoid is exactly one conjugate pair
+    fit = pp.fit_damping(t, damped(t, 20.0, 0.03), order=2, remove_mean=False)
+    assert fit.order == 2 and fit.damping_ratio == pytest.approx(0.03, rel=1e-9)
+    with pytest.raises(PostprocessError, match="no oscillatory pole"):
+        pp.fit_damping(t, np.exp(-3.0 * t))
+
+
+# --------------------------------------------------------------------------- onset
+
+def test_flutter_onset_from_a_linear_damping_crossing():
+    U = np.array([22.0, 20.0, 24.0, 26.0, 28.0])            # any order
+    zeta = 0.02 - 0.004 * (U - 20.0)                        # zero at 25 m/s
+    freq = 30.0 + 0.5 * (U - 20.0)
+    onset = pp.flutter_onset_from_damping(U, zeta, freq)
+    assert onset.speed == pytest.approx(25.0, rel=1e-12)
+    assert onset.frequency_hz == pytest.approx(32.5, rel=1e-12)
+    assert onset.bracket == (24.0, 26.0) and onset.method == "damping"
+
+
+def test_flutter_onset_from_damping_skips_missing_fits_and_reports_no_crossing():
+    onset = pp.flutter_onset_from_damping([20, 22, 24, 26], [0.02, None, np.nan, -0.01],
+                                          [30.0, 31.0, 32.0, 33.0])
+    assert onset.speed == pytest.approx(20.0 + 6.0 * 2 / 3) and onset.n_points == 2
+    assert onset.frequency_hz == pytest.approx(30.0 + 3.0 * 2 / 3)
+    none = pp.flutter_onset_from_damping([20, 22, 24], [0.03, 0.02, 0.01], [1, 1, 1])
+    assert none.speed is None and "all positive" in none.reason
+    exact = pp.flutter_onset_from_damping([20, 22, 24], [0.01, 0.0, -0.01], [1, 2, 3])
+    assert exact.speed == 22.0 and exact.frequency_hz == 2.0
+
+
+def test_flutter_onset_from_hopf_amplitude_growth():
+    U_f, k = 23.3, 0.04
+    U = np.arange(20.0, 30.5, 1.0)
+    A = np.where(U > U_f, k * np.sqrt(np.clip(U - U_f, 0.0, None)), 0.0)
+    freq = 31.0 + 0.2 * (U - U_f)
+    onset = pp.flutter_onset_from_amplitude(U, A, freq=freq)
+    assert onset.speed == pytest.approx(U_f, rel=1e-12)
+    assert onset.slope == pytest.approx(k ** 2, rel=1e-12)
+    assert onset.residual < 1e-12
+    assert onset.frequency_hz == pytest.approx(31.0, rel=1e-12)
+    assert onset.bracket == (23.0, 24.0) and onset.n_points == 7
+
+
+def test_flutter_onset_from_amplitude_needs_two_limit_cycles():
+    onset = pp.flutter_onset_from_amplitude([20, 22, 24], [None, 0.0, 0.01])
+    assert onset.speed is None and onset.reason == "1 limit-cycle point: 2 needed"
+    masked = pp.flutter_onset_from_amplitude([20, 22, 24], [1e-6, 2e-3, 3e-3],
+                                             is_lco=[False, True, True])
+    assert masked.n_points == 2 and masked.speed == pytest.approx(22.0 - 4e-6 / 5e-6 * 2.0)
+
+
+# --------------------------------------------------------------------------- bad input
+
+@pytest.mark.parametrize("call,match", [
+    (lambda: pp.cycle_peaks([0, 1, 2], [1, 2]), "same length"),
+    (lambda: pp.cycle_peaks([0, 1, 2], [1, np.nan, 2]), r"y must be finite: y\[1\] = nan"),
+    (lambda: pp.cycle_peaks([0, 2, 1], [1, 2, 3]), "t must increase strictly"),
+    (lambda: pp.cycle_peaks(np.zeros((2, 3)), np.zeros((2, 3))), "1-D"),
+    (lambda: pp.dominant_frequency(np.r_[0:1:0.01, 1.5], np.zeros(101)),
+     "uniformly sampled.*resample_uniform"),
+    (lambda: pp.fit_damping(np.arange(5.0), np.arange(5.0)), "at least 12"),
+    (lambda: pp.steady_state(np.arange(9.0), np.ones(9), decay_floor=-1, lco_change=0.1),
+     "decay_floor must be finite and > 0: got -1"),
+    (lambda: pp.steady_state(np.arange(9.0), np.ones(9), decay_floor=1, lco_change=0.1,
+                             min_cycles=1), "min_cycles must be >= 2"),
+    (lambda: pp.fit_damping(np.arange(50.0), np.sin(np.arange(50.0)), order=40),
+     r"order must be in \[1, 16\]"),
+    (lambda: pp.flutter_onset_from_damping([20, 20], [1, -1], [1, 1]), "must not repeat"),
+    (lambda: pp.flutter_onset_from_damping([20, -2], [1, -1], [1, 1]), "U must be finite and > 0"),
+    (lambda: pp.flutter_onset_from_damping([20, 22], [1, -1, 0], [1, 1]),
+     "zeta must have the length of U"),
+    (lambda: pp.flutter_onset_from_amplitude([20, 22], [1, 2], is_lco=[1, 0]),
+     "is_lco must be booleans"),
+    (lambda: pp.dominant_frequency(np.arange(100) * 1e-3, np.sin(np.arange(100)),
+                                   f_min=300, f_max=200), "frequency band is empty"),
+])
+def test_bad_input_raises_a_clear_error(call, match):
+    with pytest.raises(PostprocessError, match=match):
+        call()
+
+
+def test_postprocess_error_is_a_value_error():
+    assert issubclass(PostprocessError, ValueError)
+
+
+def test_resample_uniform_restores_a_grid_after_step_rejection():
+    # a record with a halved step in the middle, as step rejection leaves it
+    t = np.concatenate([np.arange(0.0, 0.5, 1e-3), np.arange(0.5, 0.6, 5e-4),
+                        np.arange(0.6, 1.0 + 1e-12, 1e-3)])
+    y = np.cos(2 * np.pi * 7.0 * t)
+    tu, yu = pp.resample_uniform(t, y, dt=1e-3)
+    assert tu.size == 1001 and tu[-1] == pytest.approx(1.0)
+    np.testing.assert_allclose(yu, np.cos(2 * np.pi * 7.0 * tu), atol=1e-8)
+    assert pp.dominant_frequency(tu, yu) == pytest.approx(7.0, rel=1e-7)
