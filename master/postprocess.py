@@ -756,3 +756,80 @@ def flutter_onset_from_amplitude(U, A, *, is_lco=None, freq=None) -> FlutterOnse
                         f"A² linear in U over {n} limit cycles (U = {ul.min():.6g} to "
                         f"{ul.max():.6g} m/s)", bracket=bracket, slope=float(slope),
                         residual=residual, n_points=n)
+
+
+# --------------------------------------------------------------------------- one ramp point
+
+def _tail(t: np.ndarray, peaks: CyclePeaks, n_cycles: int) -> np.ndarray:
+    """Boolean mask (n,) of the last n_cycles cycles (all of t when there are fewer)."""
+    if peaks.t_max.size > n_cycles:
+        return t >= peaks.t_max[-(n_cycles + 1)]
+    return np.ones(t.size, bool)
+
+
+def _or_none(what: str, func, *args, **kwargs):
+    try:
+        return func(*args, **kwargs)
+    except PostprocessError as exc:
+        log.info("%s not available: %s", what, exc)
+        return None
+
+
+def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
+                vz_floor: float, lco_change: float, min_cycles: int = 3,
+                n_cycles: int = 3, spectrum_cycles: int = 10) -> dict:
+    """The numbers of one speed of a ramp, keyed as a point of ``aefmu ramp --json``.
+
+    t (n,) s uniformly sampled over the dwell at this speed; tip_uz, tip_ux, tip_uy (n,) m;
+    tip_vz (n,) m/s; thickness h (m). The verdict is :func:`steady_state` of the tip
+    velocity (no static offset) with the floor ``vz_floor`` m/s. Returns a dict with
+
+    - ``verdict``, ``steady_reason``: the verdict and why;
+    - ``mean_tip_uz`` (m): centre line of u_z over the last ``n_cycles`` cycles;
+    - ``tip_vz_amplitude`` (m/s), ``tip_uz_amplitude_over_h`` (–): over the last
+      ``n_cycles`` cycles, only for a limit cycle (None otherwise);
+    - ``frequency_hz``: dominant frequency of u_z over the last ``spectrum_cycles`` cycles
+      for a limit cycle; the fitted mode's frequency otherwise;
+    - ``inplane_frequency_hz``: dominant frequency of the larger in-plane tip motion
+      (u_x or u_y) over the same cycles, limit cycles only;
+    - ``inplane_component``: "ux" or "uy", the one used;
+    - ``damping_ratio``: matrix-pencil fit of the tip velocity over the part of the dwell
+      before the amplitude reaches 0.2 of its maximum (:func:`growth_window`; the whole
+      dwell for a decay); None when no oscillatory mode is found.
+
+    A value that cannot be found is None, and the reason is logged at INFO level.
+    """
+    t, uz = _signal(t, tip_uz, name="tip_uz")
+    vz = _signal(t, tip_vz, name="tip_vz")[1]
+    ux = _signal(t, tip_ux, name="tip_ux")[1]
+    uy = _signal(t, tip_uy, name="tip_uy")[1]
+    h = _positive("thickness", thickness)
+    state = steady_state(t, vz, decay_floor=vz_floor, lco_change=lco_change,
+                         min_cycles=min_cycles)
+    peaks_uz = cycle_peaks(t, uz)
+    if peaks_uz.n_cycles:
+        mean_uz = float(np.mean(peaks_uz.mean[-n_cycles:]))
+    else:
+        mean_uz = float(np.mean(uz[t >= t[0] + 0.5 * (t[-1] - t[0])]))
+    window = growth_window(t, vz, max_fraction=0.2)
+    fit = _or_none("damping fit", fit_damping, t[window], vz[window])
+    point = {"verdict": state.verdict, "steady_reason": state.reason,
+             "mean_tip_uz": mean_uz, "tip_vz_amplitude": None,
+             "tip_uz_amplitude_over_h": None,
+             "frequency_hz": fit.frequency_hz if fit else None,
+             "inplane_frequency_hz": None, "inplane_component": None,
+             "damping_ratio": fit.damping_ratio if fit else None}
+    if state.verdict != LCO:
+        return point
+    v_amp = _or_none("tip v_z amplitude", lco_amplitude, t, vz, n_cycles=n_cycles)
+    u_amp = _or_none("tip u_z amplitude", lco_amplitude, t, uz, n_cycles=n_cycles)
+    tail = _tail(t, cycle_peaks(t, vz), spectrum_cycles)
+    inplane = max((("ux", ux), ("uy", uy)), key=lambda c: float(np.std(c[1][tail])))
+    point.update(
+        tip_vz_amplitude=v_amp.amplitude if v_amp else None,
+        tip_uz_amplitude_over_h=u_amp.amplitude / h if u_amp else None,
+        frequency_hz=_or_none("frequency", dominant_frequency, t[tail], uz[tail]),
+        inplane_frequency_hz=_or_none("in-plane frequency", dominant_frequency, t[tail],
+                                      inplane[1][tail]),
+        inplane_component=inplane[0])
+    return point

@@ -363,3 +363,37 @@ def test_resample_uniform_restores_a_grid_after_step_rejection():
     assert tu.size == 1001 and tu[-1] == pytest.approx(1.0)
     np.testing.assert_allclose(yu, np.cos(2 * np.pi * 7.0 * tu), atol=1e-8)
     assert pp.dominant_frequency(tu, yu) == pytest.approx(7.0, rel=1e-7)
+
+
+# --------------------------------------------------------------------------- speed_point
+
+def test_speed_point_of_a_limit_cycle_with_twice_the_frequency_in_plane():
+    dt, h = 5e-4, 1.6e-3
+    t = np.arange(0.0, 14.0, dt)
+    uz = stuart_landau(t, 1e-3 * SL_R, offset=0.3 * SL_R)
+    vz = np.gradient(uz, dt, edge_order=2)
+    ux = -40.0 * (uz - 0.3 * SL_R) ** 2            # von Kármán-like: at 2f
+    uy = 1e-3 * ux
+    p = pp.speed_point(t, uz, vz, ux, uy, h, vz_floor=1e-4, lco_change=2e-3)
+    omega = 2 * np.pi * SL_F
+    assert p["verdict"] == "lco"
+    assert p["tip_vz_amplitude"] == pytest.approx(SL_R * np.sin(omega * dt) / dt, rel=1e-7)
+    assert p["tip_uz_amplitude_over_h"] == pytest.approx(SL_R / h, rel=1e-7)
+    assert p["mean_tip_uz"] == pytest.approx(0.3 * SL_R, rel=1e-6)
+    assert p["frequency_hz"] == pytest.approx(SL_F, rel=1e-7)
+    assert p["inplane_component"] == "ux"
+    assert p["inplane_frequency_hz"] == pytest.approx(2 * SL_F, rel=1e-7)
+    assert p["damping_ratio"] == pytest.approx(SL_ZETA, rel=2e-3)   # measured 3.2e-4
+
+
+def test_speed_point_of_a_decay():
+    dt, h, f, zeta = 5e-4, 1.6e-3, 12.0, 0.03
+    t = np.arange(0.0, 4.0, dt)        # v_z amplitude 0.075 m/s decays to 9e-6 m/s
+    uz = 0.004 + 1e-3 * damped(t, f, zeta)
+    vz = np.gradient(uz, dt, edge_order=2)
+    p = pp.speed_point(t, uz, vz, 0.0 * t, 0.0 * t, h, vz_floor=1e-4, lco_change=1e-3)
+    assert p["verdict"] == "decayed"
+    assert p["tip_vz_amplitude"] is None and p["inplane_frequency_hz"] is None
+    assert p["damping_ratio"] == pytest.approx(zeta, rel=1e-6)
+    assert p["frequency_hz"] == pytest.approx(f, rel=1e-6)
+    assert p["mean_tip_uz"] == pytest.approx(0.004, abs=1e-7)
