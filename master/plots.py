@@ -82,7 +82,7 @@ def _thickness(h) -> float:
     return v
 
 
-def _speed_steps(steps, t: np.ndarray) -> list[tuple[float, float, str]]:
+def _speed_steps(steps) -> list[tuple[float, float, str]]:
     """[(t_start s, U m/s, branch)] from (t, U) or (t, U, branch) items, checked."""
     out = []
     for k, step in enumerate(steps or ()):
@@ -129,7 +129,7 @@ def plot_tip_history(path, t, tip_uz, tip_vz, thickness, speed_steps=None, *,
     t = _series("t", t)
     uz, vz = _series("tip_uz", tip_uz, t.size), _series("tip_vz", tip_vz, t.size)
     h = _thickness(thickness)
-    steps = _speed_steps(speed_steps, t)
+    steps = _speed_steps(speed_steps)
     fig, (a1, a2) = _figure(2)
     a1.plot(t, uz / h, lw=0.8, color="C0")
     a1.set_ylabel("tip $u_z/h$ (–)")
@@ -151,7 +151,7 @@ def plot_tip_components(path, t, tip_ux, tip_uy, tip_uz, thickness, speed_steps=
     comps = [("tip_uz", tip_uz, "$u_z/h$"), ("tip_ux", tip_ux, "$u_x/h$"),
              ("tip_uy", tip_uy, "$u_y/h$")]
     h = _thickness(thickness)
-    steps = _speed_steps(speed_steps, t)
+    steps = _speed_steps(speed_steps)
     fig, axes = _figure(3, height_per_row=2.0)
     for k, (ax, (name, values, label)) in enumerate(zip(axes, comps)):
         ax.plot(t, _series(name, values, t.size) / h, lw=0.7, color=f"C{k}")

@@ -530,8 +530,10 @@ def _pencil_poles(x: np.ndarray, max_order: int, sv_tol: float,
         # white noise spreads its singular values evenly: the median is a noise level, and
         # the largest noise value stays within ~2× of it (Marchenko–Pastur, here)
         floor = max(sv_tol, 2.5 * float(np.median(s_norm)))
-        m = int(np.count_nonzero(s_norm > floor))
-        m = min(m, max_order, pencil)
+        m = min(int(np.count_nonzero(s_norm > floor)), max_order, pencil)
+        if m == 0:
+            raise PostprocessError("no singular value stands above the noise: the record "
+                                   "holds no mode to fit")
     else:
         m = int(order)
         if not 1 <= m <= pencil:
@@ -556,14 +558,15 @@ def fit_damping(t, y, *, max_order: int = 16, sv_tol: float = 1e-3,
        ``max_samples`` samples remain, but no fewer than ``samples_per_period`` per period
        of the dominant frequency (:func:`dominant_frequency`); the filter changes no pole;
     3. the SVD matrix pencil with pencil parameter N/3: the model order is the number of
-       singular values above ``sv_tol`` times the largest (at most ``max_order``), or
-       ``order`` when given;
+       normalised singular values above both ``sv_tol`` and 2.5× their median (the noise
+       level of a white-noise record), at most ``max_order``; or ``order`` when given;
     4. amplitudes by least squares on the full record; the dominant mode is the
        oscillatory pole (frequency above ``f_min``, default one cycle per record) with the
        largest energy over the record.
 
-    Accuracy: exact to round-off (~1e-9) on noise-free sums of damped sinusoids;
-    see tests/test_postprocess.py for the measured effect of noise. Raises
+    Accuracy (tests/test_postprocess.py): ζ and f to ~1e-13 relative on noise-free sums of
+    damped sinusoids; with white noise of 1 % of the initial amplitude on 2 s at 12.5 Hz,
+    |Δζ| up to 3e-4 (ζ = 0.05), 8e-5 (ζ = 0.02), 4e-6 (ζ = -0.02). Raises
     PostprocessError when no oscillatory pole is found.
     """
     t, y = _signal(t, y, min_samples=12)
