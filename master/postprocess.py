@@ -377,15 +377,21 @@ def dominant_frequency(t, y, *, f_min: float | None = None,
     # maximise the energy the fit explains (variable projection over f). The line is
     # fitted jointly, so a trend does not leak into the sinusoid; the window keeps other
     # lines out.
-    sw = np.sqrt(np.hanning(n + 2)[1:-1])
-    yw_ = sw * (y - np.mean(y))
-    scale_t = tau / tau[-1]
+    w = np.hanning(n + 2)[1:-1]                        # weights, > 0 everywhere
+    yc = y - np.mean(y)
+    line = np.stack([np.ones(n), tau / tau[-1]])       # (2, n) fixed columns
+    wline = line * w
+    g_line = wline @ line.T                            # (2, 2) normal-equation blocks
+    b_line = wline @ yc
 
     def neg_explained(freq: float) -> float:
         ph = 2.0 * np.pi * freq * tau
-        basis = sw[:, None] * np.stack([np.ones(n), scale_t, np.cos(ph), np.sin(ph)], 1)
-        coef = np.linalg.lstsq(basis, yw_, rcond=None)[0]
-        return -float(np.sum((basis @ coef) ** 2))
+        trig = np.stack([np.cos(ph), np.sin(ph)])      # (2, n)
+        wtrig = trig * w
+        gram = np.block([[g_line, wline @ trig.T], [wtrig @ line.T, wtrig @ trig.T]])
+        rhs = np.concatenate([b_line, wtrig @ yc])
+        coef = np.linalg.solve(gram, rhs)
+        return -float(coef @ rhs)                      # weighted energy of the fit
 
     res = minimize_scalar(neg_explained, bounds=(max(f[k] - 2.0 * df, 0.5 * f[k]),
                                                  f[k] + 2.0 * df),
