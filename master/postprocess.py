@@ -812,6 +812,7 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
     vz = _signal(t, tip_vz, name="tip_vz")[1]
     ux = _signal(t, tip_ux, name="tip_ux")[1]
     uy = _signal(t, tip_uy, name="tip_uy")[1]
+    _uniform_step(t)
     h = _positive("thickness", thickness)
     state = steady_state(t, vz, decay_floor=vz_floor, lco_change=lco_change,
                          min_cycles=min_cycles)

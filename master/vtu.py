@@ -8,11 +8,9 @@ only snapshots that exist.
 
 Typical use in a run (one collection per part)::
 
-    entries = []
-    name = f"structure_{k:05d}.vtu"
-    write_structure_vtu(out / name, nodes, elements, u, vz=vz, p=p)
-    entries.append((t, name))
-    write_pvd(out / "structure.pvd", entries)
+    structure = PvdSeries(out, "structure")        # out/structure.pvd, out/structure/*.vtu
+    path = write_structure_vtu(structure.next_path(), nodes, elements, u, vz=vz, p=p)
+    structure.add(t, path)
 """
 
 from __future__ import annotations
@@ -248,3 +246,67 @@ def write_pvd(path, entries: Sequence) -> Path:
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
     return path
+
+
+def read_pvd(path) -> list[tuple[float, str, int]]:
+    """Entries (time s, file as stored, part) of a ``.pvd`` collection, in file order."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise VtuError(f"cannot read the collection {str(path)!r}: {exc}") from exc
+    if root.tag != "VTKFile" or root.get("type") != "Collection":
+        raise VtuError(f"{str(path)!r} is not a VTK collection (.pvd) file")
+    out = []
+    for ds in root.iter("DataSet"):
+        try:
+            out.append((float(ds.get("timestep")), str(ds.get("file")),
+                        int(ds.get("part") or 0)))
+        except (TypeError, ValueError):
+            raise VtuError(f"{str(path)!r}: bad DataSet {ds.attrib}") from None
+    return out
+
+
+class PvdSeries:
+    """Snapshots of one part (``structure``, ``aero``…) kept as DIR/NAME.pvd indexing
+    DIR/NAME/NAME_00000.vtu, … by time.
+
+    Opening a folder that already holds the collection continues it (a resumed run):
+    :meth:`drop_after` then forgets the snapshots a resumed run will write again.
+    """
+
+    def __init__(self, directory, name: str):
+        if not name or any(c in name for c in "/\\") or name.startswith("."):
+            raise VtuError(f"name must be a plain file stem: got {name!r}")
+        self.directory = Path(directory)
+        self.name = name
+        self.pvd = self.directory / f"{name}.pvd"
+        self.entries: list[tuple[float, str, int]] = (
+            read_pvd(self.pvd) if self.pvd.exists() else [])
+
+    def next_path(self) -> Path:
+        """Where the next snapshot goes (its folder is created)."""
+        folder = self.directory / self.name
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder / f"{self.name}_{len(self.entries):05d}.vtu"
+
+    def add(self, time: float, path) -> Path:
+        """Index the snapshot written at ``path`` at ``time`` (s); rewrites the .pvd."""
+        time = float(time)
+        if self.entries and not time > self.entries[-1][0]:
+            raise VtuError(f"snapshot times must increase: {time!r} s after "
+                           f"{self.entries[-1][0]!r} s")
+        if not Path(path).exists():
+            raise VtuError(f"snapshot {str(path)!r} does not exist: write it first")
+        rel = Path(path).resolve().relative_to(self.directory.resolve()).as_posix()
+        self.entries.append((time, rel, 0))
+        return write_pvd(self.pvd, self.entries)
+
+    def drop_after(self, time: float) -> None:
+        """Forget (and delete) the snapshots later than ``time`` (s); rewrites the .pvd."""
+        keep = [e for e in self.entries if e[0] <= float(time)]
+        for _, rel, _ in self.entries[len(keep):]:
+            (self.directory / rel).unlink(missing_ok=True)
+        self.entries = keep
+        write_pvd(self.pvd, self.entries)

@@ -299,3 +299,28 @@ def test_missing_meshio_names_the_extra(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "meshio", None)         # import meshio → ImportError
     with pytest.raises(VtuError, match=r"install aefmu\[vtu\]"):
         vtu.write_structure_vtu(tmp_path / "a.vtu", *small_mesh(), np.zeros((6, 3)))
+
+
+def test_pvd_series_continues_and_drops_after_a_resume_time(tmp_path, meshio):
+    nodes, elements = small_mesh()
+    series = vtu.PvdSeries(tmp_path, "structure")
+    for t in (0.0, 0.1, 0.2, 0.3):
+        series.add(t, vtu.write_structure_vtu(series.next_path(), nodes, elements,
+                                              np.full((6, 3), t)))
+    assert [e[1] for e in vtu.read_pvd(tmp_path / "structure.pvd")] == [
+        f"structure/structure_{k:05d}.vtu" for k in range(4)]
+    resumed = vtu.PvdSeries(tmp_path, "structure")          # a resumed run reopens it
+    assert [e[0] for e in resumed.entries] == [0.0, 0.1, 0.2, 0.3]
+    resumed.drop_after(0.15)
+    assert not (tmp_path / "structure" / "structure_00002.vtu").exists()
+    path = vtu.write_structure_vtu(resumed.next_path(), nodes, elements, np.zeros((6, 3)))
+    assert path.name == "structure_00002.vtu"
+    resumed.add(0.2, path)
+    assert [e[0] for e in vtu.read_pvd(resumed.pvd)] == [0.0, 0.1, 0.2]
+    with pytest.raises(VtuError, match="snapshot times must increase"):
+        resumed.add(0.2, path)
+    with pytest.raises(VtuError, match="name must be a plain file stem"):
+        vtu.PvdSeries(tmp_path, "../x")
+    (tmp_path / "bad.pvd").write_text("<VTKFile type='PolyData'/>")
+    with pytest.raises(VtuError, match="not a VTK collection"):
+        vtu.read_pvd(tmp_path / "bad.pvd")

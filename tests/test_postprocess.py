@@ -418,3 +418,10 @@ def test_noisy_limit_cycle_is_recognised():
         a = pp.lco_amplitude(t, y)
         assert a.amplitude == pytest.approx(SL_R, rel=3e-3)
         assert a.frequency_hz == pytest.approx(SL_F, rel=2e-3)
+
+
+def test_speed_point_wants_a_uniform_grid():
+    t = np.r_[0:1:0.001, 1.0005]
+    y = np.sin(2 * np.pi * 10 * t)
+    with pytest.raises(PostprocessError, match="resample_uniform"):
+        pp.speed_point(t, y, y, y, y, 1e-3, vz_floor=1e-3, lco_change=0.01)
