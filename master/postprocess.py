@@ -15,6 +15,12 @@ Conventions:
 - frequencies are in Hz; a fitted mode's ``frequency_hz`` is its damped frequency ω_d/2π,
   the one the signal shows.
 
+Entry points: :func:`cycle_peaks`, :func:`steady_state` (the ramp's "hold until steady"),
+:func:`dominant_frequency` and :func:`harmonic_amplitudes`, :func:`lco_amplitude`,
+:func:`growth_window` and :func:`fit_damping`, :func:`flutter_onset_from_damping` and
+:func:`flutter_onset_from_amplitude`, and :func:`speed_point`, which gathers the numbers of
+one ramp speed under the keys of ``aefmu ramp --json``.
+
 The damping fit is the matrix pencil method of Hua & Sarkar (IEEE Trans. ASSP 38, 1990),
 in its SVD form (Sarkar & Pereira, IEEE Antennas Propag. Mag. 37, 1995).
 """
@@ -40,7 +46,8 @@ class PostprocessError(AefmuError, ValueError):
 
 # --------------------------------------------------------------------------- validation
 
-def _signal(t, y, *, min_samples: int = 3, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
+def _signal(t, y, *, min_samples: int = 3,
+            name: str = "y") -> tuple[np.ndarray, np.ndarray]:
     """(t, y) as float arrays (n,), checked: 1-D, same length, finite, t increasing."""
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -76,7 +83,8 @@ def _uniform_step(t: np.ndarray) -> float:
     return float(dt)
 
 
-def _positive(name: str, value, *, integer: bool = False, allow_zero: bool = False) -> float:
+def _positive(name: str, value, *, integer: bool = False,
+              allow_zero: bool = False) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -596,7 +604,7 @@ def fit_damping(t, y, *, max_order: int = 16, sv_tol: float = 1e-3,
     except PostprocessError:
         f_dom = None
     q = _decimation_factor(t.size, dt, f_dom, n_cap, spp)
-    xd, first = _lowpass_decimate(x / scale, q)
+    xd, _ = _lowpass_decimate(x / scale, q)
     if xd.size < 12:
         raise PostprocessError(f"{xd.size} samples after decimation by {q}: too few")
     dt_d = dt * q
