@@ -126,6 +126,21 @@ def noise_level(y) -> float:
     return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
 
 
+def _noise_dominated(y: np.ndarray) -> bool:
+    """Whether white noise, not the signal, makes the third differences of y (n,).
+
+    For white noise MAD(Δ⁴y)/MAD(Δ³y) = √(70/20) ≈ 1.87; for a sinusoid sampled N times
+    per period it is 2 sin(π/N) < 1.2 for N > 5.
+    """
+    if y.size < 16:
+        return False
+    d3 = np.diff(y, 3)
+    d4 = np.diff(d3)
+    m3 = np.median(np.abs(d3 - np.median(d3)))
+    m4 = np.median(np.abs(d4 - np.median(d4)))
+    return bool(m3 > 0.0 and m4 > 1.2 * m3)
+
+
 # --------------------------------------------------------------------------- cycles
 
 @dataclass(frozen=True)
@@ -186,8 +201,9 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
             ) -> tuple[np.ndarray, np.ndarray]:
     """Sub-sample (time, value) of extrema at sample indices idx (k,).
 
-    A parabola fitted by least squares to the 2·half_width+1 samples around each extremum
-    (through three samples when half_width = 1). Falls back to the sample where the
+    A quartic fitted by least squares to the 2·half_width+1 samples around each extremum
+    (half_width >= 2; interpolating when half_width = 2), its vertex found by Newton's
+    method from the vertex of the quadratic part. Falls back to the sample where the
     vertex leaves the window.
     """
     if idx.size == 0:
@@ -199,16 +215,22 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
     scale = np.max(np.abs(tau), axis=1, keepdims=True)
     scale[scale == 0.0] = 1.0
     s = tau / scale                                                   # (k, 2w+1) in [-1, 1]
-    basis = np.stack([np.ones_like(s), s, s * s], axis=-1)            # (k, 2w+1, 3)
+    basis = s[..., None] ** np.arange(5)                              # (k, 2w+1, 5)
     ata = np.einsum("kni,knj->kij", basis, basis)
     aty = np.einsum("kni,kn->ki", basis, y[win])
-    c = np.linalg.solve(ata, aty[..., None])[..., 0]                  # (k, 3)
+    c = np.linalg.solve(ata, aty[..., None])[..., 0]                  # (k, 5)
     t_out, y_out = t[idx].astype(float), y[idx].astype(float)
     ok = np.abs(c[:, 2]) > 0.0
-    vertex = np.where(ok, -c[:, 1] / np.where(ok, 2.0 * c[:, 2], 1.0), 0.0)
-    ok &= np.abs(vertex) <= 1.0
-    t_out[ok] = tc[ok, 0] + vertex[ok] * scale[ok, 0]
-    y_out[ok] = c[ok, 0] + c[ok, 1] * vertex[ok] + c[ok, 2] * vertex[ok] ** 2
+    v = np.where(ok, -c[:, 1] / np.where(ok, 2.0 * c[:, 2], 1.0), 0.0)
+    for _ in range(8):                                                # Newton on p'(v) = 0
+        d1 = c[:, 1] + v * (2 * c[:, 2] + v * (3 * c[:, 3] + v * 4 * c[:, 4]))
+        d2 = 2 * c[:, 2] + v * (6 * c[:, 3] + v * 12 * c[:, 4])
+        step = np.where(d2 != 0.0, d1 / np.where(d2 != 0.0, d2, 1.0), 0.0)
+        v = np.clip(v - step, -2.0, 2.0)
+    ok &= np.abs(v) <= 1.0
+    value = c[:, 0] + v * (c[:, 1] + v * (c[:, 2] + v * (c[:, 3] + v * c[:, 4])))
+    t_out[ok] = tc[ok, 0] + v[ok] * scale[ok, 0]
+    y_out[ok] = value[ok]
     return t_out, y_out
 
 
@@ -220,11 +242,12 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
     signal has turned back from it by more than ``hysteresis`` (unit of y; default 8× the
     noise level of :func:`noise_level`, at least 1e-9 of the range of y), so noise and a
     nonzero or drifting mean do not make spurious peaks; extrema on the first or last
-    sample are dropped (they are the record's ends). Each extremum is refined by a parabola
-    through the 2·half_width+1 samples around it (default: 3 samples on a clean signal,
-    1/16 of a period each side on a noisy one). On a clean sinusoid the amplitude error is
-    ~1.4e-4 relative at 20 samples per period and falls as (samples per period)⁻⁴
-    (measured: 1.8e-8 at 177).
+    sample are dropped (they are the record's ends). Each extremum is refined by a quartic
+    fitted to the 2·half_width+1 samples around it: by default through 5 samples on a
+    smooth signal, and by least squares over 1/16 of a period each side where white noise
+    dominates the signal's third differences. On a clean sinusoid the amplitude error is
+    1.4e-4 relative at 10 samples per period, 3e-6 at 20, ~1e-8 at 30–50, 1e-11 at 120
+    (measured in tests/test_postprocess.py).
     """
     t, y = _signal(t, y)
     span = float(np.ptp(y))
@@ -241,10 +264,11 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
     imin = np.array([i for i in imin if 0 < i < y.size - 1], dtype=int)
     if half_width is None:
         spacing = np.median(np.diff(imax)) if imax.size > 1 else 0.0
-        noisy = sigma > 1e-4 * span
-        half_width = max(1, int(round(spacing / 16.0))) if noisy else 1
+        half_width = max(2, int(round(spacing / 16.0))) if _noise_dominated(y) else 2
     else:
         half_width = int(_positive("half_width", half_width, integer=True))
+        if half_width < 2:
+            raise PostprocessError(f"half_width must be >= 2: got {half_width}")
     t_max, y_max = _refine(t, y, imax, half_width)
     t_min, y_min = _refine(t, y, imin, half_width)
     if t_max.size < 2:

@@ -64,20 +64,23 @@ def test_cycle_peaks_of_a_sinusoid_with_offset():
     y = 0.01 * np.cos(2 * np.pi * f * t) + 0.05
     c = pp.cycle_peaks(t, y)
     assert c.n_cycles == 21        # 23 maxima in (0, 2 s); the one at t = 0 is an end
-    np.testing.assert_allclose(c.amplitude, 0.01, rtol=1e-7)
-    np.testing.assert_allclose(c.period, 1 / f, rtol=1e-8)
-    np.testing.assert_allclose(c.mean, 0.05, rtol=1e-7)
-    np.testing.assert_allclose(c.t_max, np.arange(1, c.t_max.size + 1) / f, atol=1e-8)
+    np.testing.assert_allclose(c.amplitude, 0.01, rtol=1e-10)
+    np.testing.assert_allclose(c.period, 1 / f, rtol=1e-10)
+    np.testing.assert_allclose(c.mean, 0.05, rtol=1e-10)
+    np.testing.assert_allclose(c.t_max, np.arange(1, c.t_max.size + 1) / f, atol=1e-10)
 
 
-def test_cycle_peaks_accuracy_at_coarse_sampling():
-    """A three-point parabola: amplitude error ~1.4e-4 at 20 samples per period."""
+@pytest.mark.parametrize("samples_per_period,bound", [(10, 2e-4), (20, 5e-6), (50, 5e-8),
+                                                      (177, 1e-10)])
+def test_cycle_peaks_accuracy_against_sampling(samples_per_period, bound):
+    """A quartic through five samples: amplitude error measured 1.4e-4, 2.9e-6, 1.5e-8 and
+    3.6e-12 at 10, 20, 50 and 177 samples per period."""
     f = 11.3
-    t = np.arange(0.0, 2.0, 1.0 / (20.0 * f))
+    t = np.arange(0.0, 2.0, 1.0 / (samples_per_period * f))
     c = pp.cycle_peaks(t, np.cos(2 * np.pi * f * t + 0.2))
     assert c.n_cycles == 21
-    assert np.max(np.abs(c.amplitude - 1.0)) < 2e-4
-    np.testing.assert_allclose(c.period, 1 / f, rtol=1e-6)
+    assert np.max(np.abs(c.amplitude - 1.0)) < bound
+    np.testing.assert_allclose(c.period, 1 / f, rtol=10 * bound)
 
 
 def test_cycle_peaks_ignore_noise_and_track_a_decay():
