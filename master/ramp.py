@@ -7,8 +7,8 @@ is held until the response is steady, then the speed steps to the next one:
   of ``disturbance_pa`` (default 2 Pa) with a half-sine shape over ``disturbance_s``
   (default 10 ms) on the structure — so that the damping can be fitted at every speed,
   below flutter as well as above;
-* the hold ends when the tip deflection has **decayed** below ``decay_floor_h`` (default
-  0.01) thicknesses, or has settled into an **LCO** whose amplitude changes by less than
+* the hold ends when the tip velocity has **decayed** below ``decay_floor_vz`` (default
+  1 mm/s), or has settled into an **LCO** whose amplitude changes by less than
   ``lco_change`` (default 1 %) per cycle, or after ``dwell`` seconds (default 2 s);
   no verdict is taken before ``min_dwell`` (default 0.3 s);
 * with ``down`` the speeds are run again from the highest back to the lowest (the
@@ -96,7 +96,7 @@ class RampOptions:
     down: bool = False
     dwell: float = 2.0
     min_dwell: float = 0.3
-    decay_floor_h: float = 0.01
+    decay_floor_vz: float = 1e-3
     lco_change: float = 0.01
     disturbance_pa: float = 2.0
     disturbance_s: float = 0.01
@@ -106,7 +106,7 @@ class RampOptions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speeds", check_speeds(self.speeds))
-        for name in ("dwell", "min_dwell", "decay_floor_h", "lco_change", "disturbance_s",
+        for name in ("dwell", "min_dwell", "decay_floor_vz", "lco_change", "disturbance_s",
                      "check_interval", "vtu_interval"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -152,54 +152,46 @@ class Progress:
 
 def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness: float,
                     t_start: float, options: RampOptions, iterations: np.ndarray,
-                    rejections: np.ndarray, verdict: str) -> dict:
-    """The summary of one speed hold (keys of the ``aefmu ramp --json`` points)."""
-    uz, vz, ux = tips["tip_uz"], tips["tip_vz"], tips["tip_ux"]
-    point = {"U": U, "branch": branch, "state": verdict,
+                    rejections: np.ndarray) -> dict:
+    """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
+    ``state``, ``steady_reason``, ``inplane_component``, ``t_start`` and ``t_end``).
+
+    The samples after the disturbance pulse are resampled onto the base step first:
+    rejected steps leave a record with halved steps in places.
+    """
+    point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
              "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
-             "frequency_hz": None, "inplane_frequency_hz": None, "damping_ratio": None,
-             "damping_frequency_hz": None,
+             "frequency_hz": None, "inplane_frequency_hz": None, "inplane_component": None,
+             "damping_ratio": None,
              "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
              "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
              "t_end": float(t[-1]) if len(t) else t_start}
-    if len(t) < 16:
+    after = t >= t_start + options.disturbance_s - 1e-12
+    if after.sum() < 32:
         return point
-    after = t >= t_start + options.disturbance_s
-    ta, uza = t[after], uz[after]
-    point["mean_tip_uz"] = float(np.mean(uza[-max(8, len(uza) // 4):]))
-    amp = _safe(pp.lco_amplitude, ta, uza)
-    amp_v = _safe(pp.lco_amplitude, ta, vz[after])
-    if amp is not None:
-        point["mean_tip_uz"] = float(amp.mean)
-        point["tip_uz_amplitude_over_h"] = float(amp.amplitude) / thickness
-    if amp_v is not None:
-        point["tip_vz_amplitude"] = float(amp_v.amplitude)
-    f = _safe(pp.dominant_frequency, ta, uza)
-    point["frequency_hz"] = None if f is None else float(f)
-    f_in = _safe(pp.dominant_frequency, ta, ux[after])
-    point["inplane_frequency_hz"] = None if f_in is None else float(f_in)
-    fit = _fit_transient(ta, uza, thickness, verdict)
-    if fit is not None:
-        point["damping_ratio"] = float(fit.damping_ratio)
-        point["damping_frequency_hz"] = float(fit.frequency_hz)
+    ta = t[after]
+    channels = {}
+    for name in ("tip_uz", "tip_vz", "tip_ux", "tip_uy"):
+        ta_u, channels[name] = pp.resample_uniform(ta, tips[name][after])
+    try:
+        numbers = pp.speed_point(ta_u, channels["tip_uz"], channels["tip_vz"],
+                                 channels["tip_ux"], channels["tip_uy"], thickness,
+                                 vz_floor=options.decay_floor_vz,
+                                 lco_change=options.lco_change)
+    except pp.PostprocessError as err:
+        point["steady_reason"] = str(err)
+        return point
+    point["state"] = numbers.pop("verdict")
+    point.update(numbers)
     return point
 
 
-def _safe(fn, *args):
+def _safe(fn, *args, **kwargs):
     try:
-        return fn(*args)
+        return fn(*args, **kwargs)
     except pp.PostprocessError as err:
         log.info("%s: %s", fn.__name__, err)
         return None
-
-
-def _fit_transient(t, uz, thickness, verdict):
-    """Matrix-pencil fit on the linear part of the transient: for a response growing
-    toward a limit cycle, the samples before the amplitude reaches half its maximum."""
-    window = _safe(pp.growth_window, t, uz)
-    if window is not None and window.stop - (window.start or 0) >= 32:
-        t, uz = t[window], uz[window]
-    return _safe(pp.fit_damping, t, uz)
 
 
 def flutter_onsets(points: list[dict]) -> dict:
@@ -207,13 +199,12 @@ def flutter_onsets(points: list[dict]) -> dict:
     up = [p for p in points if p["branch"] == "up"]
     U = np.array([p["U"] for p in up])
     zeta = np.array([np.nan if p["damping_ratio"] is None else p["damping_ratio"] for p in up])
-    freq = np.array([np.nan if p["damping_frequency_hz"] is None
-                     else p["damping_frequency_hz"] for p in up])
+    freq = np.array([np.nan if p["frequency_hz"] is None else p["frequency_hz"]
+                     for p in up])
     result = {"flutter_speed": None, "flutter_frequency_hz": None,
               "flutter_speed_from_amplitude": None}
-    ok = np.isfinite(zeta)
-    if ok.sum() >= 2:
-        crossing = _safe(pp.flutter_onset_from_damping, U[ok], zeta[ok], freq[ok])
+    if np.isfinite(zeta).sum() >= 2:
+        crossing = _safe(pp.flutter_onset_from_damping, U, zeta, freq)
         if crossing is not None and crossing.speed is not None:
             result["flutter_speed"] = float(crossing.speed)
             result["flutter_frequency_hz"] = (None if crossing.frequency_hz is None
@@ -365,7 +356,7 @@ class Ramp:
             t = h.array("t", first)
             elapsed = run.t - t_start
             if elapsed >= o.min_dwell - 1e-12:
-                verdict = self._verdict(t, h.array("tip_uz", first), t_start)
+                verdict = self._verdict(t, h.array("tip_vz", first), t_start)
             if self.progress:
                 it = h.array("iterations", first)
                 self.progress.report(run.t, U, branch, float(np.mean(it)) if len(it) else 0.0,
@@ -375,23 +366,21 @@ class Ramp:
                 break
             next_check += o.check_interval
         coupling.external_pressure = None
-        tips = {k: h.array(k, first) for k in ("tip_uz", "tip_vz", "tip_ux")}
+        tips = {k: h.array(k, first) for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         point = summarize_point(h.array("t", first), tips, U, branch,
                                 self._open.thickness, t_start, o,
-                                h.array("iterations", first), h.array("rejections", first),
-                                verdict)
+                                h.array("iterations", first), h.array("rejections", first))
         self.points.append(point)
 
     def _done_sim(self) -> float:
         return float(self.history.columns["t"][-1]) if len(self.history) else 0.0
 
-    def _verdict(self, t: np.ndarray, uz: np.ndarray, t_start: float) -> str:
+    def _verdict(self, t: np.ndarray, vz: np.ndarray, t_start: float) -> str:
         o = self.options
-        after = t >= t_start + o.disturbance_s
-        if after.sum() < 16:
+        after = t >= t_start + o.disturbance_s - 1e-12
+        if after.sum() < 32:
             return "transient"
-        result = _safe(pp.steady_state, t[after], uz[after],
-                       decay_floor=o.decay_floor_h * self._open.thickness,
+        result = _safe(pp.steady_state, t[after], vz[after], decay_floor=o.decay_floor_vz,
                        lco_change=o.lco_change, min_cycles=4)
         return "transient" if result is None else result.verdict
 
@@ -410,16 +399,20 @@ class Ramp:
     def _plots(self) -> None:
         try:
             from . import plots
-        except ImportError as err:                   # matplotlib is optional
-            log.warning("no plots: %s", err)
-            return
-        try:
             a = self.history.arrays()
-            plots.ramp_time_history(self.out / "tip_time_history.png", a["t"], a["tip_uz"],
-                                    a["tip_vz"], a["U"], self._open.thickness)
-            plots.lco_curves(self.out / "lco_vs_speed.png", [self.summary()])
+            steps = [(p["t_start"], p["U"], p["branch"]) for p in self.points]
+            plots.plot_tip_history(self.out / "tip_history.png", a["t"], a["tip_uz"],
+                                   a["tip_vz"], self._open.thickness, speed_steps=steps)
+            plots.plot_tip_components(self.out / "tip_components.png", a["t"], a["tip_ux"],
+                                      a["tip_uy"], a["tip_uz"], self._open.thickness,
+                                      speed_steps=steps)
+            summary = self.summary()
+            plots.plot_lco_vs_speed(self.out / "lco_vs_speed.png", [summary])
+            plots.plot_damping_vs_speed(self.out / "damping_vs_speed.png", [summary])
+        except ImportError as err:                   # matplotlib is optional
+            log.warning("no plots (%s): install aefmu[plots]", err)
         except Exception as err:  # noqa: BLE001 - a failed plot must not lose the results
-            log.warning("plotting failed: %s", err)
+            log.warning("plotting failed: %s: %s", type(err).__name__, err)
 
 
 def load_run_options(out: Path) -> dict:
