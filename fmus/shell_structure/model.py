@@ -582,7 +582,7 @@ class ShellModel:
         return lu
 
     def step(self, state: ShellState, pressure, dt: float, tol: float = 1e-6,
-             max_iterations: int = 25):
+             max_iterations: int = 25, guess: ShellState | None = None):
         """One Newmark step (beta = 1/4, gamma = 1/2) -> (new_state, StepInfo).
 
         Modified Newton with Anderson mixing of the corrections (:class:`_AndersonMixing`):
@@ -591,11 +591,21 @@ class ShellModel:
         iterate where it does not (or where the residual grows). Convergence:
         max |residual| <= tol * max(|load|, |inertia|, floor), or the last correction, mixed
         and unmixed, below tol of the step's increment.
+
+        ``guess``: the new state of an earlier attempt of this step (same start state and
+        dt, another pressure), as the coupling's subiterations produce after a rollback.
+        Newton then starts from its displacement instead of the predictor, with the
+        iteration matrix it ended with (recorded in its ``tangent_*``, normally still in the
+        LU cache) instead of the start state's; see :meth:`_check_guess` for what is
+        checked. The result is a pure function of (state, pressure, dt, tol, guess);
+        without a guess it is the cold step, bit for bit.
         Raises ConvergenceError; never returns NaN. ``state`` is not modified.
         """
         if not (np.isfinite(dt) and dt > 0):
             raise ShellInputError(f"dt = {dt!r}: must be finite and > 0")
         p = self._check_pressure(pressure)
+        if guess is not None:
+            self._check_guess(guess, state, dt)
         asm = self.assembler
         free = asm.free_ids
         u_n, v_n, a_n = state.u, state.v, state.a
@@ -605,19 +615,27 @@ class ShellModel:
                                                                   # would slow each product
         c_a = 4.0 / dt**2
 
-        # predictor: unchanged acceleration
-        delta = dt * v_n + 0.5 * dt**2 * a_n
-        delta.reshape(-1)[self.fixed] = 0.0
         corotational = self.theory == "corotational"
-        if corotational:
-            # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
-            # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
-            # of the step's incremental rotation R R_n^T
-            R = rotation_matrix(delta[:, 3:]) @ R_n
-        if state.tangent_dt == dt:
-            ref = (state.tangent_u, state.tangent_v, state.tangent_p)
+        if guess is None:
+            # predictor: unchanged acceleration
+            delta = dt * v_n + 0.5 * dt**2 * a_n
+            delta.reshape(-1)[self.fixed] = 0.0
+            if corotational:
+                # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
+                # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
+                # of the step's incremental rotation R R_n^T
+                R = rotation_matrix(delta[:, 3:]) @ R_n
+            if state.tangent_dt == dt:
+                ref = (state.tangent_u, state.tangent_v, state.tangent_p)
+            else:
+                ref = (u_n, v_n, p)
         else:
-            ref = (u_n, v_n, p)
+            delta = guess.u - u_n
+            if corotational:
+                R = rotation_matrix(guess.u[:, 3:])
+                delta[:, 3:] = rotation_vector(R @ R_n_t)
+            delta.reshape(-1)[self.fixed] = 0.0
+            ref = (guess.tangent_u, guess.tangent_v, guess.tangent_p)
         lu = self._iteration_matrix(*ref, dt)
         refactorizations = 0
         prev_norm = np.inf
@@ -690,6 +708,37 @@ class ShellModel:
             u[:, 3:] = rotation_vector(R)
         new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt))
         return new_state, StepInfo(iterations, True, float(norm), refactorizations)
+
+    def _check_guess(self, guess, state: ShellState, dt: float) -> None:
+        """Refuse a warm start that cannot be an earlier attempt of this step.
+
+        Checked: the type, the shapes, finite values, the end time state.t + dt (bitwise,
+        as a step computes it) and the iteration matrix's dt. Not checked (it would need the
+        start state inside the guess): that the attempt started from this very state; a
+        guess from another start state is still a valid first iterate, only a worse one.
+        """
+        if not isinstance(guess, ShellState):
+            raise ShellInputError(f"guess is a {type(guess).__name__}: expected the "
+                                  f"ShellState an earlier attempt of this step returned")
+        for name in ("u", "v", "a", "tangent_u", "tangent_v"):
+            shape = np.shape(getattr(guess, name))
+            if shape != (self.n_nodes, 6):
+                raise ShellInputError(f"guess.{name} has shape {shape}: expected "
+                                      f"({self.n_nodes}, 6)")
+        if np.shape(guess.tangent_p) != (self.n_nodes,):
+            raise ShellInputError(f"guess.tangent_p has shape {np.shape(guess.tangent_p)}: "
+                                  f"expected ({self.n_nodes},)")
+        if guess.t != state.t + dt:
+            raise ShellInputError(f"guess.t = {guess.t!r} s: a guess must end where this step "
+                                  f"ends, state.t + dt = {state.t + dt!r} s (an attempt of "
+                                  f"another step, or of another dt)")
+        if guess.tangent_dt != dt:
+            raise ShellInputError(f"guess.tangent_dt = {guess.tangent_dt!r} s: its iteration "
+                                  f"matrix must be for this step's dt = {dt!r} s")
+        if not (np.all(np.isfinite(guess.u)) and np.all(np.isfinite(guess.tangent_u))
+                and np.all(np.isfinite(guess.tangent_v))
+                and np.all(np.isfinite(guess.tangent_p))):
+            raise ShellInputError("guess holds NaN or infinity")
 
     # ------------------------------------------------------------------ outputs
     def displacements(self, state: ShellState) -> np.ndarray:
