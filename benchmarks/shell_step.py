@@ -6,6 +6,11 @@ Measures milliseconds per Newmark step and Newton iterations per step for a free
 in the first mode at tip amplitude 0.1 h (small) and 10 h (large, the LCO regime), and the
 pieces a step is made of: one residual (internal + pressure forces), one solve with the
 factored iteration matrix, one tangent assembly and one factorization.
+
+``repeated``: the co-simulation pattern, each step attempted again from the same start
+state with a pressure converging to a fixed point (changes of 1 % of p, then tenfold
+smaller), about a static preload, tip near 17 h; milliseconds per repeated attempt, Newton
+iterations and refactorizations, cold and warm-started from the previous attempt.
 """
 
 from __future__ import annotations
@@ -56,6 +61,52 @@ def run_case(model, mesh, amplitude: float, steps: int, dt: float) -> dict:
             "refactorizations": refactorizations}
 
 
+def run_repeated(model, mesh, dt: float, start_states: int = 10, repeats: int = 4) -> dict:
+    """Repeated attempts of a step, cold (as a fresh call) and warm (``guess`` = the
+    previous attempt), from start states along a large-amplitude vibration about the static
+    deflection under a lift-like pressure (15 Pa mean, highest at the leading edge)."""
+    tip = mesh.node_sets["tip"][0]
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    p = 15.0 * (1.5 - (x - y) / 0.381)                       # Pa
+    change = np.cos(3 * x / 0.381) * np.sin(2 + 4 * y / 0.381)  # shape of p_k - p
+    preload = model.static(pressure=p, steps=10)
+    f_hz, shapes = model.modes(1, u=preload, pressure=p)
+    shape = shapes[0] / shapes[0][tip, 2]
+    state = model.initial_state(u0=preload,
+                                v0=6.0 * model.thickness * 2 * np.pi * f_hz[0] * shape)
+    for _ in range(40):
+        state, _ = model.step(state, p, dt)
+    pressures = [p * (1.0 + 1e-2 * 10.0 ** -k * change) for k in range(repeats + 1)]
+    stats = {mode: {"wall_s": 0.0, "cpu_s": 0.0, "iterations": [], "refactorizations": 0}
+             for mode in ("cold", "warm")}
+    first_ms, tips = [], []
+    for _ in range(start_states):
+        for mode, record in stats.items():
+            t0 = time.perf_counter()
+            attempt, _ = model.step(state, pressures[0], dt)
+            first_ms.append(1e3 * (time.perf_counter() - t0))
+            for pk in pressures[1:]:
+                guess = attempt if mode == "warm" else None
+                t0, c0 = time.perf_counter(), time.process_time()
+                attempt, info = model.step(state, pk, dt, guess=guess)
+                record["wall_s"] += time.perf_counter() - t0
+                record["cpu_s"] += time.process_time() - c0
+                record["iterations"].append(info.newton_iterations)
+                record["refactorizations"] += info.refactorizations
+        state = attempt                                       # the accepted attempt
+        tips.append(abs(state.u[tip, 2]) / model.thickness)
+    n = start_states * repeats
+    result = {"start_states": start_states, "repeats_per_step": repeats,
+              "tip_uz_over_h": [float(min(tips)), float(max(tips))],
+              "first_attempt_ms": float(np.mean(first_ms))}
+    for mode, record in stats.items():
+        result[mode] = {"ms_per_repeated_step": 1e3 * record["wall_s"] / n,
+                        "cpu_ms_per_repeated_step": 1e3 * record["cpu_s"] / n,
+                        "newton_iterations_per_step": float(np.mean(record["iterations"])),
+                        "refactorizations_per_step": record["refactorizations"] / n}
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=400)
@@ -95,7 +146,8 @@ def main() -> None:
         "sizes": {"n_nodes": model.n_nodes, "n_elements": len(model.elements),
                   "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
         "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
-        "pieces": pieces, "cases": cases}, indent=1))
+        "pieces": pieces, "cases": cases,
+        "repeated": run_repeated(model, mesh, args.dt)}, indent=1))
 
 
 if __name__ == "__main__":
