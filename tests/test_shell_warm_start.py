@@ -171,3 +171,17 @@ def test_bad_guess_is_refused(wing):
 def test_case_is_at_large_amplitude(wing):
     model, state, _, _ = wing
     assert np.abs(state.u[:, 2]).max() > 10 * model.thickness
+
+
+def test_a_guess_newton_cannot_start_from_falls_back_to_the_cold_step(wing):
+    model, state, p, _ = wing
+    cold, cold_info = model.step(state, p, DT)
+    rng = np.random.default_rng(0)
+    noisy = cold.u.copy()               # rough at the mesh scale: Newton diverges from it
+    noisy[:, 2] += 1e-2 * rng.standard_normal(model.n_nodes)
+    noisy[:, 3:] += 0.3 * rng.standard_normal((model.n_nodes, 3))
+    noisy.reshape(-1)[model.fixed] = 0.0
+    result, info = model.step(state, p, DT, guess=replace(cold, u=noisy))
+    _assert_states_identical(result, cold)
+    assert info.newton_iterations > cold_info.newton_iterations
+    assert info.refactorizations == cold_info.refactorizations

@@ -597,15 +597,31 @@ class ShellModel:
         Newton then starts from its displacement instead of the predictor, with the
         iteration matrix it ended with (recorded in its ``tangent_*``, normally still in the
         LU cache) instead of the start state's; see :meth:`_check_guess` for what is
-        checked. The result is a pure function of (state, pressure, dt, tol, guess);
-        without a guess it is the cold step, bit for bit.
-        Raises ConvergenceError; never returns NaN. ``state`` is not modified.
+        checked. Where Newton fails from the guess, the step is solved again without it
+        (StepInfo's newton_iterations then counts both attempts). The result is
+        a pure function of (state, pressure, dt, tol, guess); without a guess it is the
+        cold step, bit for bit.
+        Raises ConvergenceError; never returns NaN. ``state`` and ``guess`` are not modified.
         """
         if not (np.isfinite(dt) and dt > 0):
             raise ShellInputError(f"dt = {dt!r}: must be finite and > 0")
         p = self._check_pressure(pressure)
-        if guess is not None:
-            self._check_guess(guess, state, dt)
+        if guess is None:
+            return self._newmark_step(state, p, dt, tol, max_iterations, None)
+        self._check_guess(guess, state, dt)
+        try:
+            return self._newmark_step(state, p, dt, tol, max_iterations, guess)
+        except ConvergenceError as err:
+            log.info("step at t = %.6g s: warm start failed (%s); solving from the predictor",
+                     state.t, err)
+            failed_iterations = err.iterations or 0
+        new_state, info = self._newmark_step(state, p, dt, tol, max_iterations, None)
+        return new_state, replace(info,
+                                  newton_iterations=info.newton_iterations + failed_iterations)
+
+    def _newmark_step(self, state: ShellState, p: np.ndarray, dt: float, tol: float,
+                      max_iterations: int, guess: ShellState | None):
+        """:meth:`step` with checked inputs; p (n_nodes,) Pa."""
         asm = self.assembler
         free = asm.free_ids
         u_n, v_n, a_n = state.u, state.v, state.a
