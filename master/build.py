@@ -14,7 +14,7 @@ FMU (``<id>`` = ``shell`` or ``vlm``)::
     resources/pythonfmu/                 pythonfmu's Python part (as pythonfmu bundles it)
 
 Every bundled module has a per-FMU name because pythonfmu imports them by file name into
-one interpreter per process (DESIGN.md section 5); ``<tag>`` is a hash of the bundled
+one interpreter per process (docs/third_party_fmu.md); ``<tag>`` is a hash of the bundled
 code, so FMUs built from different code never share a module either. The zip entries are sorted, carry a
 fixed timestamp and mode, and the GUID is a hash of the contents, so the same sources and
 configuration give byte-identical FMUs.
@@ -26,6 +26,7 @@ import csv
 import hashlib
 import importlib.util
 import json
+import logging
 import math
 import shutil
 import struct
@@ -40,8 +41,13 @@ from xml.etree.ElementTree import tostring
 
 import numpy as np
 
+from fmus.shell_structure.mesh import SLOW_NODES, memory_estimate
+
+from . import models
 from .config import Config
 from .errors import ConfigError, FmuError
+
+log = logging.getLogger(__name__)
 
 REPO_FMUS = Path(__file__).resolve().parent.parent / "fmus"
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -115,52 +121,83 @@ def read_interface_nodes(path: str | Path) -> np.ndarray:
 # ----------------------------------------------------------------------------- staging
 
 
-def _shell_mesh(config: Config):
-    # the project's mesh module is the same file the FMU bundles in aefmu_shell_core
-    from fmus.shell_structure.mesh import delta_wing_mesh
-    w = config.wing
-    return delta_wing_mesh(root_chord=w.root_chord, span=w.span,
-                           n_chord_elements=config.structure.n_chord_elements,
-                           clamp_start=w.clamp_start, clamp_end=w.clamp_end)
-
-
 def _shell_build_data(config: Config) -> dict:
-    w, m, s = config.wing, config.material, config.structure
-    mesh = _shell_mesh(config)
+    """What the shell FMU reads from its build file: mesh arguments, nodes, tip node and
+    parameter start values (all mapped from the config by :mod:`master.models`)."""
+    # the project's mesh module is the same file the FMU bundles in aefmu_shell_<tag>_core
+    mesh = models.shell_mesh(config)
+    if mesh.n_nodes > SLOW_NODES:
+        log.warning("shell mesh of %d nodes (%d dofs, about %.1f GB at run time): the "
+                    "shell FMU's steps will be slow", mesh.n_nodes, 6 * mesh.n_nodes,
+                    memory_estimate(mesh.n_nodes) / 1e9)
     return {
-        "mesh": {"root_chord": w.root_chord, "span": w.span,
-                 "n_chord_elements": s.n_chord_elements,
-                 "clamp_start": w.clamp_start, "clamp_end": w.clamp_end},
+        "mesh": models.mesh_arguments(config),
         "nodes": np.asarray(mesh.nodes, float).tolist(),
         "tip_node": int(np.asarray(mesh.node_sets["tip"]).ravel()[0]),
-        "defaults": {"E": m.E, "nu": m.nu, "rho": m.rho, "thickness": m.thickness,
-                     "beta": s.beta, "k_translation": s.k_translation,
-                     "k_rotation": s.k_rotation, "max_substep": s.max_substep,
-                     "newton_tol": s.newton_tol, "theory": s.theory, "root_bc": s.root_bc},
+        "defaults": models.shell_parameters(config),
     }
 
 
 def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
-    w, a = config.wing, config.aero
+    """What the aero FMU reads from its build file: wing, lattice size and step, interface
+    nodes (the shell mesh's, or ``interface_xy`` (n, 2) m from a CSV), parameter starts.
+
+    The interface is built here once, as the FMU builds it when it initialises, so that
+    what the FMU would refuse (nodes far outside the planform, a degenerate transfer) is
+    refused now, naming the node source, instead of failing in the user's FMI host.
+    """
     elements = None
     if interface_xy is None:
-        mesh = _shell_mesh(config)
+        mesh = models.shell_mesh(config)
         interface_xy = np.asarray(mesh.nodes, float)[:, :2]
         # the shell's own elements make the pressure transfer conserve force on the
         # shell's tributary areas (without them, the node cloud's triangulation is used)
-        elements = np.asarray(mesh.elements, int).tolist()
+        elements = np.asarray(mesh.elements, int)
         source = "shell mesh"
     else:
         source = "interface-nodes CSV"
+    _check_aero_interface(config, interface_xy, elements, source)
+    lattice = models.lattice_arguments(config)
     return {
-        "wing": {"root_chord": w.root_chord, "span": w.span},
-        "lattice": {"n_chord": a.n_chord, "n_span": a.n_span, "dt": a.dt},
+        "wing": {"root_chord": lattice["root_chord"], "span": lattice["span"]},
+        "lattice": {"n_chord": lattice["n_chord"], "n_span": lattice["n_span"],
+                    "dt": config.aero.dt},
         "nodes": np.asarray(interface_xy, float).tolist(),
-        "elements": elements,
+        "elements": None if elements is None else elements.tolist(),
         "nodes_source": source,
-        "defaults": {"rho_air": a.rho_air, "alpha_deg": a.alpha_deg,
-                     "wake_chords": a.wake_chords, "U_inf": 0.0},
+        "defaults": models.aero_parameters(config),
     }
+
+
+def _check_aero_interface(config: Config, nodes_xy: np.ndarray, elements, source: str) -> None:
+    from scipy.spatial import QhullError
+
+    from fmus.vlm_aero import VlmError
+
+    log.info("checking the aero interface: %d nodes (%s) on a %d x %d lattice",
+             len(nodes_xy), source, config.aero.n_chord, config.aero.n_span)
+    try:
+        models.interface_for_nodes(models.vortex_lattice(config), nodes_xy, elements)
+    except (VlmError, QhullError) as err:
+        first_line = str(err).strip().splitlines()[0]
+        raise ConfigError(f"aero FMU interface ({source}, {len(nodes_xy)} nodes, "
+                          f"{config.aero.n_chord} x {config.aero.n_span} lattice): "
+                          f"{first_line}") from None
+
+
+def _prepare_out_dir(out_dir: Path) -> Path:
+    """Create the output folder (parents too) or say in one line why it cannot be."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"output folder {str(out_dir)!r} exists and is not a folder; "
+                          f"choose another --out")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out_dir, prefix=".aefmu_probe_")
+        probe.close()
+    except OSError as err:
+        raise ConfigError(f"output folder {str(out_dir)!r} cannot be written: "
+                          f"{err.strerror or err}") from None
+    return out_dir
 
 
 # ----------------------------------------------------------------------------- binary fix
@@ -350,9 +387,12 @@ def build_fmu(model_id: str, build_data: dict, out_dir: Path,
                 if platform == "linux64":
                     image = fix_pythonfmu_binary(image)
                 entries[f"binaries/{platform}/{model_id}{lib.suffix}"] = image
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fmu_path = out_dir / f"{model_id}.fmu"
-    _write_zip(fmu_path, entries)
+    fmu_path = _prepare_out_dir(Path(out_dir)) / f"{model_id}.fmu"
+    try:
+        _write_zip(fmu_path, entries)
+    except OSError as err:
+        raise FmuError(f"cannot write {fmu_path}: {err.strerror or err}") from None
+    log.info("wrote %s (%.1f MB)", fmu_path, fmu_path.stat().st_size / 1e6)
     return fmu_path
 
 
@@ -365,12 +405,48 @@ def build_fmus(config: Config, out_dir: str | Path, interface_nodes_csv: str | P
     for another node cloud (see :func:`read_interface_nodes`). ``core_dirs`` maps a model
     identifier to a replacement core package (tests use small stand-ins).
 
-    Raises :class:`ConfigError` for a bad CSV and :class:`FmuError` if assembly fails.
+    Everything the FMUs would refuse later is refused first, before any FMU is written:
+    raises :class:`ConfigError` for an output folder that cannot be written, a bad CSV or
+    interface nodes the aero FMU would reject, and :class:`FmuError` if assembly fails.
     """
-    out_dir = Path(out_dir)
+    out_dir = _prepare_out_dir(Path(out_dir))
     core_dirs = dict(core_dirs or {})
     interface_xy = read_interface_nodes(interface_nodes_csv) if interface_nodes_csv else None
+    log.info("preparing the build data")
     data = {"shell_structure": _shell_build_data(config),
             "vlm_aero": _aero_build_data(config, interface_xy)}
-    return {model_id: build_fmu(model_id, data[model_id], out_dir, core_dirs.get(model_id))
-            for model_id in FMUS}
+    paths = {}
+    for model_id in FMUS:
+        log.info("building %s.fmu", model_id)
+        paths[model_id] = build_fmu(model_id, data[model_id], out_dir, core_dirs.get(model_id))
+    return paths
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def add_parser(subparsers, parents) -> None:
+    """Register ``aefmu build`` (see :mod:`master.cli`)."""
+    build = subparsers.add_parser(
+        "build", parents=parents, help="build shell_structure.fmu and vlm_aero.fmu",
+        description="Build shell_structure.fmu and vlm_aero.fmu from one wing "
+                    "configuration. The default folder build/ is also where pip puts its "
+                    "own build artefacts; use --out to choose another.")
+    build.add_argument("--config", type=Path, default=None,
+                       help="wing configuration TOML (default: the paper's wing)")
+    build.add_argument("--interface-nodes", type=Path, default=None,
+                       help="CSV of x, y structural node coordinates for the aero FMU "
+                            "(default: the shell mesh nodes)")
+    build.add_argument("--out", type=Path, default=Path("build"),
+                       help="output folder (default: build/)")
+    build.set_defaults(func=_cmd_build)
+
+
+def _cmd_build(args) -> int:
+    from .config import load_config
+
+    config = load_config(args.config)
+    paths = build_fmus(config, args.out, interface_nodes_csv=args.interface_nodes)
+    for path in paths.values():
+        print(f"wrote {path}")
+    return 0

@@ -1,26 +1,61 @@
-"""The ``aefmu`` command line.
+"""The aefmu command line.
 
+    aefmu [-v] [--version] <command> [-v] [options]
     aefmu modes [--config F] [--bc fixed|springs] [--n 6] [--json]
     aefmu build [--config F] [--interface-nodes CSV] [--out DIR]
 
-Errors in the input exit with status 2 and a one-line message naming the problem.
+Errors in the input exit with status 2 and a one-line message naming the problem; -v
+(INFO) or -vv (DEBUG) logs progress to stderr, before or after the command name.
+
+Adding a command: write a module with ``add_parser(subparsers, parents)`` that calls
+``subparsers.add_parser(name, parents=parents, ...)`` and ``set_defaults(func=...)`` (the
+function takes the parsed arguments and returns the exit status), then add one line
+``"module:add_parser"`` to :data:`SUBCOMMANDS`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import json
 import logging
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
-from .config import ROOT_BCS, Config, load_config
 from .errors import AefmuError
-from .models import shell_model
 
 log = logging.getLogger(__name__)
+
+#: "module:function" of every subcommand's add_parser(subparsers, parents); one line each
+SUBCOMMANDS = (
+    "master.cli:add_modes_parser",
+    "master.build:add_parser",
+)
+
+
+def version() -> str:
+    """The installed distribution's version, else the source tree's pyproject.toml."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+    if pyproject.is_file():                     # running from a source tree: trust it
+        import tomllib
+        try:
+            return str(tomllib.loads(pyproject.read_text("utf-8"))["project"]["version"])
+        except (OSError, ValueError, KeyError):
+            pass
+    try:
+        return dist_version("aefmu")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+# ----------------------------------------------------------------------------- modes
 
 
 def describe_mode(shape: np.ndarray) -> str:
@@ -42,11 +77,45 @@ def describe_mode(shape: np.ndarray) -> str:
     return "mixed"
 
 
+def add_modes_parser(subparsers, parents) -> None:
+    """Register ``aefmu modes``."""
+    from .config import ROOT_BCS
+
+    modes = subparsers.add_parser(
+        "modes", parents=parents, help="natural frequencies (Hz) of the wing",
+        description="Natural frequencies (Hz) and mode shapes of the wing, with a one-word "
+                    "description of each shape.")
+    modes.add_argument("--config", type=Path, default=None,
+                       help="wing configuration TOML (default: the paper's wing)")
+    modes.add_argument("--bc", choices=ROOT_BCS, default=None,
+                       help="root boundary condition (default: the config's)")
+    modes.add_argument("--n", type=_positive_int, default=6,
+                       help="number of modes (default: 6)")
+    modes.add_argument("--json", action="store_true", help="print one JSON object")
+    modes.set_defaults(func=_cmd_modes)
+
+
 def _cmd_modes(args) -> int:
+    from fmus.shell_structure.mesh import SLOW_NODES, delta_wing_size, memory_estimate
+
+    from .config import load_config
+    from .models import shell_model
+
     config = load_config(args.config)
     bc = args.bc or config.structure.root_bc
+    n_nodes, n_elements = delta_wing_size(config.structure.n_chord_elements)
+    log.info("wing mesh: %d nodes, %d elements, %d dofs (about %.2f GB)", n_nodes,
+             n_elements, 6 * n_nodes, memory_estimate(n_nodes) / 1e9)
+    if n_nodes > SLOW_NODES:
+        log.warning("%d nodes: the modes take tens of seconds (measured: 16 s at 5151 "
+                    "nodes, 40 s at 11476 on 2 cores)", n_nodes)
+    t0 = time.perf_counter()
     mesh, model = shell_model(config, root_bc=bc)
+    log.info("model assembled in %.2f s (%s theory, root bc %r); solving for %d modes",
+             time.perf_counter() - t0, model.theory, bc, args.n)
+    t0 = time.perf_counter()
     f_hz, shapes = model.modes(args.n)
+    log.info("eigen-solution in %.2f s", time.perf_counter() - t0)
     words = [describe_mode(s) for s in shapes]
     if args.json:
         print(json.dumps({"frequencies_hz": [float(f) for f in f_hz],
@@ -61,40 +130,6 @@ def _cmd_modes(args) -> int:
     return 0
 
 
-def _cmd_build(args) -> int:
-    from .build import build_fmus
-
-    config = load_config(args.config)
-    paths = build_fmus(config, args.out, interface_nodes_csv=args.interface_nodes)
-    for name, path in paths.items():
-        print(f"wrote {path}")
-    return 0
-
-
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="aefmu", description=__doc__.split("\n")[0])
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    modes = sub.add_parser("modes", help="natural frequencies (Hz) of the wing")
-    modes.add_argument("--config", type=Path, default=None,
-                       help="wing configuration TOML (default: the paper's wing)")
-    modes.add_argument("--bc", choices=ROOT_BCS, default=None,
-                       help="root boundary condition (default: the config's)")
-    modes.add_argument("--n", type=_positive_int, default=6, help="number of modes")
-    modes.add_argument("--json", action="store_true", help="print one JSON object")
-    modes.set_defaults(func=_cmd_modes)
-
-    build = sub.add_parser("build", help="build shell_structure.fmu and vlm_aero.fmu")
-    build.add_argument("--config", type=Path, default=None,
-                       help="wing configuration TOML (default: the paper's wing)")
-    build.add_argument("--interface-nodes", type=Path, default=None,
-                       help="CSV of x, y structural node coordinates for the aero FMU")
-    build.add_argument("--out", type=Path, default=Path("build"), help="output directory")
-    build.set_defaults(func=_cmd_build)
-    return parser
-
-
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -105,15 +140,68 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+# ----------------------------------------------------------------------------- parser
+
+
+def _verbose_parent(default) -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="count", default=default,
+                        help="log progress to stderr (-v INFO, -vv DEBUG)")
+    return common
+
+
+def parser() -> argparse.ArgumentParser:
+    """The aefmu argument parser with every registered subcommand."""
+    top = argparse.ArgumentParser(prog="aefmu", parents=[_verbose_parent(0)],
+                                  description=__doc__.split("\n")[0].rstrip("."))
+    top.add_argument("--version", action="version", version=f"aefmu {version()}")
+    subparsers = top.add_subparsers(dest="command", required=True, metavar="<command>")
+    # after the command name -v adds to the count given before it; SUPPRESS keeps a
+    # subcommand from resetting the top-level value when it is not repeated there
+    parents = [_verbose_parent(argparse.SUPPRESS)]
+    for entry in SUBCOMMANDS:
+        module, function = entry.split(":")
+        getattr(importlib.import_module(module), function)(subparsers, parents)
+    return top
+
+
+@contextlib.contextmanager
+def _stderr_logging(verbosity: int):
+    """Log records of the level chosen by ``verbosity`` (0 WARNING, 1 INFO, 2+ DEBUG) to
+    the current stderr for the duration of one command."""
+    level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbosity, 2)]
+    root = logging.getLogger()
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setLevel(level)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    old_level = root.level
+    root.addHandler(handler)
+    root.setLevel(min(level, old_level) if old_level else level)
     try:
-        return args.func(args)
-    except (AefmuError, ValueError) as err:
-        print(f"aefmu {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        yield
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    with _stderr_logging(args.verbose):
+        try:
+            return args.func(args)
+        except (AefmuError, ValueError) as err:
+            print(f"aefmu {args.command}: error: {_one_line(err)}", file=sys.stderr)
+            return 2
+        except OSError as err:
+            print(f"aefmu {args.command}: error: {_one_line(err)}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print(f"aefmu {args.command}: interrupted", file=sys.stderr)
+            return 130
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())
 
 
 if __name__ == "__main__":

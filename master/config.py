@@ -1,7 +1,9 @@
 """Wing configuration: frozen dataclasses loaded from TOML and validated when built.
 
-The defaults are the paper's wing (DESIGN.md section 3); ``configs/duke_delta_wing.toml``
-spells the same values out, and a test keeps the two equal.
+The defaults are the paper's wing (docs/architecture.md); ``configs/duke_delta_wing.toml``
+spells the same values out, and a test keeps the two equal. The ranges of the physical
+parameters have one home, the cores' ``parameters.py`` tables; the size bounds of the
+structural mesh live in ``fmus/shell_structure/mesh.py``, those of the lattice here.
 """
 
 from __future__ import annotations
@@ -13,25 +15,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fmus.shell_structure import ROOT_BCS, THEORIES
+from fmus.shell_structure import mesh as shell_mesh
+from fmus.shell_structure import parameters as shell_parameters
+from fmus.vlm_aero import parameters as aero_parameters
+
 from .errors import ConfigError
 
-THEORIES = ("corotational", "von_karman", "linear")
-ROOT_BCS = ("fixed", "springs")
+__all__ = ["AeroConfig", "Config", "ConfigError", "MaterialConfig", "StructureConfig",
+           "WingConfig", "ROOT_BCS", "THEORIES", "MIN_LATTICE_DIVISIONS", "MAX_AERO_PANELS",
+           "config_from_dict", "load_config"]
+
+#: Fewest lattice divisions along the chord and along the span. With one chordwise panel
+#: (or one spanwise) the delta wing's pressure points are collinear and the pressure
+#: transfer has no triangle to interpolate in (scipy's Qhull fails when the aero FMU
+#: initialises); 2 x 2 is the smallest lattice the interface is built for.
+MIN_LATTICE_DIVISIONS = 2
+#: Most vortex rings on the wing (the paper's lattice has 900). A_b is dense, n_panels²
+#: doubles, and the wake matrix grows with it: measured at 50 x 50 = 2500 panels, 0.6 GB
+#: peak and 3 s per wake-matrix build; beyond it a lattice is refused.
+MAX_AERO_PANELS = 2500
 
 
-def _positive(section: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ConfigError(f"[{section}] {name} = {value!r}: must be a finite number > 0")
-
-
-def _in_range(section: str, name: str, value: float, lo: float, hi: float,
-              closed: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and math.isfinite(value)
-    ok = ok and ((lo <= value <= hi) if closed else (lo < value < hi))
-    if not ok:
-        brackets = "[]" if closed else "()"
-        raise ConfigError(f"[{section}] {name} = {value!r}: must lie in "
-                          f"{brackets[0]}{lo}, {hi}{brackets[1]}")
+def _parameter(section: str, name: str, value: Any, table) -> None:
+    """Check ``value`` against the range of ``name`` in a core's parameter table (the one
+    home of the ranges: fmus/*/parameters.py)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        message = f"{name} = {value!r}: must be a number"
+    else:
+        message = table.parameter_error(name, value)
+    if message is not None:
+        raise ConfigError(f"[{section}] {message}")
 
 
 def _choice(section: str, name: str, value: str, allowed: tuple[str, ...]) -> None:
@@ -39,9 +53,15 @@ def _choice(section: str, name: str, value: str, allowed: tuple[str, ...]) -> No
         raise ConfigError(f"[{section}] {name} = {value!r}: must be one of {', '.join(allowed)}")
 
 
-def _integer(section: str, name: str, value: int, lo: int) -> None:
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= lo):
-        raise ConfigError(f"[{section}] {name} = {value!r}: must be an integer >= {lo}")
+def _integer(section: str, name: str, value: int, lo: int, hi: int | None = None) -> None:
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= lo
+    if not (ok and (hi is None or value <= hi)):
+        allowed = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ConfigError(f"[{section}] {name} = {value!r}: must be an integer {allowed}")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -54,10 +74,15 @@ class WingConfig:
     clamp_end: float = 0.8
 
     def __post_init__(self) -> None:
-        _positive("wing", "root_chord", self.root_chord)
-        _positive("wing", "span", self.span)
-        _in_range("wing", "clamp_start", self.clamp_start, 0.0, 1.0, closed=True)
-        _in_range("wing", "clamp_end", self.clamp_end, 0.0, 1.0, closed=True)
+        for name in ("root_chord", "span"):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"[wing] {name} = {value!r}: must be a finite length > 0 m")
+        for name in ("clamp_start", "clamp_end"):
+            value = getattr(self, name)
+            if not (_is_number(value) and 0.0 <= value <= 1.0):
+                raise ConfigError(f"[wing] {name} = {value!r}: must lie in [0, 1] "
+                                  f"(fraction of the root chord)")
         if not self.clamp_end > self.clamp_start:
             raise ConfigError(f"[wing] clamp_end = {self.clamp_end} must exceed "
                               f"clamp_start = {self.clamp_start}")
@@ -71,10 +96,8 @@ class MaterialConfig:
     thickness: float = 1.6e-3
 
     def __post_init__(self) -> None:
-        _positive("material", "E", self.E)
-        _in_range("material", "nu", self.nu, -1.0, 0.5)
-        _positive("material", "rho", self.rho)
-        _positive("material", "thickness", self.thickness)
+        for f in dataclasses.fields(self):
+            _parameter("material", f.name, getattr(self, f.name), shell_parameters)
 
 
 @dataclass(frozen=True)
@@ -91,12 +114,11 @@ class StructureConfig:
     def __post_init__(self) -> None:
         _choice("structure", "theory", self.theory, THEORIES)
         _choice("structure", "root_bc", self.root_bc, ROOT_BCS)
-        _in_range("structure", "beta", self.beta, 0.0, 1.0, closed=True)
-        _positive("structure", "k_translation", self.k_translation)
-        _positive("structure", "k_rotation", self.k_rotation)
+        for name in ("beta", "k_translation", "k_rotation", "max_substep", "newton_tol"):
+            _parameter("structure", name, getattr(self, name), shell_parameters)
         _integer("structure", "n_chord_elements", self.n_chord_elements, 5)
-        _positive("structure", "max_substep", self.max_substep)
-        _in_range("structure", "newton_tol", self.newton_tol, 0.0, 1.0e-2)
+        if (message := shell_mesh.size_error(self.n_chord_elements)) is not None:
+            raise ConfigError(f"[structure] {message}")
 
 
 @dataclass(frozen=True)
@@ -109,12 +131,14 @@ class AeroConfig:
     alpha_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        _positive("aero", "rho_air", self.rho_air)
-        _integer("aero", "n_chord", self.n_chord, 1)
-        _integer("aero", "n_span", self.n_span, 1)
-        _positive("aero", "wake_chords", self.wake_chords)
-        _positive("aero", "dt", self.dt)
-        _in_range("aero", "alpha_deg", self.alpha_deg, -15.0, 15.0, closed=True)
+        for name in ("rho_air", "wake_chords", "dt", "alpha_deg"):
+            _parameter("aero", name, getattr(self, name), aero_parameters)
+        _integer("aero", "n_chord", self.n_chord, MIN_LATTICE_DIVISIONS)
+        _integer("aero", "n_span", self.n_span, MIN_LATTICE_DIVISIONS)
+        if self.n_chord * self.n_span > MAX_AERO_PANELS:
+            raise ConfigError(f"[aero] n_chord * n_span = {self.n_chord} * {self.n_span} = "
+                              f"{self.n_chord * self.n_span} panels: must be at most "
+                              f"{MAX_AERO_PANELS}")
 
 
 @dataclass(frozen=True)
@@ -167,11 +191,33 @@ def load_config(path: str | Path | None = None) -> Config:
         return Config()
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_CONFIG_BYTES + 1)
     except OSError as err:
         raise ConfigError(f"cannot read configuration {path}: {err.strerror}") from None
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(_decode_text(raw, path))
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     return config_from_dict(data, str(path))
+
+
+#: A wing configuration is a few hundred bytes; a larger file is not one (e.g. a device).
+MAX_CONFIG_BYTES = 1_000_000
+
+
+def _decode_text(raw: bytes, path: Path) -> str:
+    """The UTF-8 text of a configuration file; a binary or non-UTF-8 file is named."""
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_CONFIG_BYTES} bytes, not a wing "
+                          f"configuration (TOML text)")
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raise ConfigError(f"{path}: binary file (NUL byte at offset {nul}), expected a "
+                          f"UTF-8 TOML text file")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[:err.start].count(b"\n") + 1
+        raise ConfigError(f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
+                          f"{err.start}, line {line}); save the TOML file as UTF-8") from None

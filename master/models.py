@@ -11,6 +11,10 @@ from __future__ import annotations
 
 from .config import Config
 
+#: Start value of the aero FMU's ``U_inf`` input written into its build file, m/s: a speed
+#: of the paper's range, so that the FMU's default experiment produces a result.
+DEFAULT_U_INF = 25.0
+
 
 def mesh_arguments(config: Config) -> dict:
     """Keyword arguments of ``delta_wing_mesh`` for the configured wing."""
@@ -37,14 +41,34 @@ def shell_model(config: Config, root_bc: str | None = None, theory: str | None =
                             k_rotation=s.k_rotation)
 
 
+def shell_parameters(config: Config) -> dict:
+    """Start values of the shell FMU's parameters (contract names) for the config."""
+    m, s = config.material, config.structure
+    return {"E": m.E, "nu": m.nu, "rho": m.rho, "thickness": m.thickness, "beta": s.beta,
+            "k_translation": s.k_translation, "k_rotation": s.k_rotation,
+            "max_substep": s.max_substep, "newton_tol": s.newton_tol, "theory": s.theory,
+            "root_bc": s.root_bc}
+
+
+def lattice_arguments(config: Config) -> dict:
+    """Keyword arguments of ``VortexLattice.delta_wing`` for the configured wing."""
+    w, a = config.wing, config.aero
+    return {"root_chord": w.root_chord, "span": w.span, "n_chord": a.n_chord,
+            "n_span": a.n_span, "wake_chords": a.wake_chords}
+
+
+def aero_parameters(config: Config) -> dict:
+    """Start values of the aero FMU's parameters and of its ``U_inf`` input."""
+    a = config.aero
+    return {"rho_air": a.rho_air, "alpha_deg": a.alpha_deg, "wake_chords": a.wake_chords,
+            "U_inf": DEFAULT_U_INF}
+
+
 def vortex_lattice(config: Config):
     """The configured :class:`fmus.vlm_aero.VortexLattice` (A_b assembled and factored)."""
     from fmus.vlm_aero import VortexLattice
 
-    w, a = config.wing, config.aero
-    return VortexLattice.delta_wing(root_chord=w.root_chord, span=w.span,
-                                    n_chord=a.n_chord, n_span=a.n_span,
-                                    wake_chords=a.wake_chords)
+    return VortexLattice.delta_wing(**lattice_arguments(config))
 
 
 def interface(vl, mesh):
@@ -52,7 +76,16 @@ def interface(vl, mesh):
     one the aero FMU builds for the default interface nodes (the shell's own elements
     make the pressure transfer conserve force on the shell's tributary areas)."""
     import numpy as np
+
+    return interface_for_nodes(vl, np.asarray(mesh.nodes, float)[:, :2],
+                               np.asarray(mesh.elements, int))
+
+
+def interface_for_nodes(vl, nodes_xy, elements=None):
+    """The transfer between any interface node cloud ``nodes_xy`` (n, 2) m, with the
+    structure's ``elements`` (m, 4) if known, and the lattice ``vl``: exactly what the aero
+    FMU builds when it initialises, so the builder can refuse at build time what the FMU
+    would refuse (nodes far outside the planform, a lattice too coarse to transfer on)."""
     from fmus.vlm_aero import Interface
 
-    return Interface.for_lattice(vl, np.asarray(mesh.nodes, float)[:, :2],
-                                 elements=np.asarray(mesh.elements, int))
+    return Interface.for_lattice(vl, nodes_xy, elements=elements)

@@ -12,6 +12,51 @@ import numpy as np
 
 from .errors import ShellInputError
 
+#: Size bound of the delta-wing mesh (the paper's wing has 614 nodes, the default 595).
+#: Measured on a 2-core machine (aefmu modes, 6 modes, peak resident memory / wall time):
+#: 2278 nodes 0.2 GB / 4 s, 5151 nodes 0.4 GB / 16 s, 11476 nodes 0.7 GB / 40 s; the cost
+#: grows faster than the node count. 12000 nodes (n_chord_elements <= 153) is about 20
+#: times the paper's mesh, ample for a convergence study; beyond it a mesh is refused
+#: rather than left to run out of memory or time without a word.
+MAX_NODES = 12_000
+#: Above this many nodes the work is legitimate but slow: callers log progress.
+SLOW_NODES = 3_000
+_BASE_BYTES, _BYTES_PER_NODE = 100e6, 55e3       # fit of the measurements above
+
+
+def delta_wing_size(n_chord_elements: int) -> tuple[int, int]:
+    """(n_nodes, n_elements) of :func:`delta_wing_mesh` with ``n_chord_elements``, without
+    building it: (n+1)(n+2)/2 nodes and n(n+1)/2 elements."""
+    n = int(n_chord_elements)
+    return (n + 1) * (n + 2) // 2, n * (n + 1) // 2
+
+
+def memory_estimate(n_nodes: int) -> float:
+    """Estimated peak memory of a modal or time-step solution on ``n_nodes`` nodes, bytes
+    (a fit of the measurements quoted at :data:`MAX_NODES`)."""
+    return _BASE_BYTES + _BYTES_PER_NODE * n_nodes
+
+
+def max_chord_elements() -> int:
+    """Largest ``n_chord_elements`` whose mesh has at most :data:`MAX_NODES` nodes."""
+    n = int((2.0 * MAX_NODES) ** 0.5)
+    while delta_wing_size(n + 1)[0] <= MAX_NODES:
+        n += 1
+    while delta_wing_size(n)[0] > MAX_NODES:
+        n -= 1
+    return n
+
+
+def size_error(n_chord_elements: int) -> str | None:
+    """None if the delta-wing mesh of ``n_chord_elements`` is within :data:`MAX_NODES`, else
+    a message naming the value, what it implies and the allowed range."""
+    n_nodes, _ = delta_wing_size(n_chord_elements)
+    if n_nodes <= MAX_NODES:
+        return None
+    return (f"n_chord_elements = {n_chord_elements}: gives {n_nodes} nodes, {6 * n_nodes} "
+            f"dofs, about {memory_estimate(n_nodes) / 1e9:.1f} GB; the limit is "
+            f"{MAX_NODES} nodes, n_chord_elements <= {max_chord_elements()}")
+
 
 @dataclass(frozen=True)
 class Mesh:
@@ -62,7 +107,8 @@ def delta_wing_mesh(root_chord: float = 0.381, span: float = 0.381,
     A tensor grid of stations s_i (the same in x/c and y/b, graded so that nodes fall on
     the clamp limits) clipped by the leading edge x/c = y/b: quads inside, one right
     triangle per spanwise row along the leading edge. The default (33 elements along the
-    root) has 561 elements and 595 nodes, close to the paper's 552 and 614.
+    root) has 561 elements and 595 nodes, close to the paper's 552 and 614. Meshes of more
+    than :data:`MAX_NODES` nodes are refused (:func:`size_error`).
 
     Node sets: ``root`` (y = 0), ``root_clamp`` (y = 0, clamp_start*c <= x <= clamp_end*c),
     ``leading_edge``, ``trailing_edge``, ``tip`` (the single node at (c, b)).
@@ -75,6 +121,8 @@ def delta_wing_mesh(root_chord: float = 0.381, span: float = 0.381,
                               f"0 <= clamp_start < clamp_end <= 1")
     if int(n_chord_elements) != n_chord_elements or n_chord_elements < 2:
         raise ShellInputError(f"n_chord_elements = {n_chord_elements!r}: must be an integer >= 2")
+    if (message := size_error(n_chord_elements)) is not None:
+        raise ShellInputError(message)
     n = int(n_chord_elements)
     s = _graded_stations(n, tuple(b for b in (clamp_start, clamp_end) if 0.0 < b < 1.0))
 
