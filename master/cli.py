@@ -143,22 +143,34 @@ def _positive_int(text: str) -> int:
 # ----------------------------------------------------------------------------- parser
 
 
-def _verbose_parent(default) -> argparse.ArgumentParser:
+def _verbose_parent(dest: str) -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("-v", "--verbose", action="count", default=default,
+    common.add_argument("-v", "--verbose", action="count", default=0, dest=dest,
                         help="log progress to stderr (-v INFO, -vv DEBUG)")
     return common
 
 
+class _Parser(argparse.ArgumentParser):
+    """The top-level parser: ``verbose`` is the count of -v before and after the command
+    (argparse parses the command's options into a namespace of their own)."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, rest = super().parse_known_args(args, namespace)
+        namespace.verbose += vars(namespace).pop(_VERBOSE_AFTER, 0)
+        return namespace, rest
+
+
+_VERBOSE_AFTER = "verbose_after_command"
+
+
 def parser() -> argparse.ArgumentParser:
     """The aefmu argument parser with every registered subcommand."""
-    top = argparse.ArgumentParser(prog="aefmu", parents=[_verbose_parent(0)],
-                                  description=__doc__.split("\n")[0].rstrip("."))
+    top = _Parser(prog="aefmu", parents=[_verbose_parent("verbose")],
+                  description=__doc__.split("\n")[0].rstrip("."))
     top.add_argument("--version", action="version", version=f"aefmu {version()}")
-    subparsers = top.add_subparsers(dest="command", required=True, metavar="<command>")
-    # after the command name -v adds to the count given before it; SUPPRESS keeps a
-    # subcommand from resetting the top-level value when it is not repeated there
-    parents = [_verbose_parent(argparse.SUPPRESS)]
+    subparsers = top.add_subparsers(dest="command", required=True, metavar="<command>",
+                                    parser_class=argparse.ArgumentParser)
+    parents = [_verbose_parent(_VERBOSE_AFTER)]
     for entry in SUBCOMMANDS:
         module, function = entry.split(":")
         getattr(importlib.import_module(module), function)(subparsers, parents)

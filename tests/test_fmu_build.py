@@ -166,3 +166,161 @@ def test_build_fmus_with_csv(tmp_path):
     n = sum(1 for v in md.modelVariables if v.name.startswith("p["))
     assert n == int(keep.sum())
     assert validate_fmu(str(paths["vlm_aero"])) == []
+
+
+# ----------------------------------------------------------------------------- refusals
+
+
+def _delta_cloud(n=7, scale=1.0):
+    """(m, 2) nodes of a regular grid on the paper's planform (x >= y), times ``scale``."""
+    xs, ys = np.meshgrid(np.linspace(0.0, 0.381, n), np.linspace(0.0, 0.381, n))
+    keep = xs >= ys
+    return np.stack([xs[keep], ys[keep]], axis=1) * scale
+
+
+def _write_cloud(path, xy):
+    path.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in xy.tolist()))
+    return path
+
+
+def _moved(xy, dx):
+    """The cloud with its tip node (0.381, 0.381) moved dx metres downstream."""
+    out = xy.copy()
+    tip = int(np.argmax(out[:, 0] + out[:, 1]))
+    out[tip, 0] += dx
+    return out
+
+
+@pytest.mark.parametrize("label, xy", [
+    ("on the wing", _delta_cloud()),
+    ("millimetres", _delta_cloud(scale=1000.0)),
+    ("tip node 6 % of c downstream", _moved(_delta_cloud(), 0.06 * 0.381)),
+    ("tip node 1e-3 of c downstream", _moved(_delta_cloud(), 1e-3 * 0.381)),
+])
+def test_build_refuses_exactly_what_the_aero_fmu_refuses(label, xy):
+    """The build runs the FMU's own interface set-up (Interface.for_lattice on the
+    configured lattice), so it refuses a node cloud if and only if the FMU would."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    from fmus.vlm_aero import Interface, VlmError, VortexLattice
+    from master.build import _aero_build_data
+
+    a, w = TEST_CONFIG.aero, TEST_CONFIG.wing
+    vl = VortexLattice.delta_wing(root_chord=w.root_chord, span=w.span, n_chord=a.n_chord,
+                                  n_span=a.n_span)
+    try:
+        Interface.for_lattice(vl, xy)
+        fmu_message = None
+    except VlmError as err:
+        fmu_message = str(err)
+    try:
+        _aero_build_data(TEST_CONFIG, xy)
+        build_message = None
+    except ConfigError as err:
+        build_message = str(err)
+    assert (build_message is None) == (fmu_message is None), label
+    if fmu_message is not None:
+        assert build_message.endswith(fmu_message) and "interface-nodes CSV" in build_message
+    assert (fmu_message is None) == (label in ("on the wing", "tip node 1e-3 of c downstream"))
+
+
+def test_build_refuses_nodes_far_outside_before_writing(tmp_path, capsys):
+    """Before: a CSV in millimetres built, and the aero FMU failed when it initialised."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    import time
+
+    from master.build import build_fmus
+    from master.cli import main
+
+    csv = _write_cloud(tmp_path / "mm.csv", _delta_cloud(scale=1000.0))
+    with pytest.raises(ConfigError, match="outside the wing planform"):
+        build_fmus(TEST_CONFIG, tmp_path / "out", csv)
+    assert not list((tmp_path / "out").glob("*.fmu"))
+    t0 = time.perf_counter()
+    status = main(["build", "--interface-nodes", str(csv), "--out", str(tmp_path / "out")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert time.perf_counter() - t0 < 10.0
+    assert status == 2 and len(lines) == 1
+    assert "interface-nodes CSV, 28 nodes" in lines[0] and "538 m outside" in lines[0]
+    assert not list((tmp_path / "out").glob("*.fmu"))
+
+
+@pytest.mark.parametrize("n_chord, n_span", [(1, 1), (1, 3), (3, 1), (1, 8), (8, 1)])
+def test_lattice_below_two_by_two_fails_in_the_core_and_is_refused_by_the_config(
+        n_chord, n_span):
+    """One panel along the chord or the span leaves the pressure points collinear: the
+    aero FMU's interface set-up fails (a QhullError at initialisation, before). The
+    config refuses it now, naming the field and the minimum."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    from scipy.spatial import QhullError
+
+    from fmus.vlm_aero import VlmError, VortexLattice
+    from master.config import config_from_dict
+    from master.models import interface_for_nodes, shell_mesh
+
+    mesh = shell_mesh(TEST_CONFIG)
+    with pytest.raises((QhullError, VlmError)):
+        interface_for_nodes(VortexLattice.delta_wing(n_chord=n_chord, n_span=n_span),
+                            mesh.nodes[:, :2], mesh.elements)
+    bad = "n_chord" if n_chord == 1 else "n_span"
+    with pytest.raises(ConfigError, match=rf"\[aero\] {bad} = 1: must be an integer >= 2"):
+        config_from_dict({"aero": {"n_chord": n_chord, "n_span": n_span}})
+
+
+def test_smallest_allowed_lattice_runs_in_fmpy(tmp_path):
+    """2 x 2 is the real minimum: its FMU initialises, steps and gives finite pressure
+    with the lift of a positive angle of attack."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    import dataclasses
+
+    from fmpy import simulate_fmu
+
+    from master.build import _aero_build_data
+    from master.config import AeroConfig
+
+    config = dataclasses.replace(TEST_CONFIG, aero=AeroConfig(n_chord=2, n_span=2))
+    fmu = build_fmu("vlm_aero", _aero_build_data(config, None), tmp_path)
+    n = len(_shell_build_data(TEST_CONFIG)["nodes"])
+    result = simulate_fmu(str(fmu), start_values={"U_inf": 25.0, "alpha_deg": 2.0},
+                          stop_time=0.005, output_interval=5e-4,
+                          output=["CL", "lift"] + [f"p[{k}]" for k in range(1, n + 1)])
+    assert len(result) == 11 and result["time"][-1] == pytest.approx(0.005)
+    pressure = np.stack([result[f"p[{k}]"] for k in range(1, n + 1)], axis=1)
+    assert np.isfinite(pressure).all() and np.isfinite(result["CL"]).all()
+    assert (result["CL"][1:] > 0).all() and (result["lift"][1:] > 0).all()
+
+
+def test_aero_build_file_starts_at_a_speed_of_the_papers_range():
+    """Before: U_inf started at 0, so the aero FMU's default experiment did nothing."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    from master.build import _aero_build_data
+
+    assert _aero_build_data(TEST_CONFIG, None)["defaults"]["U_inf"] == 25.0
+
+
+@pytest.mark.parametrize("out", ["README.md", "/proc/x"])
+def test_build_out_that_cannot_be_a_folder_is_one_line(out, capsys):
+    """Before: a FileExistsError / FileNotFoundError traceback after the build work."""
+    import os
+    import time
+    from pathlib import Path
+
+    from master.cli import main
+
+    if out.startswith("/proc") and not Path("/proc/self").exists():
+        pytest.skip("no /proc on this system")
+    repo = Path(__file__).resolve().parents[1]
+    target = repo / out if not os.path.isabs(out) else Path(out)
+    before = target.read_bytes() if target.is_file() else None
+    t0 = time.perf_counter()
+    status = main(["build", "--out", str(target)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert time.perf_counter() - t0 < 2.0
+    assert status == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("aefmu build: error: output folder") and str(target) in lines[0]
+    if before is not None:
+        assert target.read_bytes() == before
