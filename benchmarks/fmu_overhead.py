@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from machine import machine_info   # benchmarks/machine.py, this script's folder
+from master import models
 from master.build import build_fmus
 from master.config import Config
 from master.fmu_handle import FmuHandle
@@ -52,13 +54,8 @@ def _interleaved(direct, through_fmi, n: int) -> tuple[dict, dict]:
 
 
 def shell_timings(config: Config, fmu_path: Path, n_steps: int) -> dict:
-    from fmus.shell_structure import delta_wing_model
-    w, m, s = config.wing, config.material, config.structure
-    mesh, model = delta_wing_model(
-        root_chord=w.root_chord, span=w.span, n_chord_elements=s.n_chord_elements,
-        clamp_start=w.clamp_start, clamp_end=w.clamp_end, thickness=m.thickness, E=m.E,
-        nu=m.nu, rho=m.rho, theory=s.theory, beta=s.beta, root_bc=s.root_bc,
-        k_translation=s.k_translation, k_rotation=s.k_rotation)
+    s = config.structure
+    mesh, model = models.shell_model(config)
     h = config.aero.dt
     n_sub = max(1, math.ceil(h / s.max_substep - 1e-9))
     pressure = np.full(len(mesh.nodes), 20.0)
@@ -93,14 +90,13 @@ def shell_timings(config: Config, fmu_path: Path, n_steps: int) -> dict:
             "set_per_value_us": 1e6 * set_p / n, "get_per_value_us": 1e6 * get_u / n}
 
 
-def aero_timings(config: Config, fmu_path: Path, n_steps: int, nodes: np.ndarray) -> dict:
-    from fmus.vlm_aero import VortexLattice
-    from fmus.vlm_aero.transfer import Interface
-    a, w = config.aero, config.wing
+def aero_timings(config: Config, fmu_path: Path, n_steps: int) -> dict:
+    a = config.aero
     U, alpha, dt = 20.0, math.radians(2.0), a.dt
-    vl = VortexLattice.delta_wing(root_chord=w.root_chord, span=w.span, n_chord=a.n_chord,
-                                  n_span=a.n_span, wake_chords=a.wake_chords)
-    iface = Interface.for_lattice(vl, nodes)
+    mesh = models.shell_mesh(config)
+    nodes = mesh.nodes[:, :2]
+    vl = models.vortex_lattice(config)
+    iface = models.interface(vl, mesh)           # the transfer the aero FMU builds
     uz = 1e-3 * (nodes[:, 1] / nodes[:, 1].max()) ** 2
     vz = 0.1 * uz
     state = vl.initial_state(U, dt)
@@ -144,18 +140,16 @@ def main(argv=None) -> None:
     config = Config()
     with tempfile.TemporaryDirectory(prefix="aefmu_bench_") as tmp:
         paths = build_fmus(config, tmp)
-        from fmus.shell_structure.mesh import delta_wing_mesh
-        nodes = delta_wing_mesh(config.wing.root_chord, config.wing.span,
-                                config.structure.n_chord_elements, config.wing.clamp_start,
-                                config.wing.clamp_end).nodes[:, :2]
         shell = shell_timings(config, paths["shell_structure"], args.steps)
-        aero = aero_timings(config, paths["vlm_aero"], 10 * args.steps, nodes)
+        aero = aero_timings(config, paths["vlm_aero"], 10 * args.steps)
     traffic = shell["set_p_all_s"] + 2 * shell["get_uz_all_s"] + aero["set_uz_vz_all_s"] \
         + aero["get_p_all_s"]
     overhead = max(shell["overhead_s"], 0.0) + max(aero["overhead_s"], 0.0) + traffic
     # minima: the intrinsic cost on a quiet machine (medians are reported as well)
     compute = shell["direct_step"]["min_s"] + aero["direct_step"]["min_s"]
     print(json.dumps({
+        "benchmark": "fmu_overhead",
+        "machine": machine_info(),
         "mesh": {"n_chord_elements": config.structure.n_chord_elements,
                  "aero_rings": f"{config.aero.n_chord}x{config.aero.n_span}",
                  "communication_step_s": config.aero.dt},

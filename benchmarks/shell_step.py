@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 
 import numpy as np
@@ -21,6 +19,7 @@ import numpy as np
 from fmus.shell_structure import delta_wing_model
 from fmus.shell_structure.model import _factorize
 from fmus.shell_structure.rotations import rotation_matrix
+from machine import machine_info   # benchmarks/machine.py, this script's folder
 
 
 def _best_ms(fn, repeat: int) -> float:
@@ -89,9 +88,7 @@ def main() -> None:
                                      ("large", 10.0 * model.thickness))}
     print(json.dumps({
         "benchmark": "shell_step",
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "cpus": os.cpu_count(), "python": platform.python_version(),
-                    "numpy": np.__version__},
+        "machine": machine_info(),
         "sizes": {"n_nodes": model.n_nodes, "n_elements": len(model.elements),
                   "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
         "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
