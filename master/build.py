@@ -41,10 +41,10 @@ from xml.etree.ElementTree import tostring
 
 import numpy as np
 
-from fmus.shell_structure.mesh import SLOW_NODES, memory_estimate
+from fmus.shell_structure.mesh import MAX_NODES, SLOW_NODES, memory_estimate
 
 from . import models
-from .config import Config
+from .config import Config, read_text
 from .errors import ConfigError, FmuError
 
 log = logging.getLogger(__name__)
@@ -61,6 +61,9 @@ FMUS = {
 
 # ----------------------------------------------------------------------------- inputs
 
+#: An interface CSV of MAX_NODES nodes is well under 1 MB; a larger file is not one.
+MAX_CSV_BYTES = 10_000_000
+
 
 def read_interface_nodes(path: str | Path) -> np.ndarray:
     """Read a structural node cloud for the aero FMU: ``(n, 2)`` x, y in metres.
@@ -71,10 +74,7 @@ def read_interface_nodes(path: str | Path) -> np.ndarray:
     the file and line.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"cannot read interface nodes {path}: {err.strerror}") from None
+    text = read_text(path, "interface nodes", MAX_CSV_BYTES)
     points, lines = [], []
     header_seen = False
     for number, raw in enumerate(text.splitlines(), start=1):
@@ -169,20 +169,53 @@ def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
     }
 
 
+#: The aero FMU's planform criterion (fmus/vlm_aero/transfer.py, Interface defaults): a
+#: structural node more than this fraction of the root chord outside the planform is
+#: refused. tests/test_fmu_build.py checks that the build and the FMU agree.
+MAX_OUTSIDE_FRACTION = 0.05
+
+
 def _check_aero_interface(config: Config, nodes_xy: np.ndarray, elements, source: str) -> None:
+    """Refuse now what the aero FMU would refuse when it initialises.
+
+    Always: interface nodes far outside the planform (the FMU's criterion, on the
+    configured lattice). Up to ``SLOW_NODES`` nodes the FMU's whole interface set-up is run
+    as well, so every refusal of the transfer (a node on no triangle of the wing, a
+    degenerate cloud) is caught; above it that set-up takes minutes (measured: 25 s at 2278
+    nodes, 6 min at 5151) and the build says so instead of running it.
+    """
     from scipy.spatial import QhullError
 
     from fmus.vlm_aero import VlmError
+    from fmus.vlm_aero.transfer import distance_outside_polygon
 
-    log.info("checking the aero interface: %d nodes (%s) on a %d x %d lattice",
-             len(nodes_xy), source, config.aero.n_chord, config.aero.n_span)
+    a = config.aero
+    where = f"aero FMU interface ({source}, {len(nodes_xy)} nodes, {a.n_chord} x {a.n_span} lattice)"
+    log.info("checking the %s", where)
+    if len(nodes_xy) > MAX_NODES:
+        raise ConfigError(f"{where}: more than {MAX_NODES} nodes, the limit of the "
+                          f"transfer's dense spline")
     try:
-        models.interface_for_nodes(models.vortex_lattice(config), nodes_xy, elements)
+        vl = models.vortex_lattice(config)
+        lattice = vl.lattice
+        far = MAX_OUTSIDE_FRACTION * lattice.reference_chord
+        gap = distance_outside_polygon(np.asarray(nodes_xy, float), lattice.outline)
+        worst = int(gap.argmax())
+        if gap[worst] > far:
+            raise ConfigError(
+                f"{where}: {np.count_nonzero(gap > far)} structural node(s) lie more than "
+                f"{far:.3g} m outside the wing planform (node {worst} at "
+                f"{np.asarray(nodes_xy)[worst]} is {gap[worst]:.3g} m outside): wrong units "
+                f"or wrong wing?")
+        if len(nodes_xy) > SLOW_NODES:
+            log.warning("%s: the aero FMU builds the transfer for %d nodes when it "
+                        "initialises, which takes minutes at this size; only the planform "
+                        "check was run now", where, len(nodes_xy))
+            return
+        models.interface_for_nodes(vl, nodes_xy, elements)
     except (VlmError, QhullError) as err:
         first_line = str(err).strip().splitlines()[0]
-        raise ConfigError(f"aero FMU interface ({source}, {len(nodes_xy)} nodes, "
-                          f"{config.aero.n_chord} x {config.aero.n_span} lattice): "
-                          f"{first_line}") from None
+        raise ConfigError(f"{where}: {first_line}") from None
 
 
 def _prepare_out_dir(out_dir: Path) -> Path:

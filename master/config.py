@@ -24,7 +24,7 @@ from .errors import ConfigError
 
 __all__ = ["AeroConfig", "Config", "ConfigError", "MaterialConfig", "StructureConfig",
            "WingConfig", "ROOT_BCS", "THEORIES", "MIN_LATTICE_DIVISIONS", "MAX_AERO_PANELS",
-           "config_from_dict", "load_config"]
+           "config_from_dict", "load_config", "read_text"]
 
 #: Fewest lattice divisions along the chord and along the span. With one chordwise panel
 #: (or one spanwise) the delta wing's pressure points are collinear and the pressure
@@ -190,13 +190,9 @@ def load_config(path: str | Path | None = None) -> Config:
     if path is None:
         return Config()
     path = Path(path)
+    text = read_text(path, "configuration", MAX_CONFIG_BYTES)
     try:
-        with path.open("rb") as stream:
-            raw = stream.read(MAX_CONFIG_BYTES + 1)
-    except OSError as err:
-        raise ConfigError(f"cannot read configuration {path}: {err.strerror}") from None
-    try:
-        data = tomllib.loads(_decode_text(raw, path))
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     return config_from_dict(data, str(path))
@@ -206,18 +202,23 @@ def load_config(path: str | Path | None = None) -> Config:
 MAX_CONFIG_BYTES = 1_000_000
 
 
-def _decode_text(raw: bytes, path: Path) -> str:
-    """The UTF-8 text of a configuration file; a binary or non-UTF-8 file is named."""
-    if len(raw) > MAX_CONFIG_BYTES:
-        raise ConfigError(f"{path}: larger than {MAX_CONFIG_BYTES} bytes, not a wing "
-                          f"configuration (TOML text)")
+def read_text(path: Path, what: str, max_bytes: int) -> str:
+    """The UTF-8 text of an input file. A file that cannot be read, is larger than
+    ``max_bytes``, binary or not UTF-8 raises :class:`ConfigError` naming the file."""
+    try:
+        with path.open("rb") as stream:
+            raw = stream.read(max_bytes + 1)
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}") from None
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{path}: larger than {max_bytes} bytes, not a {what} file")
     nul = raw.find(b"\0")
     if nul >= 0:
         raise ConfigError(f"{path}: binary file (NUL byte at offset {nul}), expected a "
-                          f"UTF-8 TOML text file")
+                          f"UTF-8 text {what} file")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as err:
         line = raw[:err.start].count(b"\n") + 1
         raise ConfigError(f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
-                          f"{err.start}, line {line}); save the TOML file as UTF-8") from None
+                          f"{err.start}, line {line}); save the {what} file as UTF-8") from None

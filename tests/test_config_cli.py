@@ -172,5 +172,5 @@ def test_binary_or_non_utf8_config_names_the_file(tmp_path, capsys, content, wor
 def test_oversized_config_is_refused_without_reading_it_all(tmp_path):
     path = tmp_path / "huge.toml"
     path.write_bytes(b"# " + b"x" * 2_000_000 + b"\n")
-    with pytest.raises(ConfigError, match="larger than 1000000 bytes"):
+    with pytest.raises(ConfigError, match="larger than 1000000 bytes, not a configuration file"):
         load_config(path)

@@ -324,3 +324,56 @@ def test_build_out_that_cannot_be_a_folder_is_one_line(out, capsys):
     assert lines[0].startswith("aefmu build: error: output folder") and str(target) in lines[0]
     if before is not None:
         assert target.read_bytes() == before
+
+
+@pytest.mark.parametrize("label, xy", [
+    ("millimetres", _delta_cloud(scale=1000.0)),
+    ("tip node 6 % of c downstream", _moved(_delta_cloud(), 0.06 * 0.381)),
+])
+def test_planform_check_alone_gives_the_fmus_refusal(monkeypatch, label, xy):
+    """Above SLOW_NODES the build runs only the planform check: same verdict and words."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    import master.build as build
+    from fmus.vlm_aero import Interface, VlmError
+    from master.models import vortex_lattice
+
+    monkeypatch.setattr(build, "SLOW_NODES", 10)
+    with pytest.raises(VlmError) as fmu:
+        Interface.for_lattice(vortex_lattice(TEST_CONFIG), xy)
+    with pytest.raises(ConfigError) as built:
+        build._aero_build_data(TEST_CONFIG, xy)
+    assert str(built.value).endswith(str(fmu.value)), label
+
+
+def test_interface_cloud_above_the_node_limit_is_refused():
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core is not available yet")
+    from fmus.shell_structure.mesh import MAX_NODES
+    from master.build import _aero_build_data
+
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(0.0, 0.381, (MAX_NODES + 1, 2))
+    xy[:, 0] = np.maximum(xy[:, 0], xy[:, 1])
+    with pytest.raises(ConfigError, match=f"{MAX_NODES + 1} nodes.*more than {MAX_NODES}"):
+        _aero_build_data(TEST_CONFIG, xy)
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"x,y\n0,0\n\x00\x01\x02", ["binary file", "NUL byte at offset 8"]),
+    (b"# n\xf6des\nx,y\n0,0\n", ["not UTF-8 text", "byte 0xf6", "line 1"]),
+])
+def test_binary_or_non_utf8_interface_csv_names_the_file(tmp_path, capsys, content, words):
+    """Before: a UnicodeDecodeError that named neither the file nor the line."""
+    from master.cli import main
+
+    path = tmp_path / "nodes.csv"
+    path.write_bytes(content)
+    with pytest.raises(ConfigError) as info:
+        read_interface_nodes(path)
+    assert str(info.value).startswith(f"{path}: ")
+    for word in words:
+        assert word in str(info.value)
+    status = main(["build", "--interface-nodes", str(path), "--out", str(tmp_path / "out")])
+    assert status == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"aefmu build: error: {info.value}"]
