@@ -142,9 +142,9 @@ def _aero_build_data(config: Config, interface_xy: np.ndarray | None) -> dict:
     """What the aero FMU reads from its build file: wing, lattice size and step, interface
     nodes (the shell mesh's, or ``interface_xy`` (n, 2) m from a CSV), parameter starts.
 
-    The interface is built here once, as the FMU builds it when it initialises, so that
-    what the FMU would refuse (nodes far outside the planform, a degenerate transfer) is
-    refused now, naming the node source, instead of failing in the user's FMI host.
+    What the FMU would refuse when it initialises (nodes far outside the planform, a
+    degenerate transfer) is refused now, naming the node source, instead of failing in
+    the user's FMI host (see :func:`_check_aero_interface`).
     """
     elements = None
     if interface_xy is None:
@@ -190,7 +190,8 @@ def _check_aero_interface(config: Config, nodes_xy: np.ndarray, elements, source
     from fmus.vlm_aero.transfer import distance_outside_polygon
 
     a = config.aero
-    where = f"aero FMU interface ({source}, {len(nodes_xy)} nodes, {a.n_chord} x {a.n_span} lattice)"
+    where = (f"aero FMU interface ({source}, {len(nodes_xy)} nodes, "
+             f"{a.n_chord} x {a.n_span} lattice)")
     log.info("checking the %s", where)
     if len(nodes_xy) > MAX_NODES:
         raise ConfigError(f"{where}: more than {MAX_NODES} nodes, the limit of the "

@@ -53,11 +53,9 @@ def _choice(section: str, name: str, value: str, allowed: tuple[str, ...]) -> No
         raise ConfigError(f"[{section}] {name} = {value!r}: must be one of {', '.join(allowed)}")
 
 
-def _integer(section: str, name: str, value: int, lo: int, hi: int | None = None) -> None:
-    ok = isinstance(value, int) and not isinstance(value, bool) and value >= lo
-    if not (ok and (hi is None or value <= hi)):
-        allowed = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise ConfigError(f"[{section}] {name} = {value!r}: must be an integer {allowed}")
+def _integer(section: str, name: str, value: int, lo: int) -> None:
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= lo):
+        raise ConfigError(f"[{section}] {name} = {value!r}: must be an integer >= {lo}")
 
 
 def _is_number(value: Any) -> bool:
