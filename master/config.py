@@ -24,6 +24,7 @@ from .errors import ConfigError
 
 __all__ = ["AeroConfig", "Config", "ConfigError", "MaterialConfig", "StructureConfig",
            "WingConfig", "ROOT_BCS", "THEORIES", "MIN_LATTICE_DIVISIONS", "MAX_AERO_PANELS",
+           "MAX_WAKE_ROWS", "START_U_INF", "wake_rows",
            "config_from_dict", "load_config", "read_text"]
 
 #: Fewest lattice divisions along the chord and along the span. With one chordwise panel
@@ -35,6 +36,15 @@ MIN_LATTICE_DIVISIONS = 2
 #: doubles, and the wake matrix grows with it: measured at 50 x 50 = 2500 panels, 0.6 GB
 #: peak and 3 s per wake-matrix build; beyond it a lattice is refused.
 MAX_AERO_PANELS = 2500
+#: Start value of the aero FMU's U_inf input (m/s), written into its build file: a speed of
+#: the paper's range, so that the FMU's default experiment gives a result.
+START_U_INF = 25.0
+#: Most wake rows at the start speed. The paper's wing at dt = 5e-4 s carries 122 rows,
+#: the longest wake allowed (100 root chords) 3048. The wake influence matrix grows with
+#: n_panels * rows * n_span (5000 rows on the 30 x 30 lattice: about 1 GB), so a tiny dt
+#: that would make tens of thousands of rows (a hang, then an out-of-memory, at the first
+#: step) is refused.
+MAX_WAKE_ROWS = 5000
 
 
 def _parameter(section: str, name: str, value: Any, table) -> None:
@@ -145,6 +155,24 @@ class Config:
     material: MaterialConfig = field(default_factory=MaterialConfig)
     structure: StructureConfig = field(default_factory=StructureConfig)
     aero: AeroConfig = field(default_factory=AeroConfig)
+
+    def __post_init__(self) -> None:
+        rows = wake_rows(self, START_U_INF)
+        if rows > MAX_WAKE_ROWS:
+            a = self.aero
+            dt_min = a.wake_chords * self.wing.root_chord / (START_U_INF * MAX_WAKE_ROWS)
+            raise ConfigError(
+                f"[aero] dt = {a.dt!r}: at the aero FMU's start speed U_inf = "
+                f"{START_U_INF:g} m/s the wake of {a.wake_chords:g} root chords holds "
+                f"{rows} rows; the limit is {MAX_WAKE_ROWS} rows (dt >= {dt_min:.3g} s, or "
+                f"a shorter wake)")
+
+
+def wake_rows(config: Config, U_inf: float) -> int:
+    """Wake rows the lattice carries at the speed ``U_inf`` (m/s): the wake length over
+    the distance U_inf*dt it convects per aerodynamic step."""
+    a = config.aero
+    return math.ceil(a.wake_chords * config.wing.root_chord / (U_inf * a.dt) - 1e-9)
 
 
 _SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(Config)}  # type: ignore[misc]

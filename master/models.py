@@ -9,11 +9,7 @@ imports the cores: it talks to the FMUs only.
 
 from __future__ import annotations
 
-from .config import Config
-
-#: Start value of the aero FMU's ``U_inf`` input written into its build file, m/s: a speed
-#: of the paper's range, so that the FMU's default experiment produces a result.
-DEFAULT_U_INF = 25.0
+from .config import START_U_INF, Config
 
 
 def mesh_arguments(config: Config) -> dict:
@@ -61,7 +57,7 @@ def aero_parameters(config: Config) -> dict:
     """Start values of the aero FMU's parameters and of its ``U_inf`` input."""
     a = config.aero
     return {"rho_air": a.rho_air, "alpha_deg": a.alpha_deg, "wake_chords": a.wake_chords,
-            "U_inf": DEFAULT_U_INF}
+            "U_inf": START_U_INF}
 
 
 def vortex_lattice(config: Config):

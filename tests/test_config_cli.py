@@ -95,16 +95,18 @@ def test_config_ranges_are_the_cores_ranges(section, name, table):
 
     module = {"vlm": vlm, "shell": shell}[table]
     lo, hi, lo_closed, hi_closed = module.PARAMETERS[name][:4]
+    # the shortest step needs a short wake to stay within MAX_WAKE_ROWS
+    other = {"wake_chords": 0.1} if name == "dt" else {}
     for bound, closed, outward in ((lo, lo_closed, -1.0), (hi, hi_closed, 1.0)):
         if not math.isfinite(bound):
             continue
         just_outside = bound + outward * max(abs(bound), 1.0) * 1e-9
         outside = just_outside if closed else bound
         with pytest.raises(ConfigError) as info:
-            config_from_dict({section: {name: outside}})
+            config_from_dict({section: {name: outside, **other}})
         assert str(info.value) == f"<dict>: [{section}] {module.parameter_error(name, outside)}"
         if closed:
-            config_from_dict({section: {name: bound}})           # the bound itself is in
+            config_from_dict({section: {name: bound, **other}})  # the bound itself is in
 
 
 @pytest.mark.parametrize("text, words", [
@@ -174,3 +176,20 @@ def test_oversized_config_is_refused_without_reading_it_all(tmp_path):
     path.write_bytes(b"# " + b"x" * 2_000_000 + b"\n")
     with pytest.raises(ConfigError, match="larger than 1000000 bytes, not a configuration file"):
         load_config(path)
+
+
+@pytest.mark.parametrize("dt, rows", [(1e-6, 60960), (1.2e-5, 5080)])
+def test_step_that_makes_a_huge_wake_is_refused(dt, rows):
+    """dt in the parameter range but tiny for the wake: 4 root chords at U*dt per row."""
+    from master.config import MAX_WAKE_ROWS, config_from_dict, wake_rows
+
+    with pytest.raises(ConfigError, match=rf"dt = {dt!r}: .* holds {rows} rows; the limit "
+                                          rf"is {MAX_WAKE_ROWS} rows"):
+        config_from_dict({"aero": {"dt": dt}})
+    assert wake_rows(Config(), 25.0) == 122                   # 4 * 0.381 / (25 * 5e-4)
+    from fmus.vlm_aero import VortexLattice                   # the core agrees
+    for U in (25.0, 7.3):
+        state = VortexLattice.delta_wing(n_chord=4, n_span=4).initial_state(U, 5e-4)
+        assert len(state.wake_gamma) == wake_rows(Config(), U)
+    shorter = config_from_dict({"aero": {"dt": dt, "wake_chords": 4.0 * MAX_WAKE_ROWS / rows}})
+    assert wake_rows(shorter, 25.0) <= MAX_WAKE_ROWS
