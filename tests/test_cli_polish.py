@@ -37,6 +37,7 @@ def test_every_subcommand_takes_verbose_before_and_after():
     assert {"modes", "build"} <= set(commands)
     for name, sub in commands.items():
         assert {"-v", "--verbose"} <= set(sub._option_string_actions), name
+    for name in ("modes", "build"):                 # no required arguments
         assert parser.parse_args([name]).verbose == 0
         assert parser.parse_args(["-v", name]).verbose == 1
         assert parser.parse_args([name, "-v"]).verbose == 1
