@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 SUBCOMMANDS = (
     "master.cli:add_modes_parser",
     "master.build:add_parser",
+    "master.commands:add_parsers",
 )
 
 
