@@ -5,7 +5,7 @@ This module is copied into every FMU under a unique per-FMU name (``aefmu_shell_
 per interpreter (DESIGN.md section 5). It therefore imports nothing from this project:
 only numpy and pythonfmu.
 
-Three jobs:
+Five jobs:
 
 * :class:`PortTable` -- every Real variable of a slave lives in one flat float64 buffer;
   arrays are registered as FMI structured scalars ``name[k]``, k = 1..N, and the slave's
@@ -16,14 +16,33 @@ Three jobs:
 * :func:`complete_model_structure` -- adds ``<InitialUnknowns>`` (and ``<Outputs>`` if
   missing), unit definitions and a reproducible header to pythonfmu's XML so that
   ``fmpy validate`` is clean and builds are deterministic.
+* :class:`HostLogger` and :class:`ReportingMixin` -- warnings and errors reach the host's
+  logger whatever its debug-logging setting, and a refused value or a failed set-up never
+  raises into pythonfmu (which would make the call fmi2Fatal, see below).
+* :class:`BlasThreads` -- the BLAS thread count of the FMU's numerical work (threadpoolctl).
+
+Status codes under pythonfmu 0.7.0 (its C++ wrapper, ``fmi2.cpp`` and
+``PySlaveInstance.cpp``): every Python exception, in any FMI function (fmi2SetReal and
+fmi2SetString setters included), is turned into ``pythonfmu::fatal_error`` and returned
+as **fmi2Fatal**; only a ``do_step`` that returns False gives fmi2Discard. No path from
+Python returns fmi2Error. The wrapper's logger forwards the slave's messages only while
+debug logging is on (``loggingOn`` of fmi2Instantiate / fmi2SetDebugLogging), errors
+included. And libcosim (libcosimpy 0.0.6) aborts the whole process on fmi2Error as on
+fmi2Fatal from fmi2SetReal or fmi2ExitInitializationMode: it throws from a thread-pool
+worker. So the adapters never raise for bad input: a refused value is logged as an error
+straight to the host's callback and the value is not taken; an instance whose set-up
+failed reports the reason and returns fmi2Discard (with fmi2Terminated true) from every
+fmi2DoStep.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import io
 import math
 import struct
+import sys
 import zipfile
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping
@@ -31,7 +50,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
-from pythonfmu.enums import Fmi2Initial
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 # ----------------------------------------------------------------------------- ports
 
@@ -66,7 +85,8 @@ class PortTable:
     """
 
     def __init__(self, slave) -> None:
-        self._slave = slave
+        self._slave = slave            # a ReportingMixin: _refuse(name, message), _accept(name)
+        self._checks: dict[int, Callable[[float], str | None]] = {}
         self._ports: dict[str, _Port] = {}
         self._n_slots = 0
         self._vr_slots: list[int] = []
@@ -74,6 +94,7 @@ class PortTable:
         self._slot_of_vr = np.zeros(0, dtype=np.intp)
         self._settable = np.zeros(0, dtype=bool)
         self._tunable = np.zeros(0, dtype=bool)
+        self._checked = np.zeros(0, dtype=bool)
         self.initialized = False           # set by the slave after exitInitializationMode
         self.units: dict[str, str | None] = {}
         self._starts: dict[str, np.ndarray] = {}
@@ -104,11 +125,16 @@ class PortTable:
 
     def scalar(self, name: str, causality: Fmi2Causality, variability: Fmi2Variability,
                start: float = 0.0, unit: str | None = None, description: str | None = None,
-               initial: Fmi2Initial | None = None) -> None:
+               initial: Fmi2Initial | None = None,
+               check: Callable[[float], str | None] | None = None) -> None:
+        """Register a scalar; ``check(value)`` returns None for an acceptable value, else
+        the message that refuses it (validated at set time, see :meth:`set_real`)."""
         self._add(name, 1, False, causality, variability, unit)
         self._register_real(name, self._ports[name].offset, causality, variability,
                             None, description, initial)
         self._starts[name] = np.array([start], float)
+        if check is not None:
+            self._checks[self._ports[name].offset] = check
 
     def array(self, name: str, size: int, causality: Fmi2Causality,
               variability: Fmi2Variability, start: np.ndarray | float = 0.0,
@@ -141,6 +167,8 @@ class PortTable:
         self._slot_of_vr = np.asarray(slots, dtype=np.intp)
         self._settable = np.zeros(self._n_slots, dtype=bool)
         self._tunable = np.zeros(self._n_slots, dtype=bool)
+        self._checked = np.zeros(self._n_slots, dtype=bool)
+        self._checked[list(self._checks)] = True
         for port in self._ports.values():
             sl = slice(port.offset, port.offset + port.size)
             if port.causality == Fmi2Causality.input or (
@@ -178,36 +206,274 @@ class PortTable:
         return self.values[self._slots(vrs)].tolist()
 
     def set_real(self, vrs, values) -> None:
+        """Store ``values`` at the value references ``vrs`` (one fancy-index when all are
+        acceptable). A value that may not be set now (an output, a calculated parameter,
+        a fixed parameter after initialization) or that its check refuses is not stored;
+        each refusal goes to the slave's ``_refuse(name, message)``, never an exception
+        (pythonfmu would make that fmi2Fatal)."""
         slots = self._slots(vrs)
+        values = np.asarray(values, dtype=float)
         allowed = self._tunable[slots] if self.initialized else self._settable[slots]
-        if not allowed.all():
-            vr = np.asarray(vrs, dtype=np.intp)[~allowed][0]
-            name = self._slave.vars[int(vr)].name
-            when = "after initialization" if self.initialized else "at all"
-            raise PortError(f"variable {name!r} cannot be set {when}")
-        self.values[slots] = np.asarray(values, dtype=float)
+        checked = allowed & self._checked[slots]
+        if allowed.all() and not checked.any():
+            self.values[slots] = values
+            return
+        keep = allowed.copy()
+        vrs = np.asarray(vrs, dtype=np.intp)
+        for i in np.flatnonzero(~allowed):
+            name = self._slave.vars[int(vrs[i])].name
+            self._slave._refuse(name, not_settable_message(
+                name, float(values[i]), self.initialized,
+                self._settable[slots[i]], float(self.values[slots[i]])))
+        for i in np.flatnonzero(checked):
+            name = self._slave.vars[int(vrs[i])].name
+            message = self._checks[int(slots[i])](float(values[i]))
+            if message:
+                keep[i] = False
+                self._slave._refuse(name, f"{message}; the value is refused and {name} "
+                                          f"stays {float(self.values[slots[i]])!r}")
+            else:
+                self._slave._accept(name)
+        self.values[slots[keep]] = values[keep]
+
+
+def not_settable_message(name: str, value, initialized: bool, settable: bool,
+                         current) -> str:
+    """Why ``name = value`` is refused: not an input/parameter, or fixed after init."""
+    if not settable:
+        return (f"{name} = {value!r} refused: {name} is computed by the FMU and cannot be "
+                f"set")
+    return (f"{name} = {value!r} refused: {name} is a fixed parameter and cannot be set "
+            f"after fmi2ExitInitializationMode (it stays {current!r})")
 
 
 def register_string_parameter(slave, name: str, allowed: tuple[str, ...], default: str,
-                              description: str | None = None) -> None:
-    """A fixed String parameter stored as ``slave.<name>`` (validated at initialization)."""
+                              description: str) -> None:
+    """A fixed String parameter stored as ``slave.<name>``, checked at set time: a value
+    outside ``allowed``, or any value after initialization, is refused (see
+    :meth:`PortTable.set_real`)."""
     setattr(slave, name, default)
 
     def setter(value: str) -> None:
-        setattr(slave, name, str(value))
+        value = str(value)
+        if slave.ports.initialized:
+            slave._refuse(name, not_settable_message(name, value, True, True,
+                                                     getattr(slave, name)))
+        elif value not in allowed:
+            slave._refuse(name, f"{name} = {value!r}: must be one of {', '.join(allowed)}; "
+                                f"the value is refused and {name} stays "
+                                f"{getattr(slave, name)!r}")
+        else:
+            slave._accept(name)
+            setattr(slave, name, value)
 
     slave.register_variable(String(name, causality=Fmi2Causality.parameter,
                                    variability=Fmi2Variability.fixed,
-                                   description=description or f"one of {', '.join(allowed)}",
+                                   description=f"{description} (one of {', '.join(allowed)})",
                                    getter=lambda: getattr(slave, name), setter=setter),
                             nested=False)
 
 
 def register_integer(slave, name: str, causality: Fmi2Causality,
                      variability: Fmi2Variability, getter: Callable[[], int],
-                     description: str | None = None) -> None:
+                     description: str) -> None:
+    """A read-only Integer (calculated parameter or output)."""
     slave.register_variable(Integer(name, causality=causality, variability=variability,
                                     description=description, getter=getter), nested=False)
+
+
+def register_integer_parameter(slave, name: str, lo: int, hi: int, default: int,
+                               description: str) -> None:
+    """A fixed Integer parameter in [lo, hi] stored as ``slave.<name>``, checked at set
+    time like :func:`register_string_parameter`."""
+    setattr(slave, name, int(default))
+
+    def setter(value: int) -> None:
+        if slave.ports.initialized:
+            slave._refuse(name, not_settable_message(name, value, True, True,
+                                                     getattr(slave, name)))
+        elif not lo <= int(value) <= hi:
+            slave._refuse(name, f"{name} = {value!r}: must lie in [{lo}, {hi}]; the value "
+                                f"is refused and {name} stays {getattr(slave, name)!r}")
+        else:
+            slave._accept(name)
+            setattr(slave, name, int(value))
+
+    slave.register_variable(Integer(name, causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed,
+                                    description=description, start=int(default),
+                                    getter=lambda: getattr(slave, name), setter=setter),
+                            nested=False)
+
+
+# ----------------------------------------------------------------------------- logging
+
+
+class _CallbackFunctions(ctypes.Structure):
+    """fmi2CallbackFunctions (FMI 2.0 fmi2FunctionTypes.h)."""
+    _fields_ = [("logger", ctypes.c_void_p), ("allocateMemory", ctypes.c_void_p),
+                ("freeMemory", ctypes.c_void_p), ("stepFinished", ctypes.c_void_p),
+                ("componentEnvironment", ctypes.c_void_p)]
+
+
+# void logger(fmi2ComponentEnvironment, fmi2String instanceName, fmi2Status,
+#             fmi2String category, fmi2String message, ...): called with no variadic
+# arguments (libffi sets %al = 0 for the variadic callee on x86-64)
+_LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                           ctypes.c_char_p, ctypes.c_char_p)
+
+
+class HostLogger:
+    """The host's fmi2CallbackLogger, called directly, whatever ``loggingOn`` is.
+
+    pythonfmu 0.7.0 passes its C++ logger object to the slave as the integer keyword
+    ``logger`` (a ``Fmi2Logger*``). That object (linux64, libstdc++) holds, after its
+    vtable pointer and the ``debugLogging_`` flag, the instance name as a
+    ``std::string`` at byte 16, the category vector at 48 and the host's
+    ``const fmi2CallbackFunctions*`` at 72. The layout is verified before use: the flag
+    must be 0 or 1 and the string must hold exactly this instance's name; otherwise (another
+    platform or pythonfmu, or the adapter imported outside an FMU) :attr:`available` is
+    False and messages go through pythonfmu's queue as before (shown with debug logging
+    only).
+    """
+
+    def __init__(self, pointer, instance_name: str) -> None:
+        self.available = False
+        self._fn = self._env = None
+        self._name = str(instance_name).encode("utf-8", errors="replace")
+        try:
+            self._bind(pointer)
+        except (ValueError, TypeError, OverflowError, OSError):   # pragma: no cover
+            self.available = False
+
+    def _bind(self, pointer) -> None:
+        if not sys.platform.startswith("linux") or isinstance(pointer, bool) or not (
+                isinstance(pointer, int) and pointer > 4096):
+            return
+        word = ctypes.c_uint64
+        if ctypes.c_uint8.from_address(pointer + 8).value not in (0, 1):
+            return
+        data, length = word.from_address(pointer + 16).value, word.from_address(pointer + 24).value
+        if length != len(self._name) or data == 0:
+            return
+        if ctypes.string_at(data, length) != self._name:
+            return
+        callbacks = word.from_address(pointer + 72).value
+        if callbacks == 0:
+            return
+        table = _CallbackFunctions.from_address(callbacks)
+        if not table.logger:
+            return
+        self._fn = _LOGGER(table.logger)
+        self._env = table.componentEnvironment
+        self.available = True
+
+    def send(self, status: Fmi2Status, category: str, message: str) -> bool:
+        """Call the host's logger; False if it is not available. ``%`` is doubled: hosts
+        treat the message as a printf format (FMI 2.0 section 2.1.5)."""
+        if not self.available:
+            return False
+        text = message.replace("%", "%%").encode("utf-8", errors="replace")
+        self._fn(self._env, self._name, int(status), category.encode(), text)
+        return True
+
+
+class ReportingMixin:
+    """Messages, refused values and failed set-ups of an adapter, never raising.
+
+    Call :meth:`_init_reporting` in ``__init__`` (after ``Fmi2Slave.__init__``) with its
+    keyword arguments. Warnings and errors go to the host's logger directly
+    (:class:`HostLogger`); OK-status (debug) messages through pythonfmu's queue, which
+    the host sees with debug logging on. A refused value before initialization is kept
+    in :attr:`_invalid` (a later acceptable value of the same variable clears it) and
+    fails the set-up; a refused value after initialization, or a failed set-up, makes
+    :attr:`_failure` the reason every later ``do_step`` reports with fmi2Discard.
+    """
+
+    KIND = "aefmu"
+
+    def _init_reporting(self, kwargs) -> None:
+        self._host_log = HostLogger(kwargs.get("logger"), kwargs.get("instance_name", ""))
+        self._invalid: dict[str, str] = {}
+        self._failure: str | None = None
+
+    def report(self, message: str, status: Fmi2Status = Fmi2Status.ok) -> None:
+        text = f"{self.KIND}: {message}"
+        category = f"logStatus{status.name.capitalize()}"
+        if category not in self.log_categories:
+            category = "logAll"
+        if status == Fmi2Status.ok or not self._host_log.send(status, category, text):
+            self.log(text, status, category)
+
+    def _refuse(self, name: str, message: str) -> None:
+        if self.ports.initialized:
+            self._failure = self._failure or message
+            self.report(f"{message}; the FMU will discard every further step",
+                        Fmi2Status.error)
+        else:
+            self._invalid[name] = message
+            self.report(message, Fmi2Status.error)
+
+    def _accept(self, name: str) -> None:
+        if not self.ports.initialized:
+            self._invalid.pop(name, None)
+
+    def _fail_setup(self, reason: str) -> None:
+        """Set-up failed: the instance stays uninitialized and every step is discarded."""
+        self._failure = f"set-up failed: {reason}"
+        self.report(f"fmi2ExitInitializationMode: {reason}; every fmi2DoStep will return "
+                    f"fmi2Discard", Fmi2Status.error)
+
+    def _refuse_step(self, current_time: float) -> bool:
+        """True (and the reason reported) if this instance must not step."""
+        if self._failure is None:
+            return False
+        self.report(f"step at t = {current_time:.9g} s refused: {self._failure}",
+                    Fmi2Status.discard)
+        return True
+
+
+# ----------------------------------------------------------------------------- threads
+
+#: allowed range of the ``blas_threads`` parameter of both FMUs (the FMU's own parameter:
+#: this module is its one home)
+BLAS_THREADS_RANGE = (1, 256)
+BLAS_THREADS_DESCRIPTION = (
+    "BLAS threads used by this FMU's numerical work (threadpoolctl limit applied during "
+    "set-up and every step, the host's setting restored after); 1 is fastest for these "
+    "small matrices and when several simulations share the cores")
+
+
+class BlasThreads:
+    """Limit BLAS threads to ``n`` around the FMU's work: ``with limiter: ...``.
+
+    Uses threadpoolctl (a dependency of the project). If the host's Python lacks it,
+    :attr:`warning` says so and the limiter does nothing.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        self.warning: str | None = None
+        self._controller = None
+        self._active = None
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            self.warning = (f"blas_threads = {self.n} not applied: threadpoolctl is not "
+                            f"installed in the host's Python ({sys.executable}); BLAS keeps "
+                            f"its default thread count")
+            return
+        self._controller = ThreadpoolController()
+
+    def __enter__(self):
+        if self._controller is not None:
+            self._active = self._controller.limit(limits=self.n, user_api="blas")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._active is not None:
+            self._active.restore_original_limits()
+            self._active = None
 
 
 # ----------------------------------------------------------------------------- state

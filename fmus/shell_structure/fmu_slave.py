@@ -9,17 +9,36 @@ pythonfmu imports by file name and caches modules per interpreter). The build al
 and the parameter defaults of the wing configuration.
 
 Variables (DESIGN.md section 4): parameters ``E nu rho thickness beta k_translation
-k_rotation`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc``;
-calculated parameters ``x0[k] y0[k] n_nodes``; input ``p[k]``; outputs ``ux[k] uy[k]
-uz[k] vz[k] tip_ux tip_uy tip_uz tip_vz tip_az newton_iterations``.
+k_rotation`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
+initial_state``, integer ``blas_threads``; calculated parameters ``x0[k] y0[k] n_nodes``;
+input ``p[k]``; outputs ``ux[k] uy[k] uz[k] vz[k] az[k] tip_ux tip_uy tip_uz tip_vz
+tip_az newton_iterations``. Every variable has a description in modelDescription.xml;
+the ranges of the Real parameters are those of ``parameters.py`` of the core (their one
+home).
+
+``initial_state``: ``rest`` (default) starts undeformed and at rest; ``static`` solves,
+in fmi2ExitInitializationMode, the nonlinear static equilibrium under the pressure
+``p[k]`` set before it (the start values of the inputs) and starts at rest there, with
+zero acceleration (a master uses this to start a speed ramp from the static aeroelastic
+equilibrium). ``blas_threads`` (default 1) limits the BLAS threads of the set-up and of
+every step (threadpoolctl; the host's setting is restored after each call).
 
 Time stepping: a communication step h is split into ``ceil(h / max_substep)`` equal
 Newmark steps; the pressure input is held constant over the communication step.
 ``newton_iterations`` is the total over the substeps of the last communication step.
+
+Bad input never raises into pythonfmu (which would return fmi2Fatal and make libcosim
+abort, see ``fmi_common``): a parameter value outside its range is refused at set time
+with an error message naming the variable, the value and the range (sent to the host's
+logger whatever its debug-logging setting); an instance whose set-up failed, or on which
+a fixed parameter was set after initialization, returns fmi2Discard from every step with
+the reason. A failed step (Newton divergence, non-finite input or output) is fmi2Discard
+with the state rolled back.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import traceback
@@ -33,6 +52,7 @@ if __package__:                       # imported from the project (fmus.shell_st
     from . import ROOT_BCS, THEORIES, delta_wing_model, state_from_arrays, state_to_arrays
     from .. import fmi_common
     from .errors import ShellError
+    from .parameters import PARAMETERS, parameter_error
 else:                                 # inside the FMU, imported by file name
     import importlib
     _prefix = __name__[:-len("slave")]          # aefmu_shell_<code tag>_ (see master.build)
@@ -41,6 +61,8 @@ else:                                 # inside the FMU, imported by file name
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
     THEORIES, ROOT_BCS = _core.THEORIES, _core.ROOT_BCS
     ShellError = importlib.import_module(_prefix + "core.errors").ShellError
+    _parameters = importlib.import_module(_prefix + "core.parameters")
+    PARAMETERS, parameter_error = _parameters.PARAMETERS, _parameters.parameter_error
     fmi_common = importlib.import_module(_prefix + "fmi")
 
 KIND = "shell_structure"
@@ -51,18 +73,22 @@ IN, OUT = Fmi2Causality.input, Fmi2Causality.output
 FIXED, TUNABLE = Fmi2Variability.fixed, Fmi2Variability.tunable
 CONT = Fmi2Variability.continuous
 
-# name, unit, fixed/tunable, validity check (lo, hi, closed)
-PHYSICS_PARAMETERS = (
-    ("E", "Pa", FIXED, (0.0, math.inf, False)),
-    ("nu", "1", FIXED, (-1.0, 0.5, False)),
-    ("rho", "kg/m3", FIXED, (0.0, math.inf, False)),
-    ("thickness", "m", FIXED, (0.0, math.inf, False)),
-    ("beta", "s", FIXED, (0.0, 1.0, True)),
-    ("k_translation", "N/m", FIXED, (0.0, math.inf, False)),
-    ("k_rotation", "N.m/rad", FIXED, (0.0, math.inf, False)),
-    ("max_substep", "s", TUNABLE, (0.0, math.inf, False)),
-    ("newton_tol", "1", TUNABLE, (0.0, 1.0e-2, False)),
-)
+#: the Real parameters (ranges, units, descriptions in parameters.py) and their variability
+PHYSICS_PARAMETERS = (("E", FIXED), ("nu", FIXED), ("rho", FIXED), ("thickness", FIXED),
+                      ("beta", FIXED), ("k_translation", FIXED), ("k_rotation", FIXED),
+                      ("max_substep", TUNABLE), ("newton_tol", TUNABLE))
+INITIAL_STATES = ("rest", "static")
+
+OUTPUT_ARRAYS = (("ux", "m", "nodal displacement in x"),
+                 ("uy", "m", "nodal displacement in y"),
+                 ("uz", "m", "nodal displacement in z (normal to the undeformed plate)"),
+                 ("vz", "m/s", "nodal velocity in z"),
+                 ("az", "m/s2", "nodal acceleration in z (Newmark acceleration)"))
+TIP_OUTPUTS = (("tip_ux", "m", "displacement in x of the tip node"),
+               ("tip_uy", "m", "displacement in y of the tip node"),
+               ("tip_uz", "m", "displacement in z of the tip node"),
+               ("tip_vz", "m/s", "velocity in z of the tip node"),
+               ("tip_az", "m/s2", "acceleration in z of the tip node"))
 
 
 def read_build_file(resources: str | None) -> dict:
@@ -70,7 +96,11 @@ def read_build_file(resources: str | None) -> dict:
     return json.loads(path.read_text())
 
 
-class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
+def _checker(name: str):
+    return lambda value: parameter_error(name, value)
+
+
+class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave):
     """Corotational shell plate; all heavy set-up happens in exit_initialization_mode."""
 
     KIND = KIND
@@ -80,6 +110,7 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._init_reporting(kwargs)
         self.modelName = KIND
         build = read_build_file(self.resources)
         self._mesh_args = build["mesh"]
@@ -91,10 +122,23 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
         defaults = build["defaults"]
 
         self.ports = fmi_common.PortTable(self)
-        for name, unit, variability, _ in PHYSICS_PARAMETERS:
-            self.ports.scalar(name, P, variability, start=float(defaults[name]), unit=unit)
-        fmi_common.register_string_parameter(self, "theory", THEORIES, defaults["theory"])
-        fmi_common.register_string_parameter(self, "root_bc", ROOT_BCS, defaults["root_bc"])
+        for name, variability in PHYSICS_PARAMETERS:
+            lo, hi, lo_closed, hi_closed, unit, meaning = PARAMETERS[name]
+            bounds = (f"{'[' if lo_closed else '('}{lo:g}, {hi:g}{']' if hi_closed else ')'}")
+            self.ports.scalar(name, P, variability, start=float(defaults[name]), unit=unit,
+                              description=f"{meaning}, in {bounds}", check=_checker(name))
+        fmi_common.register_string_parameter(self, "theory", THEORIES, defaults["theory"],
+                                             "structural theory")
+        fmi_common.register_string_parameter(
+            self, "root_bc", ROOT_BCS, defaults["root_bc"],
+            "root condition: clamped, or clamped out of plane on in-plane springs")
+        fmi_common.register_string_parameter(
+            self, "initial_state", INITIAL_STATES, defaults.get("initial_state", "rest"),
+            "start at rest undeformed, or at rest in the static equilibrium under the "
+            "start values of p[k]")
+        fmi_common.register_integer_parameter(self, "blas_threads", *fmi_common.BLAS_THREADS_RANGE,
+                                              int(defaults.get("blas_threads", 1)),
+                                              fmi_common.BLAS_THREADS_DESCRIPTION)
         self.ports.array("x0", n, CP, FIXED, nodes[:, 0], unit="m",
                          description="undeformed node x coordinate")
         self.ports.array("y0", n, CP, FIXED, nodes[:, 1], unit="m",
@@ -103,11 +147,10 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
                                     "number of structural nodes N")
         self.ports.array("p", n, IN, CONT, 0.0, unit="Pa",
                          description="pressure lower minus upper, along the deformed normal")
-        for name, unit in (("ux", "m"), ("uy", "m"), ("uz", "m"), ("vz", "m/s")):
-            self.ports.array(name, n, OUT, CONT, 0.0, unit=unit)
-        for name, unit in (("tip_ux", "m"), ("tip_uy", "m"), ("tip_uz", "m"),
-                           ("tip_vz", "m/s"), ("tip_az", "m/s2")):
-            self.ports.scalar(name, OUT, CONT, 0.0, unit=unit)
+        for name, unit, meaning in OUTPUT_ARRAYS:
+            self.ports.array(name, n, OUT, CONT, 0.0, unit=unit, description=meaning)
+        for name, unit, meaning in TIP_OUTPUTS:
+            self.ports.scalar(name, OUT, CONT, 0.0, unit=unit, description=meaning)
         self._newton_iterations = 0
         fmi_common.register_integer(self, "newton_iterations", OUT,
                                     Fmi2Variability.discrete,
@@ -117,6 +160,7 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
 
         self._model = None
         self._state = None
+        self._blas = None
 
     # FMI model description ------------------------------------------------------------
     def to_xml(self, model_options=dict()):
@@ -135,24 +179,24 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
         self.ports.set_real(vrs, values)
 
     # initialization ---------------------------------------------------------------------
-    def _parameter_errors(self) -> list[str]:
-        errors = []
-        for name, _, _, (lo, hi, closed) in PHYSICS_PARAMETERS:
-            message = fmi_common.finite_in_range(name, self.ports.get(name), lo, hi, closed)
-            if message:
-                errors.append(message)
-        if self.theory not in THEORIES:
-            errors.append(f"theory = {self.theory!r}: must be one of {', '.join(THEORIES)}")
-        if self.root_bc not in ROOT_BCS:
-            errors.append(f"root_bc = {self.root_bc!r}: must be one of {', '.join(ROOT_BCS)}")
-        return errors
-
     def exit_initialization_mode(self):
-        errors = self._parameter_errors()
-        if errors:
-            message = "shell_structure: invalid parameter(s): " + "; ".join(errors)
-            self.log(message, Fmi2Status.error)
-            raise fmi_common.PortError(message)
+        self.ports.initialized = True        # from now on fixed parameters are refused
+        if self._invalid:
+            self._fail_setup("invalid parameter(s): " + "; ".join(self._invalid.values()))
+            return
+        self._blas = fmi_common.BlasThreads(self.blas_threads)
+        if self._blas.warning:
+            self.report(self._blas.warning, Fmi2Status.warning)
+        try:
+            with self._blas:
+                self._set_up()
+        # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
+        except Exception as err:  # noqa: BLE001
+            self._model = self._state = None
+            detail = "" if isinstance(err, ShellError) else "\n" + traceback.format_exc(limit=6)
+            self._fail_setup(f"{type(err).__name__}: {err}{detail}")
+
+    def _set_up(self) -> None:
         get = self.ports.get
         mesh, model = delta_wing_model(
             **self._mesh_args, thickness=get("thickness"), E=get("E"), nu=get("nu"),
@@ -160,20 +204,29 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
             k_translation=get("k_translation"), k_rotation=get("k_rotation"))
         if np.shape(mesh.nodes) != self._nodes.shape or not np.array_equal(
                 np.asarray(mesh.nodes, float), self._nodes):
-            message = ("shell_structure: the core's mesh differs from the node set this "
-                       "FMU was built with (rebuild the FMU)")
-            self.log(message, Fmi2Status.error)
-            raise fmi_common.PortError(message)
-        self._model = model
-        self._state = model.initial_state()
-        self._write_outputs(self._state)
-        self.ports.initialized = True
+            raise ShellError("the core's mesh differs from the node set this FMU was built "
+                             "with (rebuild the FMU)")
+        state = model.initial_state()
+        if self.initial_state == "static":
+            pressure = self.ports["p"].copy()
+            if not np.isfinite(pressure).all():
+                raise ShellError("initial_state = 'static': the start values of p[k] "
+                                 "contain NaN or inf")
+            u = model.static(pressure=pressure)
+            state = model.initial_state(u0=u)
+            # at rest in equilibrium with the held pressure: zero acceleration
+            state = dataclasses.replace(state, a=np.zeros_like(state.a))
+            self.report(f"initial_state = 'static': static equilibrium under the start "
+                        f"pressure, tip uz = {u[self._tip, 2]:.6g} m")
+        self._model, self._state = model, state
+        self._write_outputs(state)
 
     # time stepping ----------------------------------------------------------------------
     def do_step(self, current_time, step_size):
+        if self._refuse_step(current_time):
+            return False
         if self._model is None:
-            self.log("shell_structure: do_step before exitInitializationMode",
-                     Fmi2Status.error)
+            self.report("do_step before exitInitializationMode", Fmi2Status.error)
             return False
         start_state, start_values = self._state, self.ports.values.copy()
         start_iterations = self._newton_iterations
@@ -182,16 +235,22 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
                 raise fmi_common.PortError(f"communication step {step_size!r} must be > 0")
             pressure = self.ports["p"].copy()
             if not np.isfinite(pressure).all():
-                raise fmi_common.PortError("pressure input p[k] contains NaN or inf")
+                bad = int(np.flatnonzero(~np.isfinite(pressure))[0])
+                raise fmi_common.PortError(f"pressure input p[{bad + 1}] = "
+                                           f"{pressure[bad]!r}: must be finite")
             n_sub = max(1, math.ceil(step_size / self.ports.get("max_substep") - 1e-9))
             dt = step_size / n_sub
             tol = self.ports.get("newton_tol")
             state, iterations = self._state, 0
-            for _ in range(n_sub):
-                state, info = self._model.step(state, pressure, dt, tol=tol)
-                iterations += int(info.newton_iterations)
-                if not info.converged:
-                    raise ShellError(f"Newton did not converge in a substep of {dt:.3g} s")
+            with self._blas:
+                for _ in range(n_sub):
+                    state, info = self._model.step(state, pressure, dt, tol=tol)
+                    iterations += int(info.newton_iterations)
+                    if not info.converged:
+                        raise ShellError(f"Newton did not converge in a substep of {dt:.3g} s")
+            if not (np.isfinite(state.u).all() and np.isfinite(state.v).all()
+                    and np.isfinite(state.a).all()):
+                raise ShellError("the step produced NaN or inf displacements")
             self._state = state
             self._newton_iterations = iterations
             self._write_outputs(state)
@@ -204,9 +263,9 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
             self._newton_iterations = start_iterations
             detail = "" if isinstance(err, (ShellError, fmi_common.PortError)) else (
                 "\n" + traceback.format_exc(limit=6))
-            self.log(f"shell_structure: step t = {current_time:.9g} s, h = {step_size:.3g} s "
-                     f"discarded, state rolled back: {type(err).__name__}: {err}{detail}",
-                     Fmi2Status.discard)
+            self.report(f"step t = {current_time:.9g} s, h = {step_size:.3g} s discarded, "
+                        f"state rolled back: {type(err).__name__}: {err}{detail}",
+                        Fmi2Status.discard)
             return False
 
     def _write_outputs(self, state) -> None:
@@ -214,6 +273,7 @@ class ShellStructureFmu(fmi_common.FmuStateMixin, Fmi2Slave):
         ports, tip = self.ports, self._tip
         ports["ux"][:], ports["uy"][:], ports["uz"][:] = u[:, 0], u[:, 1], u[:, 2]
         ports["vz"][:] = v[:, 2]
+        ports["az"][:] = a[:, 2]
         ports["tip_ux"][:], ports["tip_uy"][:], ports["tip_uz"][:] = u[tip, :3]
         ports["tip_vz"][:] = v[tip, 2]
         ports["tip_az"][:] = a[tip, 2]

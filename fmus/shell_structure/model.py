@@ -26,6 +26,7 @@ from .assembly import DOF_NAMES, ReducedAssembler
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
 from .loads import pressure_forces, reference_pressure_forces
+from .parameters import parameter_error
 from .rotations import rotation_matrix, rotation_vector
 from .von_karman import VonKarmanElements
 
@@ -208,15 +209,13 @@ class ShellModel:
         unused = np.setdiff1d(np.arange(len(nodes)), elements)
         if unused.size:
             raise ShellInputError(f"node(s) {unused[:10].tolist()} belong to no element")
-        for name, value in (("thickness", thickness), ("E", E), ("rho", rho)):
-            if not (np.isfinite(value) and value > 0):
-                raise ShellInputError(f"{name} = {value!r}: must be finite and > 0")
-        if not (np.isfinite(nu) and -1.0 < nu < 0.5):
-            raise ShellInputError(f"nu = {nu!r}: must lie in (-1, 0.5)")
+        for name, value in (("thickness", thickness), ("E", E), ("rho", rho), ("nu", nu),
+                            ("beta", beta)):
+            message = parameter_error(name, value)       # the ranges of parameters.py
+            if message:
+                raise ShellInputError(message)
         if theory not in THEORIES:
             raise ShellInputError(f"theory = {theory!r}: must be one of {', '.join(THEORIES)}")
-        if not (np.isfinite(beta) and beta >= 0):
-            raise ShellInputError(f"beta = {beta!r}: must be finite and >= 0 (s)")
         if local_strains not in LOCAL_STRAINS:
             raise ShellInputError(f"local_strains = {local_strains!r}: must be one of "
                                   f"{', '.join(LOCAL_STRAINS)}")

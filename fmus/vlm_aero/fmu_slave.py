@@ -3,21 +3,48 @@
 Built by ``master.build`` with pythonfmu. Inside the FMU this file is
 ``resources/aefmu_vlm_<tag>_slave.py``, the core package ``resources/aefmu_vlm_<tag>_core``
 and the FMI helpers ``resources/aefmu_vlm_<tag>_fmi.py`` (unique names, ``<tag>`` a hash
-of the code: pythonfmu imports by file name and caches modules per interpreter). ``resources/aefmu_vlm_build.json`` holds the wing,
-the lattice size, the aerodynamic time step and the interface node cloud fixed at build
-time (the shell mesh nodes by default, or any x, y cloud from a CSV).
+of the code: pythonfmu imports by file name and caches modules per interpreter).
+``resources/aefmu_vlm_build.json`` holds the wing, the lattice size, the aerodynamic time
+step and the interface node cloud fixed at build time (the shell mesh nodes by default,
+or any x, y cloud from a CSV).
 
-Variables (DESIGN.md section 4): parameters ``rho_air alpha_deg wake_chords`` (fixed);
-inputs ``U_inf uz[k] vz[k]``; outputs ``p[k] lift CL``. As extensions, the calculated
-parameters ``x0[k] y0[k] n_nodes`` give the interface nodes and ``aero_dt`` the step.
+Variables (DESIGN.md section 4): parameters ``rho_air alpha_deg wake_chords`` (fixed,
+ranges from the core's ``parameters.py``), string ``wake_start``, integer
+``blas_threads``; inputs ``U_inf uz[k] vz[k]``; outputs ``p[k] lift CL`` and the force
+balance of the pressure transfer of the last step, ``lift_lattice`` (lift integrated on
+the lattice), ``lift_nodes`` (on the structure's nodal areas, after the transfer) and
+the relative errors ``lift_transfer_error pitching_transfer_error
+rolling_transfer_error`` (|nodes - lattice| / |lattice|, the denominator floored at 1e-12
+of the dynamic-pressure scale so the value is always finite). As extensions, the
+calculated parameters ``x0[k] y0[k] n_nodes`` give the interface nodes and ``aero_dt``
+the step. Every variable has a description in modelDescription.xml.
+
+Start (``wake_start``): ``steady`` (default) starts from the converged steady solution
+of the discrete unsteady system at the start values of ``U_inf`` and ``alpha_deg`` and
+the slope of the start values of ``uz[k]`` (wake rows carrying the steady circulation;
+the outputs at t = 0 are the steady loads), so that a run with constant inputs stays
+steady. ``empty`` is the impulsive start: a full-length wake of zero circulation (the
+starting vortex appears in the first step). ``U_inf`` starts at 25 m/s (in the paper's
+speed range) unless the build file gives a positive default; with U_inf <= 0 at the end
+of initialization the wake starts empty and stepping needs U_inf > 0.
+
+Wake size: a wake of ``wake_chords`` root chords shed at ``U_inf * aero_dt`` per step
+has ``ceil(wake_chords * c / (U_inf * aero_dt))`` rows; a speed that implies more rows
+than :data:`MAX_WAKE_ROWS` (or a wake influence matrix larger than
+:data:`MAX_WAKE_MATRIX_BYTES`) is refused with a message naming U_inf, aero_dt,
+wake_chords, the implied rows and the lowest acceptable speed: at initialization (the
+set-up fails) and at any step (fmi2Discard).
 
 Time stepping: the lattice advances in steps of ``aero_dt``. A communication step that
 is a multiple of it (to 1e-9 relative) is taken as that many steps of exactly
-``aero_dt`` (the wake geometry and its influence matrix A_w stay fixed); any other
-communication step h is taken in ``ceil(h / aero_dt)`` equal sub-steps, which changes the
-wake geometry (A_w is rebuilt while it changes: correct, but slower). Inputs are held
-constant over the communication step (``canInterpolateInputs`` is false) and apply at the
-end of every sub-step, the core's convention. U_inf must be > 0 to step.
+``aero_dt``; any other communication step h is taken in ``ceil(h / aero_dt)`` equal
+sub-steps. Inputs are held constant over the communication step (``canInterpolateInputs``
+is false) and apply at the end of every sub-step, the core's convention. A step whose
+outputs would not be finite is discarded. ``blas_threads`` (default 1) limits the BLAS
+threads of the set-up and of every step (threadpoolctl).
+
+Bad input never raises into pythonfmu (fmi2Fatal, and an abort of libcosim): see
+``fmi_common`` and the shell adapter's docstring.
 """
 
 from __future__ import annotations
@@ -33,15 +60,20 @@ from pythonfmu.enums import Fmi2Status
 
 if __package__:                       # imported from the project (fmus.vlm_aero)
     from . import VortexLattice
+    from . import vortex_lattice as _vl_module
     from .. import fmi_common
     from .errors import VlmError
+    from .parameters import PARAMETERS, parameter_error
     from .transfer import Interface
 else:                                 # inside the FMU, imported by file name
     import importlib
     _prefix = __name__[:-len("slave")]          # aefmu_vlm_<code tag>_ (see master.build)
     VortexLattice = importlib.import_module(_prefix + "core").VortexLattice
+    _vl_module = importlib.import_module(_prefix + "core.vortex_lattice")
     VlmError = importlib.import_module(_prefix + "core.errors").VlmError
     Interface = importlib.import_module(_prefix + "core.transfer").Interface
+    _parameters = importlib.import_module(_prefix + "core.parameters")
+    PARAMETERS, parameter_error = _parameters.PARAMETERS, _parameters.parameter_error
     fmi_common = importlib.import_module(_prefix + "fmi")
 
 KIND = "vlm_aero"
@@ -51,10 +83,24 @@ P, CP = Fmi2Causality.parameter, Fmi2Causality.calculatedParameter
 IN, OUT = Fmi2Causality.input, Fmi2Causality.output
 FIXED, CONT = Fmi2Variability.fixed, Fmi2Variability.continuous
 
-PARAMETERS = (                        # name, unit, validity (lo, hi, closed)
-    ("rho_air", "kg/m3", (0.0, math.inf, False)),
-    ("alpha_deg", "deg", (-15.0, 15.0, True)),
-    ("wake_chords", "1", (0.0, 100.0, False)),
+REAL_PARAMETERS = ("rho_air", "alpha_deg", "wake_chords")
+WAKE_STARTS = ("steady", "empty")
+DEFAULT_U_INF = 25.0            # m/s, used when the build file has no positive default
+#: wake rows allowed: the core's bound where it defines one
+MAX_WAKE_ROWS = int(getattr(_vl_module, "MAX_WAKE_ROWS", 10_000))
+MAX_WAKE_MATRIX_BYTES = 512 * 2**20     # A_w (n_panels, rows * n_span) float64
+
+BALANCE_OUTPUTS = (
+    ("lift_lattice", "N", "lift of the last step's pressure integrated on the lattice "
+                          "panels (the aero side of the transfer)"),
+    ("lift_nodes", "N", "lift of the transferred nodal pressure p[k] on the structure's "
+                        "nodal areas"),
+    ("lift_transfer_error", "1", "relative lift error of the pressure transfer, "
+                                 "|lift_nodes - lift_lattice| / |lift_lattice|"),
+    ("pitching_transfer_error", "1", "relative pitching-moment error of the pressure "
+                                     "transfer (moments about the apex)"),
+    ("rolling_transfer_error", "1", "relative rolling-moment error of the pressure "
+                                    "transfer (moments about the root)"),
 )
 
 
@@ -62,7 +108,16 @@ def read_build_file(resources: str | None) -> dict:
     return json.loads((Path(resources or ".") / BUILD_FILE).read_text())
 
 
-class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
+def _checker(name: str):
+    return lambda value: parameter_error(name, value)
+
+
+def wake_rows(U: float, dt: float, wake_chords: float, chord: float) -> float:
+    """Rows of a wake ``wake_chords * chord`` long shed at ``U * dt`` per step."""
+    return math.ceil(wake_chords * chord / (U * dt)) if U * dt > 0 else math.inf
+
+
+class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave):
     """Unsteady vortex lattice of the delta wing on a fixed interface node cloud."""
 
     KIND = KIND
@@ -72,6 +127,7 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._init_reporting(kwargs)
         self.modelName = KIND
         build = read_build_file(self.resources)
         self._wing, self._lattice = build["wing"], build["lattice"]
@@ -82,10 +138,23 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
                           else np.asarray(build["elements"], dtype=np.int64))
         self._n_nodes = n = len(nodes)
         defaults = build["defaults"]
+        u_default = float(defaults.get("U_inf") or 0.0)
+        if not (math.isfinite(u_default) and u_default > 0.0):
+            u_default = DEFAULT_U_INF
 
         self.ports = fmi_common.PortTable(self)
-        for name, unit, _ in PARAMETERS:
-            self.ports.scalar(name, P, FIXED, start=float(defaults[name]), unit=unit)
+        for name in REAL_PARAMETERS:
+            lo, hi, lo_closed, hi_closed, unit, meaning = PARAMETERS[name]
+            bounds = (f"{'[' if lo_closed else '('}{lo:g}, {hi:g}{']' if hi_closed else ')'}")
+            self.ports.scalar(name, P, FIXED, start=float(defaults[name]), unit=unit,
+                              description=f"{meaning}, in {bounds}", check=_checker(name))
+        fmi_common.register_string_parameter(
+            self, "wake_start", WAKE_STARTS, defaults.get("wake_start", "steady"),
+            "initial wake: the steady wake at the start values of U_inf, alpha_deg and "
+            "uz[k], or an impulsive start from a zero-circulation wake")
+        fmi_common.register_integer_parameter(self, "blas_threads", *fmi_common.BLAS_THREADS_RANGE,
+                                              int(defaults.get("blas_threads", 1)),
+                                              fmi_common.BLAS_THREADS_DESCRIPTION)
         self.ports.array("x0", n, CP, FIXED, nodes[:, 0], unit="m",
                          description="interface node x coordinate")
         self.ports.array("y0", n, CP, FIXED, nodes[:, 1], unit="m",
@@ -94,7 +163,7 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
                                     "number of interface nodes N")
         self.ports.scalar("aero_dt", CP, FIXED, start=float(self._lattice["dt"]), unit="s",
                           description="time step of the lattice")
-        self.ports.scalar("U_inf", IN, CONT, start=float(defaults["U_inf"]), unit="m/s",
+        self.ports.scalar("U_inf", IN, CONT, start=u_default, unit="m/s",
                           description="free-stream speed (> 0 to step)")
         self.ports.array("uz", n, IN, CONT, 0.0, unit="m",
                          description="structural displacement normal to the wing")
@@ -102,14 +171,18 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
                          description="structural velocity normal to the wing")
         self.ports.array("p", n, OUT, CONT, 0.0, unit="Pa",
                          description="pressure lower minus upper at the interface nodes")
-        self.ports.scalar("lift", OUT, CONT, 0.0, unit="N")
+        self.ports.scalar("lift", OUT, CONT, 0.0, unit="N",
+                          description="lift of the half wing (the lattice's loads)")
         self.ports.scalar("CL", OUT, CONT, 0.0, unit="1",
                           description="lift coefficient on the half-wing area c*b/2")
+        for name, unit, meaning in BALANCE_OUTPUTS:
+            self.ports.scalar(name, OUT, CONT, 0.0, unit=unit, description=meaning)
         self.ports.finalize(len(self.vars))
 
         self._vl = None
         self._interface = None
         self._state = None
+        self._blas = None
 
     # FMI model description ------------------------------------------------------------
     def to_xml(self, model_options=dict()):
@@ -126,30 +199,63 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
 
     # initialization ---------------------------------------------------------------------
     def exit_initialization_mode(self):
-        errors = [message for name, _, (lo, hi, closed) in PARAMETERS
-                  if (message := fmi_common.finite_in_range(name, self.ports.get(name),
-                                                            lo, hi, closed))]
-        if errors:
-            message = "vlm_aero: invalid parameter(s): " + "; ".join(errors)
-            self.log(message, Fmi2Status.error)
-            raise fmi_common.PortError(message)
+        self.ports.initialized = True        # from now on fixed parameters are refused
+        if self._invalid:
+            self._fail_setup("invalid parameter(s): " + "; ".join(self._invalid.values()))
+            return
+        self._blas = fmi_common.BlasThreads(self.blas_threads)
+        if self._blas.warning:
+            self.report(self._blas.warning, Fmi2Status.warning)
         try:
-            self._vl = VortexLattice.delta_wing(
-                root_chord=self._wing["root_chord"], span=self._wing["span"],
-                n_chord=self._lattice["n_chord"], n_span=self._lattice["n_span"],
-                wake_chords=self.ports.get("wake_chords"))
-            self._interface = Interface.for_lattice(self._vl, self._nodes,
-                                                    elements=self._elements)
-        except VlmError as err:
-            self.log(f"vlm_aero: set-up failed: {err}", Fmi2Status.error)
-            raise
-        U = self.ports.get("U_inf")
+            U = self.ports.get("U_inf")
+            if math.isfinite(U) and U > 0.0:
+                self._check_wake_size(U, self.ports.get("aero_dt"))
+            with self._blas:
+                self._set_up(U)
+        # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
+        except Exception as err:  # noqa: BLE001
+            self._vl = self._interface = self._state = None
+            detail = "" if isinstance(err, (VlmError, fmi_common.PortError)) else (
+                "\n" + traceback.format_exc(limit=6))
+            self._fail_setup(f"{type(err).__name__}: {err}{detail}")
+
+    def _set_up(self, U: float) -> None:
+        vl = VortexLattice.delta_wing(
+            root_chord=self._wing["root_chord"], span=self._wing["span"],
+            n_chord=self._lattice["n_chord"], n_span=self._lattice["n_span"],
+            wake_chords=self.ports.get("wake_chords"))
+        interface = Interface.for_lattice(vl, self._nodes, elements=self._elements)
         dt = self.ports.get("aero_dt")
-        # with the speed known, start with the full-length wake geometry (zero
-        # circulation): the same impulsive start, but A_w is built once
-        self._state = (self._vl.initial_state(U, dt) if math.isfinite(U) and U > 0
-                       else self._vl.initial_state())
-        self.ports.initialized = True
+        if not (math.isfinite(U) and U > 0.0):
+            state = vl.initial_state()       # no speed yet: the wake grows from empty
+        elif self.wake_start == "empty":
+            state = vl.initial_state(U, dt)
+        else:
+            rho, alpha = self.ports.get("rho_air"), math.radians(self.ports.get("alpha_deg"))
+            uz = self.ports["uz"].copy()
+            slope = interface.step_inputs(U, rho, alpha, uz, np.zeros_like(uz)).slope
+            state = vl.initial_state(U, dt, steady_alpha=alpha, slope=slope)
+            steady = vl.steady(alpha, U, rho, slope=slope)
+            self._write_outputs(interface, steady.dp, steady.lift, steady.CL, U, rho)
+        self._vl, self._interface, self._state = vl, interface, state
+
+    def _check_wake_size(self, U: float, dt: float) -> None:
+        """Refuse a speed whose wake, shed every ``dt``, would have more rows than the
+        bounds allow."""
+        chords = self.ports.get("wake_chords")
+        chord = float(self._wing["root_chord"])
+        n_panels = int(self._lattice["n_chord"]) * int(self._lattice["n_span"])
+        row_bytes = 8 * n_panels * int(self._lattice["n_span"])
+        limit = min(MAX_WAKE_ROWS, MAX_WAKE_MATRIX_BYTES // row_bytes)
+        rows = wake_rows(U, dt, chords, chord)
+        if rows > limit:
+            u_min = chords * chord / (limit * dt)      # m/s
+            raise fmi_common.PortError(
+                f"U_inf = {U!r} m/s with a step of {dt!r} s (aero_dt = "
+                f"{self.ports.get('aero_dt')!r} s) and wake_chords = {chords!r} "
+                f"implies {rows:.6g} wake rows (wake_chords * root chord / (U_inf * "
+                f"aero_dt)), more than the {limit} allowed: U_inf must be >= {u_min:.4g} "
+                f"m/s (or rebuild with a larger [aero] dt or a shorter wake)")
 
     # time stepping ----------------------------------------------------------------------
     def _substeps(self, step_size: float) -> tuple[int, float]:
@@ -161,8 +267,10 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
         return n, step_size / n
 
     def do_step(self, current_time, step_size):
+        if self._refuse_step(current_time):
+            return False
         if self._vl is None:
-            self.log("vlm_aero: do_step before exitInitializationMode", Fmi2Status.error)
+            self.report("do_step before exitInitializationMode", Fmi2Status.error)
             return False
         start_state, start_values = self._state, self.ports.values.copy()
         try:
@@ -171,16 +279,24 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
             U = self.ports.get("U_inf")
             if not (math.isfinite(U) and U > 0.0):
                 raise fmi_common.PortError(f"U_inf = {U!r}: must be finite and > 0 to step")
-            inputs = self._interface.step_inputs(
-                U, self.ports.get("rho_air"), math.radians(self.ports.get("alpha_deg")),
-                self.ports["uz"].copy(), self.ports["vz"].copy())
             n_sub, dt = self._substeps(step_size)
-            state = self._state
-            for _ in range(n_sub):
-                state, outputs = self._vl.step(state, inputs, dt)
-            self.ports["p"][:] = self._interface.to_struct(outputs.dp)
-            self.ports["lift"][:] = outputs.lift
-            self.ports["CL"][:] = outputs.CL
+            if n_sub > 1_000_000:
+                raise fmi_common.PortError(
+                    f"communication step {step_size!r} s is {n_sub} aero steps of "
+                    f"aero_dt = {self.ports.get('aero_dt')!r} s: more than 1e6")
+            self._check_wake_size(U, dt)
+            rho = self.ports.get("rho_air")
+            with self._blas:
+                inputs = self._interface.step_inputs(
+                    U, rho, math.radians(self.ports.get("alpha_deg")),
+                    self.ports["uz"].copy(), self.ports["vz"].copy())
+                state = self._state
+                for _ in range(n_sub):
+                    state, outputs = self._vl.step(state, inputs, dt)
+                if not (np.isfinite(outputs.dp).all() and math.isfinite(outputs.lift)):
+                    raise VlmError("the step produced NaN or inf pressures")
+                self._write_outputs(self._interface, outputs.dp, outputs.lift, outputs.CL,
+                                    U, rho)
             self._state = state
             return True
         # The FMI boundary: whatever the core raises must become fmi2Discard with the
@@ -190,10 +306,33 @@ class VlmAeroFmu(fmi_common.FmuStateMixin, Fmi2Slave):
             self.ports.values[:] = start_values
             detail = "" if isinstance(err, (VlmError, fmi_common.PortError)) else (
                 "\n" + traceback.format_exc(limit=6))
-            self.log(f"vlm_aero: step t = {current_time:.9g} s, h = {step_size:.3g} s "
-                     f"discarded, state rolled back: {type(err).__name__}: {err}{detail}",
-                     Fmi2Status.discard)
+            self.report(f"step t = {current_time:.9g} s, h = {step_size:.3g} s discarded, "
+                        f"state rolled back: {type(err).__name__}: {err}{detail}",
+                        Fmi2Status.discard)
             return False
+
+    def _write_outputs(self, interface, dp, lift, CL, U, rho) -> None:
+        """p[k], lift, CL and the transfer's force balance of the pressure ``dp``."""
+        ports = self.ports
+        ports["p"][:] = interface.to_struct(dp)
+        ports["lift"][:], ports["CL"][:] = lift, CL
+        balance = interface.load_balance(dp)
+        force_scale = 0.5 * rho * U * U * self._vl_area()
+        moment_scale = force_scale * float(self._wing["root_chord"])
+        ports["lift_lattice"][:] = balance.lift_aero
+        ports["lift_nodes"][:] = balance.lift_struct
+        for name, a, b, scale in (
+                ("lift_transfer_error", balance.lift_aero, balance.lift_struct, force_scale),
+                ("pitching_transfer_error", balance.pitching_aero, balance.pitching_struct,
+                 moment_scale),
+                ("rolling_transfer_error", balance.rolling_aero, balance.rolling_struct,
+                 moment_scale)):
+            ports[name][:] = abs(b - a) / max(abs(a), 1e-12 * scale, 1e-300)
+        if not np.isfinite(ports.values).all():
+            raise VlmError("the step produced NaN or inf outputs")
+
+    def _vl_area(self) -> float:
+        return 0.5 * float(self._wing["root_chord"]) * float(self._wing["span"])
 
     # FMU state ----------------------------------------------------------------------------
     def _state_arrays(self) -> dict:
