@@ -33,7 +33,8 @@ def test_impulsive_start_approaches_the_steady_cl(aero_fmu):
     steady = vl.steady(math.radians(ALPHA_DEG), U, RHO).CL
     dt = TEST_CONFIG.aero.dt
     result = simulate_fmu(str(aero_fmu), stop_time=400 * dt, step_size=dt,
-                          start_values={"U_inf": U, "alpha_deg": ALPHA_DEG, "rho_air": RHO},
+                          start_values={"U_inf": U, "alpha_deg": ALPHA_DEG, "rho_air": RHO,
+                                        "wake_start": "empty"},
                           output=["CL", "lift"])
     cl = result["CL"]
     assert abs(cl[1] - steady) > 0.05 * steady          # an impulsive start, not steady
@@ -118,13 +119,15 @@ def test_two_instances_at_different_speeds(aero_fmu):
         assert fast.get_real("lift") > 4 * slow.get_real("lift") > 0
 
 
-def test_zero_speed_is_discard_and_bad_parameter_is_error(aero_fmu):
+def test_zero_speed_is_discard_and_bad_parameter_is_refused(aero_fmu):
     with FmuHandle(aero_fmu, "still") as fmu:
-        fmu.initialize()
+        fmu.initialize(start_values={"U_inf": 0.0})
         assert fmu.do_step(0.0, 1e-3) is False
         assert "U_inf" in fmu.messages[-1][1]
         fmu.set_real("U_inf", 15.0)
         assert fmu.do_step(0.0, 1e-3)
     with FmuHandle(aero_fmu, "bad") as fmu:
-        with pytest.raises(FmuError, match="rho_air = -1.0"):
-            fmu.initialize(parameters={"rho_air": -1.0})
+        fmu.initialize(parameters={"rho_air": -1.0})
+        assert any("rho_air = -1.0: must lie in (0, inf) kg/m3" in text
+                   for status, text in fmu.messages if status == 3), fmu.messages
+        assert fmu.do_step(0.0, 1e-3) is False

@@ -164,19 +164,37 @@ def test_core_failure_is_discard_with_state_unchanged(standin_shell):
 
 
 @pytest.mark.parametrize("name, value, message", [
-    ("E", -1.0, "E = -1.0"), ("nu", 0.7, "nu = 0.7"), ("newton_tol", 0.0, "newton_tol"),
-    ("theory", "shell", "theory = 'shell'"), ("root_bc", "glued", "root_bc = 'glued'"),
+    ("E", -1.0, "E = -1.0: must lie in (0, inf) Pa"), ("nu", 0.7, "nu = 0.7: must lie in"),
+    ("beta", 1.5, "beta = 1.5: must lie in [0, 1] s"), ("newton_tol", 0.0, "newton_tol = 0.0"),
+    ("theory", "shell", "theory = 'shell': must be one of"),
+    ("root_bc", "glued", "root_bc = 'glued'"), ("initial_state", "moving", "initial_state"),
+    ("blas_threads", 0, "blas_threads = 0: must lie in [1, 256]"),
 ])
-def test_bad_parameter_gives_error_status_and_message(standin_shell, name, value, message):
+def test_bad_parameter_is_refused_with_an_error_message_and_no_step(standin_shell, name,
+                                                                     value, message):
     with FmuHandle(standin_shell, "bad") as fmu:
-        with pytest.raises(FmuError, match="ExitInitializationMode") as err:
-            fmu.initialize(parameters={name: value})
-        assert message in str(err.value)
+        fmu.initialize(parameters={name: value})        # every call returns fmi2OK ...
+        errors = [text for status, text in fmu.messages if status == 3]
+        assert errors and message in errors[0], fmu.messages
+        assert fmu.do_step(0.0, 1e-3) is False          # ... and no step is taken
+        assert "set-up failed: invalid parameter(s)" in fmu.messages[-1][1]
+        assert message in fmu.messages[-1][1]
+
+
+def test_a_corrected_value_clears_the_refusal(standin_shell):
+    with FmuHandle(standin_shell, "fixed-up") as fmu:
+        fmu.initialize(parameters={"nu": 0.7}, start_values={"nu": 0.3})   # set twice
+        assert fmu.get("nu") == 0.3
+        assert fmu.do_step(0.0, 1e-3)
 
 
 def test_fixed_parameter_cannot_change_after_initialization(standin_shell):
     with FmuHandle(standin_shell, "fixed") as fmu:
         fmu.initialize()
         fmu.set("max_substep", 2e-4)                       # tunable: fine
-        with pytest.raises(FmuError, match="'E' cannot be set after initialization"):
-            fmu.set("E", 1e9)
+        assert fmu.get("max_substep") == 2e-4
+        assert fmu.do_step(0.0, 1e-3)
+        fmu.set("E", 1e9)                                  # refused, reported ...
+        assert fmu.get("E") != 1e9
+        assert "E = 1000000000.0 refused: E is a fixed parameter" in fmu.messages[-1][1]
+        assert fmu.do_step(1e-3, 1e-3) is False            # ... and the FMU stops

@@ -6,6 +6,8 @@
  *     --set VR=VALUE        fmi2SetReal in initialization mode and before every step
  *     --get VR              fmi2GetReal after the last step; printed as "VR VALUE"
  *     --keep-loaded         do not dlclose the FMU library before returning from main
+ *     --logging-off         fmi2Instantiate with loggingOn = fmi2False (errors must
+ *                           still reach log_message, FMI 2.0 section 2.1.5)
  *
  * Only the plain FMI 2.0 C API is used: dlopen, fmi2Instantiate, fmi2SetupExperiment,
  * fmi2Enter/ExitInitializationMode, fmi2SetReal, fmi2DoStep, fmi2GetReal, fmi2Terminate,
@@ -89,7 +91,7 @@ int main(int argc, char **argv)
 {
     if (argc < 6) {
         fprintf(stderr, "usage: %s DIR MODEL_ID GUID N_STEPS STEP [--param VR=V] [--set VR=V] "
-                        "[--get VR] [--keep-loaded]\n", argv[0]);
+                        "[--get VR] [--keep-loaded] [--logging-off]\n", argv[0]);
         return 1;
     }
     const char *dir = argv[1], *model = argv[2], *guid = argv[3];
@@ -98,7 +100,7 @@ int main(int argc, char **argv)
     static fmi2ValueReference set_vr[4096], get_vr[4096], par_vr[64];
     static fmi2Real set_value[4096], get_value[4096], par_value[64];
     size_t n_set = 0, n_get = 0, n_par = 0;
-    int keep_loaded = 0;
+    int keep_loaded = 0, logging_on = 1;
     for (int i = 6; i < argc; ++i) {
         if (!strcmp(argv[i], "--set") && i + 1 < argc && n_set < 4096) {
             char *eq = strchr(argv[++i], '=');
@@ -114,6 +116,8 @@ int main(int argc, char **argv)
             get_vr[n_get++] = (fmi2ValueReference)strtoul(argv[++i], NULL, 10);
         } else if (!strcmp(argv[i], "--keep-loaded")) {
             keep_loaded = 1;
+        } else if (!strcmp(argv[i], "--logging-off")) {
+            logging_on = 0;
         } else {
             fprintf(stderr, "fmu_host: bad argument %s\n", argv[i]);
             return 1;
@@ -139,7 +143,8 @@ int main(int argc, char **argv)
     FreeInstance_t free_instance = (FreeInstance_t)symbol(lib, "fmi2FreeInstance");
 
     fmi2CallbackFunctions callbacks = {log_message, calloc, free, NULL, NULL};
-    fmi2Component c = instantiate("c_host", fmi2CoSimulation, guid, resources, &callbacks, 0, 1);
+    fmi2Component c = instantiate("c_host", fmi2CoSimulation, guid, resources, &callbacks, 0,
+                                logging_on);
     if (!c) {
         fprintf(stderr, "fmu_host: fmi2Instantiate failed\n");
         return 3;
