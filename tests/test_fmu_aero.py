@@ -50,7 +50,8 @@ def test_prescribed_harmonic_motion_gives_the_core_loads(aero_fmu):
     shape = 2e-3 * (nodes[:, 1] / nodes[:, 1].max()) ** 2           # a bending-like shape
     state = vl.initial_state(U, dt)
     with FmuHandle(aero_fmu, "harmonic") as fmu:
-        fmu.initialize(parameters={"alpha_deg": ALPHA_DEG}, start_values={"U_inf": U})
+        fmu.initialize(parameters={"alpha_deg": ALPHA_DEG, "wake_start": "empty"},
+                       start_values={"U_inf": U})
         for k in range(n_steps):
             t_end = (k + 1) * dt
             uz, vz = shape * math.sin(omega * t_end), shape * omega * math.cos(omega * t_end)

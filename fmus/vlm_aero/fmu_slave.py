@@ -225,6 +225,7 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
             n_chord=self._lattice["n_chord"], n_span=self._lattice["n_span"],
             wake_chords=self.ports.get("wake_chords"))
         interface = Interface.for_lattice(vl, self._nodes, elements=self._elements)
+        self._balance_weights = self._load_balance_weights(interface)
         dt = self.ports.get("aero_dt")
         if not (math.isfinite(U) and U > 0.0):
             state = vl.initial_state()       # no speed yet: the wake grows from empty
@@ -311,23 +312,34 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
                         Fmi2Status.discard)
             return False
 
+    @staticmethod
+    def _load_balance_weights(interface) -> tuple[np.ndarray, np.ndarray]:
+        """Rows lift, pitching, rolling moment of :meth:`Interface.load_balance` as
+        weights on the panel pressure (3, n_panels) and on the nodal pressure (3, n_nodes):
+        the balance of a step is then two small products (a few microseconds, against
+        about 0.3 ms for ``load_balance``, which transfers the pressure again)."""
+        def weights(area, xy):
+            arm = np.asarray(xy, float)[:, :2] - np.asarray(interface.moment_reference)
+            return np.stack([area, -area * arm[:, 0], area * arm[:, 1]])
+        return (weights(np.asarray(interface.panel_area, float), interface.pressure_xy),
+                weights(np.asarray(interface.node_area, float), interface.struct_xy))
+
     def _write_outputs(self, interface, dp, lift, CL, U, rho) -> None:
         """p[k], lift, CL and the transfer's force balance of the pressure ``dp``."""
         ports = self.ports
         ports["p"][:] = interface.to_struct(dp)
         ports["lift"][:], ports["CL"][:] = lift, CL
-        balance = interface.load_balance(dp)
+        w_aero, w_struct = self._balance_weights
+        aero, struct = w_aero @ dp, w_struct @ ports["p"]     # lift, pitching, rolling
         force_scale = 0.5 * rho * U * U * self._vl_area()
-        moment_scale = force_scale * float(self._wing["root_chord"])
-        ports["lift_lattice"][:] = balance.lift_aero
-        ports["lift_nodes"][:] = balance.lift_struct
-        for name, a, b, scale in (
-                ("lift_transfer_error", balance.lift_aero, balance.lift_struct, force_scale),
-                ("pitching_transfer_error", balance.pitching_aero, balance.pitching_struct,
-                 moment_scale),
-                ("rolling_transfer_error", balance.rolling_aero, balance.rolling_struct,
-                 moment_scale)):
-            ports[name][:] = abs(b - a) / max(abs(a), 1e-12 * scale, 1e-300)
+        scale = np.array([force_scale, force_scale * float(self._wing["root_chord"]),
+                          force_scale * float(self._wing["root_chord"])])
+        ports["lift_lattice"][:], ports["lift_nodes"][:] = aero[0], struct[0]
+        errors = np.abs(struct - aero) / np.maximum(np.maximum(np.abs(aero), 1e-12 * scale),
+                                                    1e-300)
+        ports["lift_transfer_error"][:] = errors[0]
+        ports["pitching_transfer_error"][:] = errors[1]
+        ports["rolling_transfer_error"][:] = errors[2]
         if not np.isfinite(ports.values).all():
             raise VlmError("the step produced NaN or inf outputs")
 
