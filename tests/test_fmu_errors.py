@@ -249,6 +249,22 @@ def test_tiny_speed_is_refused_within_seconds(aero_fmu, tmp_path):
     assert float(out.split("SECONDS")[1]) < 30.0
 
 
+def test_a_build_with_a_tiny_aero_step_is_refused_at_initialization(tmp_path):
+    from fmu_fixtures import aero_core_available
+    from master.build import build_fmu
+    if not aero_core_available():
+        pytest.skip("no aero core")
+    data = _aero_build_data(TEST_CONFIG, None)
+    data["lattice"] = dict(data["lattice"], dt=1e-300)          # what [aero] dt = 1e-300 built
+    fmu_path = build_fmu("vlm_aero", data, tmp_path / "tiny_dt")
+    t0 = time.perf_counter()
+    with FmuHandle(fmu_path, "tiny-dt") as fmu:
+        fmu.initialize()
+        assert fmu.do_step(0.0, 1e-3) is False
+        assert "aero_dt: dt = 1e-300: must lie in [1e-06, 0.1] s" in fmu.messages[-1][1]
+    assert time.perf_counter() - t0 < 30.0
+
+
 def test_speed_dropped_mid_run_is_discarded_and_outputs_stay_finite(aero_fmu):
     with FmuHandle(aero_fmu, "drop") as fmu:
         fmu.initialize(parameters={"alpha_deg": 2.0})

@@ -207,6 +207,10 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
         if self._blas.warning:
             self.report(self._blas.warning, Fmi2Status.warning)
         try:
+            message = parameter_error("dt", self.ports.get("aero_dt"))
+            if message:                  # fixed at build time: the build file is wrong
+                raise fmi_common.PortError(f"aero_dt: {message} (rebuild the FMU with a "
+                                           f"valid [aero] dt)")
             U = self.ports.get("U_inf")
             if math.isfinite(U) and U > 0.0:
                 self._check_wake_size(U, self.ports.get("aero_dt"))
