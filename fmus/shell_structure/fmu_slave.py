@@ -193,8 +193,8 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
         except Exception as err:  # noqa: BLE001
             self._model = self._state = None
-            detail = "" if isinstance(err, ShellError) else "\n" + traceback.format_exc(limit=6)
-            self._fail_setup(f"{type(err).__name__}: {err}{detail}")
+            self._fail_setup(str(err) if isinstance(err, ShellError) else (
+                f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=6)}"))
 
     def _set_up(self) -> None:
         get = self.ports.get

@@ -219,9 +219,9 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
         # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
         except Exception as err:  # noqa: BLE001
             self._vl = self._interface = self._state = None
-            detail = "" if isinstance(err, (VlmError, fmi_common.PortError)) else (
-                "\n" + traceback.format_exc(limit=6))
-            self._fail_setup(f"{type(err).__name__}: {err}{detail}")
+            ours = isinstance(err, (VlmError, fmi_common.PortError))
+            self._fail_setup(str(err) if ours else f"{type(err).__name__}: {err}\n"
+                                                   f"{traceback.format_exc(limit=6)}")
 
     def _set_up(self, U: float) -> None:
         vl = VortexLattice.delta_wing(
