@@ -40,7 +40,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import io
-import math
 import struct
 import sys
 import zipfile
@@ -669,12 +668,3 @@ def complete_model_structure(root: Element, ports: PortTable, guid: str) -> Elem
             SubElement(node, "Unknown", index=str(index))
     return root
 
-
-def finite_in_range(name: str, value: float, lo: float, hi: float,
-                    closed: bool = False) -> str | None:
-    """Return an error message if ``value`` is not finite inside (lo, hi) / [lo, hi]."""
-    ok = math.isfinite(value) and ((lo <= value <= hi) if closed else (lo < value < hi))
-    if ok:
-        return None
-    brackets = "[]" if closed else "()"
-    return f"{name} = {value!r}: must lie in {brackets[0]}{lo}, {hi}{brackets[1]}"
