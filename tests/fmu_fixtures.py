@@ -66,6 +66,16 @@ def real_fmu(tmp_path_factory, model_id: str) -> Path:
     return _cache[model_id]
 
 
+def aero_fmu_with_lattice(out_dir: Path, **lattice) -> Path:
+    """vlm_aero.fmu of the test configuration with ``lattice`` entries of its build file
+    replaced (e.g. ``dt=1e-300``: what a configuration the build does not check gives)."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core (fmus.vlm_aero) is not available yet")
+    data = _aero_build_data(TEST_CONFIG, None)
+    data["lattice"] = dict(data["lattice"], **lattice)
+    return build_fmu("vlm_aero", data, Path(out_dir))
+
+
 @pytest.fixture(scope="session")
 def standin_shell(tmp_path_factory) -> Path:
     return standin_shell_fmu(tmp_path_factory)

@@ -23,7 +23,8 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu, standin_shell  # noqa: F401
+from fmu_fixtures import (TEST_CONFIG, aero_fmu, aero_fmu_with_lattice,  # noqa: F401
+                          shell_fmu, standin_shell)
 from master.build import _aero_build_data
 from master.fmu_handle import FmuHandle
 from test_fmu_third_party import c_host, libpython, python_paths  # noqa: F401
@@ -250,13 +251,7 @@ def test_tiny_speed_is_refused_within_seconds(aero_fmu, tmp_path):
 
 
 def test_a_build_with_a_tiny_aero_step_is_refused_at_initialization(tmp_path):
-    from fmu_fixtures import aero_core_available
-    from master.build import build_fmu
-    if not aero_core_available():
-        pytest.skip("no aero core")
-    data = _aero_build_data(TEST_CONFIG, None)
-    data["lattice"] = dict(data["lattice"], dt=1e-300)          # what [aero] dt = 1e-300 built
-    fmu_path = build_fmu("vlm_aero", data, tmp_path / "tiny_dt")
+    fmu_path = aero_fmu_with_lattice(tmp_path / "tiny_dt", dt=1e-300)   # [aero] dt = 1e-300
     t0 = time.perf_counter()
     with FmuHandle(fmu_path, "tiny-dt") as fmu:
         fmu.initialize()
