@@ -48,7 +48,7 @@ def standin_shell_fmu(tmp_path_factory) -> Path:
         core = root / "standin_core" / "standin_shell"
         core.mkdir(parents=True)
         shutil.copyfile(HERE / "fmu_standins" / "shell_core.py", core / "__init__.py")
-        for name in ("mesh.py", "errors.py"):
+        for name in ("mesh.py", "errors.py", "parameters.py"):
             shutil.copyfile(REPO / "fmus" / "shell_structure" / name, core / name)
         _cache["standin_shell"] = build_fmu("shell_structure", _shell_build_data(TEST_CONFIG),
                                             root / "standin", core)
@@ -64,6 +64,16 @@ def real_fmu(tmp_path_factory, model_id: str) -> Path:
                 else _aero_build_data(TEST_CONFIG, None))
         _cache[model_id] = build_fmu(model_id, data, root / "real")
     return _cache[model_id]
+
+
+def aero_fmu_with_lattice(out_dir: Path, **lattice) -> Path:
+    """vlm_aero.fmu of the test configuration with ``lattice`` entries of its build file
+    replaced (e.g. ``dt=1e-300``: what a configuration the build does not check gives)."""
+    if not aero_core_available():
+        pytest.skip("the vortex-lattice core (fmus.vlm_aero) is not available yet")
+    data = _aero_build_data(TEST_CONFIG, None)
+    data["lattice"] = dict(data["lattice"], **lattice)
+    return build_fmu("vlm_aero", data, Path(out_dir))
 
 
 @pytest.fixture(scope="session")
