@@ -70,6 +70,7 @@ class FmuHandle:
             extract(str(self.path), tempfile.mkdtemp(prefix=f"{md.coSimulation.modelIdentifier}_")))
         self.name = instance_name
         self.messages: list[tuple[int, str]] = []       # (status, message) from the FMU
+        self.errors_logged = 0                          # messages of status error or fatal
 
         self.variables = {v.name: v for v in md.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
@@ -112,6 +113,8 @@ class FmuHandle:
             text = message.decode("utf-8", errors="replace") if message else ""
             self.messages.append((status, text))
             del self.messages[:-200]
+            if status > _DISCARD:
+                self.errors_logged += 1
             level = logging.DEBUG if status <= _OK else (
                 logging.WARNING if status <= _DISCARD else logging.ERROR)
             logger.log(level, "%s [%s]: %s", self.name, _STATUS.get(status, status), text)
@@ -145,12 +148,21 @@ class FmuHandle:
                    start_values: Mapping | None = None) -> None:
         """setupExperiment, set parameters/start values (by name; arrays as arrays),
         enter and exit initialization mode (where the FMU does its heavy set-up)."""
+        errors_before = self.errors_logged
         self._call("fmi2SetupExperiment", self._fmu.setupExperiment, None, start_time)
         for values in (parameters or {}, start_values or {}):
             for name, value in values.items():
                 self.set(name, value)
         self._call("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
         self._call("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
+        # the aefmu FMUs refuse a bad value at set time with status OK and an error
+        # message (pythonfmu 0.7.0 can return no fmi2Error, and libcosim aborts on
+        # fmi2Fatal): an error logged while initialising fails the initialisation here
+        if self.errors_logged > errors_before:
+            errors = [m for status, m in self.messages if status > _DISCARD]
+            errors = errors[-(self.errors_logged - errors_before):]
+            raise FmuError(f"{self.name}: initialization of {self.path.name} failed: "
+                           f"{errors[0] if errors else 'see the FMU log'}")
 
     def do_step(self, t: float, h: float, no_rollback: bool = False) -> bool:
         """fmi2DoStep from ``t`` over ``h``; False on fmi2Discard (the FMU kept its state)."""

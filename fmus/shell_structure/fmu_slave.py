@@ -160,6 +160,11 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
 
         self._model = None
         self._state = None
+        # (start state, dt, pressure, tol, substep results, iterations) of the last
+        # do_step: a retry from the same state after fmi2SetFMUstate starts Newton from
+        # it (warm start), or returns it outright for identical inputs (bitwise repeat).
+        # Deliberately not part of the FMU state: it only speeds up a retry.
+        self._last_attempt = None
         self._blas = None
 
     # FMI model description ------------------------------------------------------------
@@ -241,13 +246,24 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
             n_sub = max(1, math.ceil(step_size / self.ports.get("max_substep") - 1e-9))
             dt = step_size / n_sub
             tol = self.ports.get("newton_tol")
-            state, iterations = self._state, 0
-            with self._blas:
-                for _ in range(n_sub):
-                    state, info = self._model.step(state, pressure, dt, tol=tol)
-                    iterations += int(info.newton_iterations)
-                    if not info.converged:
-                        raise ShellError(f"Newton did not converge in a substep of {dt:.3g} s")
+            guesses, repeat = self._warm_start(start_state, dt, n_sub, pressure, tol)
+            self._last_attempt = None
+            if repeat is not None:
+                results, iterations = repeat
+            else:
+                state, iterations, results = self._state, 0, []
+                with self._blas:
+                    for k in range(n_sub):
+                        state, info = self._model.step(
+                            state, pressure, dt, tol=tol,
+                            guess=None if guesses is None else guesses[k])
+                        iterations += int(info.newton_iterations)
+                        if not info.converged:
+                            raise ShellError(f"Newton did not converge in a substep of "
+                                             f"{dt:.3g} s")
+                        results.append(state)
+            state = results[-1]
+            self._last_attempt = (start_state, dt, pressure, tol, results, iterations)
             if not (np.isfinite(state.u).all() and np.isfinite(state.v).all()
                     and np.isfinite(state.a).all()):
                 raise ShellError("the step produced NaN or inf displacements")
@@ -267,6 +283,25 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
                         f"state rolled back: {type(err).__name__}: {err}{detail}",
                         Fmi2Status.discard)
             return False
+
+    def _warm_start(self, start, dt: float, n_sub: int, pressure, tol: float):
+        """(guesses, repeat) from the last attempt if it started from a bitwise equal state
+        with the same substeps (a retry after fmi2SetFMUstate): ``repeat`` = its (results,
+        iterations) when the pressure and tolerance are identical too, else ``guesses`` =
+        its substep results as Newton starting points; (None, None) otherwise."""
+        last = self._last_attempt
+        if last is None:
+            return None, None
+        last_start, last_dt, last_p, last_tol, results, iterations = last
+        same = (last_dt == dt and len(results) == n_sub and last_start.t == start.t
+                and all(np.array_equal(getattr(last_start, name), getattr(start, name))
+                        for name in ("u", "v", "a", "tangent_u", "tangent_v", "tangent_p"))
+                and last_start.tangent_dt == start.tangent_dt)
+        if not same:
+            return None, None
+        if last_tol == tol and np.array_equal(last_p, pressure):
+            return None, (results, iterations)
+        return results, None
 
     def _write_outputs(self, state) -> None:
         u, v, a = state.u, state.v, state.a        # (n, 6) each; rotations in 3:6

@@ -39,5 +39,6 @@ def parameter_error(name: str, value) -> str | None:
         x <= hi if hi_closed else x < hi)
     if ok:
         return None
+    unit = "" if unit == "1" else f" {unit}"          # "1": dimensionless
     return (f"{name} = {value!r}: must lie in {'[' if lo_closed else '('}{lo:g}, {hi:g}"
-            f"{']' if hi_closed else ')'} {unit}").rstrip()
+            f"{']' if hi_closed else ')'}{unit}")

@@ -52,7 +52,7 @@ class ShellModel:
         n = self.n
         return ShellState(0.0, np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
 
-    def step(self, state, pressure, dt, tol=1e-6):
+    def step(self, state, pressure, dt, tol=1e-6, guess=None):
         p = np.asarray(pressure, float)
         if np.abs(p).max() > FAIL_PRESSURE:
             raise ConvergenceError("stand-in: pressure too large", load_level=0.0,
