@@ -21,9 +21,11 @@ def fmus(shell_fmu, aero_fmu):  # noqa: F811
     return {"shell_structure": shell_fmu, "vlm_aero": aero_fmu}
 
 
-def coupled(fmus, case, U, steps, settings, start=None, pulse=5.0):
+def coupled(fmus, case, U, steps, settings, start=None, pulse=5.0, newton_tol=None):
     oc = open_case(TEST_CONFIG, case, U, fmus=fmus, start=start)
     try:
+        if newton_tol is not None:
+            oc.structure.handle.set_real("newton_tol", newton_tol)
         coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings)
         coupling.start()
         if pulse:
@@ -59,17 +61,26 @@ def test_rollback_repeats_a_step_bitwise(fmus):
 
 
 def test_coupled_error_is_proportional_to_the_tolerance(fmus):
+    # the structure's Newton iteration is converged far below the coupling tolerances,
+    # so that what is measured is the coupling error alone
     case, U, steps = Case(alpha_deg=1.0), 22.0, 40
-    reference, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=1e-11))
-    errors = []
+    reference, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=1e-12),
+                              newton_tol=1e-10)
+    errors = {}
+    for method in ("constant", "iqn-ils"):
+        for tol in (1e-3, 1e-4, 1e-5):
+            tips, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=tol, method=method),
+                                 newton_tol=1e-10)
+            errors[method, tol] = np.abs(tips - reference).max() / np.abs(reference).max()
+    # constant relaxation converges linearly: the error follows the tolerance, a decade
+    # per decade (measured 3.0e-5, 3.4e-6, 3.7e-7)
+    for tol in (1e-3, 1e-4):
+        ratio = errors["constant", tol] / errors["constant", tol / 10]
+        assert 5.0 < ratio < 15.0, errors
+    # the quasi-Newton scheme converges superlinearly: the last pass jumps well past the
+    # tolerance, so its error stays below it (measured 9e-9 .. 3e-9)
     for tol in (1e-3, 1e-4, 1e-5):
-        tips, _, _ = coupled(fmus, case, U, steps, CouplingSettings(tol=tol))
-        errors.append(np.abs(tips - reference).max() / np.abs(reference).max())
-    # each decade of tolerance buys about a decade of accuracy, and the error never
-    # exceeds the tolerance by more than the contraction factor allows
-    ratios = [errors[i] / errors[i + 1] for i in range(2)]
-    assert all(3.0 < r < 30.0 for r in ratios), (errors, ratios)
-    assert errors[0] < 1e-2 and errors[2] < 1e-4, errors
+        assert errors["constant", tol] < tol and errors["iqn-ils", tol] < tol, errors
 
 
 def test_static_equilibrium_is_kept(fmus):
