@@ -1,0 +1,726 @@
+"""The study's report: ``README.md``, PNG figures and ``results.json`` in the study folder.
+
+The report is a function of what the study folder holds (see :mod:`master.study`), so it
+can be regenerated at any time (``aefmu study --report-only``). Every verdict beside a
+claim of the paper (Attar, Dowell & White, "Modeling Delta Wing Limit-Cycle Oscillations
+Using a High-Fidelity Structural Model", Journal of Aircraft) is computed from our numbers
+with the criterion stated next to it; where the numbers are missing it says
+"not computed".
+
+``results.json`` = ``{"cases": [...], "flutter_analysis": [...], "convergence": {...},
+"wall_seconds": ...}``. Each entry of ``cases`` has every key of ``aefmu ramp --json``
+plus ``name`` (the case) and ``error`` (null, or why the case failed: then the results
+are null and ``points`` is empty); each entry of ``flutter_analysis`` has every key of
+``aefmu flutter --json`` plus ``name`` and ``error``. ``wall_seconds`` sums the wall
+time of every study invocation that wrote into the folder.
+
+``convergence.json`` (optional, from the convergence studies) maps a study name
+(``structural_mesh``, ``vlm_mesh``, ``time_step``, ``wake_length``, ``spring_stiffness``,
+``load_transfer``, or any other) to ``{"parameter": str, "rows": [{"value": ...,
+"flutter_speed": m/s, "flutter_frequency_hz": Hz, "lco_amplitude": m/s}, ...],
+"note": str}``, rows ordered from coarse to fine.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+PAPER = ("Attar, Dowell & White, \"Modeling Delta Wing Limit-Cycle Oscillations Using a "
+         "High-Fidelity Structural Model\", Journal of Aircraft")
+RAMP_KEYS = ("alpha_deg", "bc", "theory", "tol", "method", "flutter_speed",
+             "flutter_frequency_hz", "flutter_speed_from_amplitude", "points",
+             "wall_seconds", "simulated_seconds", "out")
+FLUTTER_KEYS = ("alpha_deg", "bc", "theory", "flutter_speed", "flutter_frequency_hz",
+                "modes", "points")
+NOT_COMPUTED = "not computed"
+
+#: criteria of the verdicts (relative tolerances)
+PAPER_NUMBER_TOL = 0.10          # our onset speed / frequency within 10 % of the paper's
+BC_INSENSITIVE_FLUTTER = 0.10    # |U_fixed - U_springs| / mean below this: insensitive
+BC_INSENSITIVE_LCO = 0.20        # max |A_fixed - A_springs| / max A below this
+LINEAR_R2 = 0.95                 # LCO amplitude against U: R^2 of a straight line
+WEAK_FREQUENCY = 0.10            # (max - min) / mean of the LCO frequency
+INPLANE_RATIO_TOL = {"corotational": (1.0, 0.15), "von_karman": (2.0, 0.30)}
+PAPER_SUBITERATIONS = (3.0, 6.0)
+#: Fig. 18's caption: 21 m/s is ~20 % below the onset, 28.5 m/s ~5 % above
+FIG18_ONSET = (max(21.0 / 0.85, 28.5 / 1.10), min(21.0 / 0.75, 28.5 / 1.00))
+CONVERGENCE_STUDIES = (("structural_mesh", "Structural mesh"), ("vlm_mesh", "VLM mesh"),
+                       ("time_step", "Time step (structural substep down to 3.3e-5 s)"),
+                       ("wake_length", "Wake length"),
+                       ("spring_stiffness", "Spring stiffness (`springs` root)"),
+                       ("load_transfer", "Aero-structure load transfer"))
+
+
+# -- reading the study folder ---------------------------------------------------------------
+def _read(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def collect(out: Path, grid_names=None) -> dict:
+    """What ``out`` holds: ``cases`` {name: (status, summary | None, error | None, spec)},
+    ``flutter`` {key: (summary | None, error | None)}, ``convergence``, ``runs``."""
+    from .study import CaseSpec, finished_summary
+
+    out = Path(out)
+    cases = {}
+    folders = sorted(p for p in (out / "cases").glob("*") if p.is_dir()) \
+        if (out / "cases").is_dir() else []
+    order = {n: i for i, n in enumerate(grid_names or [])}
+    folders.sort(key=lambda p: (order.get(p.name, len(order)), p.name))
+    for folder in folders:
+        spec_data = _read(folder / "spec.json")
+        spec = None
+        if isinstance(spec_data, dict):
+            spec_data["speeds"] = tuple(spec_data.get("speeds", ()))
+            try:
+                spec = CaseSpec(**spec_data)
+            except TypeError:
+                spec = None
+        error = _read(folder / "error.json")
+        summary = finished_summary(spec, folder) if spec is not None else None
+        if error is not None:
+            cases[folder.name] = ("failed", None, error.get("error", "unknown error"), spec)
+        elif summary is not None:
+            cases[folder.name] = ("finished", summary, None, spec)
+        else:
+            cases[folder.name] = ("incomplete", None, "interrupted: no complete summary", spec)
+    flutter = {}
+    if (out / "flutter").is_dir():
+        for path in sorted((out / "flutter").glob("*.json")):
+            if path.name.endswith(".error.json"):
+                key = path.name[: -len(".error.json")]
+                if key not in flutter:
+                    flutter[key] = (None, (_read(path) or {}).get("error", "unknown error"))
+            else:
+                data = _read(path)
+                if isinstance(data, dict):
+                    flutter[path.stem] = (data, None)
+    convergence = _read(out / "convergence.json")
+    runs = _read(out / "study_runs.json")
+    return {"cases": cases, "flutter": flutter,
+            "convergence": convergence if isinstance(convergence, dict) else {},
+            "runs": runs if isinstance(runs, list) else []}
+
+
+def _clean(value):
+    """JSON-safe copy: non-finite floats become None."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def results_json(data: dict) -> dict:
+    """The ``results.json`` object (see the module docstring)."""
+    cases = []
+    for name, (status, summary, error, spec) in data["cases"].items():
+        if summary is not None:
+            entry = {k: summary.get(k) for k in RAMP_KEYS}
+        else:
+            entry = {k: None for k in RAMP_KEYS}
+            entry["points"] = []
+            if spec is not None:
+                entry.update(alpha_deg=spec.alpha_deg, bc=spec.bc, theory=spec.theory,
+                             tol=spec.tol, method=spec.method)
+        entry.update(name=name, error=error)
+        cases.append(entry)
+    flutter = []
+    for key, (summary, error) in data["flutter"].items():
+        entry = {k: (summary or {}).get(k) for k in FLUTTER_KEYS}
+        if summary is None:
+            entry["points"] = []
+        entry.update(name=key, error=error)
+        flutter.append(entry)
+    wall = sum(float(r.get("wall_seconds") or 0.0) for r in data["runs"])
+    return _clean({"cases": cases, "flutter_analysis": flutter,
+                   "convergence": data["convergence"], "wall_seconds": round(wall, 3)})
+
+
+# -- numbers from the results ---------------------------------------------------------------
+def _fmt(value, unit: str = "", digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    return f"{value:.{digits}g}{(' ' + unit) if unit else ''}"
+
+
+def _pct(x) -> str:
+    return "—" if x is None else f"{100 * x:.1f} %"
+
+
+class Numbers:
+    """Look-ups on the results: ramp summaries by case name, flutter by key."""
+
+    def __init__(self, results: dict) -> None:
+        self.cases = {c["name"]: c for c in results["cases"] if c.get("error") is None}
+        self.flutter = {f["name"]: f for f in results["flutter_analysis"]
+                        if f.get("error") is None}
+
+    def ramp(self, name: str) -> dict | None:
+        return self.cases.get(name)
+
+    def linear(self, theory: str, bc: str, alpha: float) -> dict | None:
+        return self.flutter.get(f"{theory}-{bc}-a{alpha:g}")
+
+    def onset(self, theory: str, bc: str, alpha: float) -> tuple[float | None, float | None,
+                                                                  str]:
+        """(speed, frequency, source): the ramp's damping crossing, else the linearised
+        analysis."""
+        ramp = self.ramp(f"{theory}-{bc}-a{alpha:g}")
+        if ramp is not None and ramp.get("flutter_speed") is not None:
+            return ramp["flutter_speed"], ramp.get("flutter_frequency_hz"), "ramp"
+        lin = self.linear(theory, bc, alpha)
+        if lin is not None and lin.get("flutter_speed") is not None:
+            return lin["flutter_speed"], lin.get("flutter_frequency_hz"), "linearised"
+        return None, None, ""
+
+    def lco_points(self, case: dict) -> list[dict]:
+        """Up-branch points above the case's onset with an LCO amplitude, by speed."""
+        onset = case.get("flutter_speed") or case.get("flutter_speed_from_amplitude")
+        if onset is None:
+            lin = self.linear(case["theory"], case["bc"], case["alpha_deg"])
+            onset = None if lin is None else lin.get("flutter_speed")
+        if onset is None:
+            return []
+        pts = [p for p in case.get("points", []) if p.get("branch", "up") == "up"
+               and p["U"] > onset and p.get("tip_vz_amplitude")]
+        return sorted(pts, key=lambda p: p["U"])
+
+
+def bc_difference_lco(a: dict, b: dict, numbers: Numbers) -> float | None:
+    """max |A_a(U) − A_b(U)| / max A over the speeds both LCO curves span (linear
+    interpolation of the tip-velocity amplitude); None without an overlap."""
+    pa, pb = numbers.lco_points(a), numbers.lco_points(b)
+    if len(pa) < 2 or len(pb) < 2:
+        return None
+    ua, aa = np.array([p["U"] for p in pa]), np.array([p["tip_vz_amplitude"] for p in pa])
+    ub, ab = np.array([p["U"] for p in pb]), np.array([p["tip_vz_amplitude"] for p in pb])
+    lo, hi = max(ua[0], ub[0]), min(ua[-1], ub[-1])
+    if hi <= lo:
+        return None
+    u = np.unique(np.concatenate([ua, ub, [lo, hi]]))
+    u = u[(u >= lo) & (u <= hi)]
+    da, db = np.interp(u, ua, aa), np.interp(u, ub, ab)
+    return float(np.max(np.abs(da - db)) / max(np.max(da), np.max(db)))
+
+
+def linear_fit_r2(u, a) -> float:
+    """R² of the least-squares straight line a ≈ c0 + c1 u."""
+    u, a = np.asarray(u, float), np.asarray(a, float)
+    coef = np.polyfit(u, a, 1)
+    ss_res = float(np.sum((a - np.polyval(coef, u)) ** 2))
+    ss_tot = float(np.sum((a - a.mean()) ** 2))
+    return 1.0 if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
+
+
+def inplane_ratio(points: list[dict]) -> float | None:
+    """Median over LCO points of the in-plane over the out-of-plane tip frequency."""
+    r = [p["inplane_frequency_hz"] / p["frequency_hz"] for p in points
+         if p.get("inplane_frequency_hz") and p.get("frequency_hz")]
+    return float(np.median(r)) if r else None
+
+
+# -- the claims ----------------------------------------------------------------------------
+def _row(claim, paper, ours, criterion, verdict) -> dict:
+    return {"claim": claim, "paper": paper, "ours": ours, "criterion": criterion,
+            "verdict": verdict}
+
+
+def _bc_rows(n: Numbers) -> list[dict]:
+    rows = []
+    for theory, alphas, wants in (("corotational", (0, 1, 2, 3, 4), "insensitive"),
+                                  ("von_karman", (0, 1, 2, 3, 4), "sensitive")):
+        flutter, lco = [], []
+        for a in alphas:
+            uf, _, src_f = n.onset(theory, "fixed", a)
+            us, _, src_s = n.onset(theory, "springs", a)
+            if uf is not None and us is not None:
+                flutter.append((a, abs(uf - us) / (0.5 * (uf + us)), f"{src_f}/{src_s}"))
+            cf, cs = n.ramp(f"{theory}-fixed-a{a}"), n.ramp(f"{theory}-springs-a{a}")
+            if cf is not None and cs is not None:
+                d = bc_difference_lco(cf, cs, n)
+                if d is not None:
+                    lco.append((a, d))
+        paper = ("flutter results of the corotational (high-fidelity) model barely depend on "
+                 "the root's in-plane condition" if theory == "corotational" else
+                 "von Kármán flutter results differ substantially between the two root "
+                 "conditions")
+        if flutter:
+            worst = max(flutter, key=lambda r: r[1])
+            ours = "; ".join(f"α = {a}°: {_pct(d)} ({s})" for a, d, s in flutter)
+            if wants == "insensitive":
+                ok = worst[1] <= BC_INSENSITIVE_FLUTTER
+            else:
+                ok = worst[1] > BC_INSENSITIVE_FLUTTER
+            verdict = "agree" if ok else "disagree"
+        else:
+            ours, verdict = "no α with both root conditions", NOT_COMPUTED
+        rows.append(_row(f"{theory}: flutter speed vs root in-plane condition", paper,
+                         "relative difference fixed/springs " + ours if flutter else ours,
+                         f"{wants}: largest |U_fixed − U_springs| / mean "
+                         f"{'≤' if wants == 'insensitive' else '>'} "
+                         f"{BC_INSENSITIVE_FLUTTER:.0%}", verdict))
+        paper_lco = ("LCO results of the corotational model barely depend on the root "
+                     "condition" if theory == "corotational" else
+                     "von Kármán LCO results depend on the root condition")
+        if lco:
+            worst = max(d for _, d in lco)
+            ok = worst <= BC_INSENSITIVE_LCO if wants == "insensitive" \
+                else worst > BC_INSENSITIVE_LCO
+            rows.append(_row(f"{theory}: LCO amplitude vs root in-plane condition", paper_lco,
+                             "; ".join(f"α = {a}°: {_pct(d)}" for a, d in lco),
+                             f"{wants}: largest max|ΔA| / max A over common speeds "
+                             f"{'≤' if wants == 'insensitive' else '>'} "
+                             f"{BC_INSENSITIVE_LCO:.0%}", "agree" if ok else "disagree"))
+        else:
+            rows.append(_row(f"{theory}: LCO amplitude vs root in-plane condition", paper_lco,
+                             "no α with LCO curves of both root conditions over common "
+                             "speeds", "—", NOT_COMPUTED))
+        if theory == "corotational":
+            rows.append(_trend_row(lco))
+    return rows
+
+
+def _trend_row(lco) -> dict:
+    paper = "the small fixed/springs LCO differences decrease as α increases"
+    if len(lco) < 3:
+        return _row("corotational: fixed/springs LCO difference against α", paper,
+                    f"{len(lco)} α with both LCO curves", "slope of the difference "
+                    "against α < 0 (≥ 3 α)", NOT_COMPUTED)
+    a, d = np.array(lco, float).T
+    slope = float(np.polyfit(a, d, 1)[0])
+    return _row("corotational: fixed/springs LCO difference against α", paper,
+                f"slope {100 * slope:+.2f} %-points per degree",
+                "slope of the difference against α < 0 (≥ 3 α)",
+                "agree" if slope < 0 else "disagree")
+
+
+def _paper_number_row(n: Numbers, alpha: float, speed: float, freq: float) -> list[dict]:
+    ramp = n.ramp(f"von_karman-fixed-a{alpha:g}")
+    lin = n.linear("von_karman", "fixed", alpha)
+    out = []
+    for what, paper, unit, key in (("flutter speed", speed, "m/s", "flutter_speed"),
+                                   ("flutter frequency", freq, "Hz", "flutter_frequency_hz")):
+        r = None if ramp is None else ramp.get(key)
+        l = None if lin is None else lin.get(key)
+        basis, value = ("ramp", r) if r is not None else ("linearised", l)
+        ours = f"ramp {_fmt(r, unit)}, linearised {_fmt(l, unit)}"
+        if value is None:
+            verdict = NOT_COMPUTED
+        else:
+            rel = abs(value - paper) / paper
+            verdict = ("agree" if rel <= PAPER_NUMBER_TOL else "disagree") + \
+                f" ({basis}: {100 * (value - paper) / paper:+.1f} %)"
+        out.append(_row(f"von Kármán, fixed, α = {alpha:g}°: {what}", f"{paper:g} {unit}",
+                        ours, f"|ours − paper| / paper ≤ {PAPER_NUMBER_TOL:.0%} (ramp "
+                        f"first, else linearised)", verdict))
+    return out
+
+
+def _above_100_row(n: Numbers) -> dict:
+    parts, verdicts = [], []
+    for alpha in (3, 4):
+        lin = n.linear("von_karman", "fixed", alpha)
+        ramp = n.ramp(f"von_karman-fixed-a{alpha}")
+        u = None
+        top = None
+        if ramp is not None and ramp.get("flutter_speed") is not None:
+            u = ramp["flutter_speed"]
+        elif lin is not None:
+            u = lin.get("flutter_speed")
+            top = max((p["U"] for p in lin.get("points", [])), default=None)
+        if lin is None and ramp is None:
+            continue
+        if u is not None:
+            parts.append(f"α = {alpha}°: {_fmt(u, 'm/s')}")
+            verdicts.append(u > 100.0)
+        elif top is not None and top >= 100.0:
+            parts.append(f"α = {alpha}°: no flutter up to {top:g} m/s")
+            verdicts.append(True)
+        elif top is not None:
+            parts.append(f"α = {alpha}°: no flutter up to {top:g} m/s (range too short)")
+    verdict = NOT_COMPUTED if not verdicts else ("agree" if all(verdicts) else "disagree")
+    return _row("von Kármán, fixed, α > 2°: flutter speed", "above 100 m/s",
+                "; ".join(parts) or "—", "onset > 100 m/s, or none found in a search "
+                "reaching ≥ 100 m/s", verdict)
+
+
+def _fig18_row(n: Numbers) -> dict:
+    lo, hi = FIG18_ONSET
+    ramp = n.ramp("corotational-fixed-a4")
+    th = n.ramp("corotational-fixed-a4-time-history")
+    lin = n.linear("corotational", "fixed", 4)
+    values = [("ramp", None if ramp is None else ramp.get("flutter_speed")),
+              ("time history", None if th is None else th.get("flutter_speed")),
+              ("linearised", None if lin is None else lin.get("flutter_speed"))]
+    ours = ", ".join(f"{k} {_fmt(v, 'm/s')}" for k, v in values)
+    basis = next(((k, v) for k, v in values if v is not None), None)
+    if basis is None:
+        verdict = NOT_COMPUTED
+    else:
+        verdict = ("agree" if lo <= basis[1] <= hi else "disagree") + f" ({basis[0]})"
+    return _row("corotational, fixed, α = 4°: flutter speed implied by Fig. 18's caption",
+                f"21 m/s ≈ 20 % below and 28.5 m/s ≈ 5 % above: {lo:.1f}–{hi:.1f} m/s",
+                ours, f"ours in [{lo:.2f}, {hi:.2f}] m/s (21/0.85…21/0.75 ∩ "
+                      "28.5/1.1…28.5/1.0); ramp first", verdict)
+
+
+def _lco_shape_rows(n: Numbers) -> list[dict]:
+    lin_rows, freq_rows = [], []
+    for name, case in n.cases.items():
+        pts = n.lco_points(case)
+        if len(pts) >= 3:
+            lin_rows.append((name, linear_fit_r2([p["U"] for p in pts],
+                                                 [p["tip_vz_amplitude"] for p in pts])))
+        f = [p["frequency_hz"] for p in pts if p.get("frequency_hz")]
+        if len(f) >= 2:
+            freq_rows.append((name, (max(f) - min(f)) / float(np.mean(f))))
+    rows = []
+    if lin_rows:
+        bad = [r for r in lin_rows if r[1] < LINEAR_R2]
+        rows.append(_row("LCO amplitude against speed", "grows nearly linearly with U",
+                         f"R² ≥ {LINEAR_R2} in {len(lin_rows) - len(bad)} of {len(lin_rows)} "
+                         f"cases; lowest {min(r[1] for r in lin_rows):.3f} "
+                         f"({min(lin_rows, key=lambda r: r[1])[0]})",
+                         f"every case with ≥ 3 LCO points: R² of a straight line ≥ "
+                         f"{LINEAR_R2}", "agree" if not bad else "disagree"))
+    else:
+        rows.append(_row("LCO amplitude against speed", "grows nearly linearly with U", "—",
+                         f"R² ≥ {LINEAR_R2}", NOT_COMPUTED))
+    if freq_rows:
+        worst = max(freq_rows, key=lambda r: r[1])
+        rows.append(_row("LCO frequency against speed", "depends only weakly on U",
+                         f"largest (max − min)/mean {_pct(worst[1])} ({worst[0]})",
+                         f"every case with ≥ 2 LCO points: (max − min)/mean ≤ "
+                         f"{WEAK_FREQUENCY:.0%}",
+                         "agree" if worst[1] <= WEAK_FREQUENCY else "disagree"))
+    else:
+        rows.append(_row("LCO frequency against speed", "depends only weakly on U", "—",
+                         f"(max − min)/mean ≤ {WEAK_FREQUENCY:.0%}", NOT_COMPUTED))
+    return rows
+
+
+def _inplane_rows(n: Numbers) -> list[dict]:
+    rows = []
+    for theory, paper in (("corotational", "in-plane tip frequency ≈ out-of-plane"),
+                          ("von_karman", "in-plane tip frequency = 2 × out-of-plane")):
+        target, tol = INPLANE_RATIO_TOL[theory]
+        ratios = [(name, inplane_ratio(n.lco_points(c))) for name, c in n.cases.items()
+                  if c["theory"] == theory]
+        ratios = [(k, r) for k, r in ratios if r is not None]
+        crit = f"every case: |median f_in/f_out − {target:g}| ≤ {tol:g} (LCO points)"
+        if not ratios:
+            rows.append(_row(f"{theory}: in-plane vs out-of-plane tip frequency", paper, "—",
+                             crit, NOT_COMPUTED))
+            continue
+        ours = "; ".join(f"{k}: {r:.2f}" for k, r in ratios)
+        ok = all(abs(r - target) <= tol for _, r in ratios)
+        rows.append(_row(f"{theory}: in-plane vs out-of-plane tip frequency", paper,
+                         "f_in/f_out " + ours, crit, "agree" if ok else "disagree"))
+    return rows
+
+
+def _subiteration_row(n: Numbers) -> dict:
+    values = [p["subiterations_mean"] for c in n.cases.values() for p in c.get("points", [])
+              if p.get("subiterations_mean") is not None]
+    lo, hi = PAPER_SUBITERATIONS
+    paper = f"typically {lo:g}–{hi:g} subiterations per step"
+    if not values:
+        return _row("subiterations per step", paper, "—", f"mean in [{lo:g}, {hi:g}]",
+                    NOT_COMPUTED)
+    mean = float(np.mean(values))
+    verdict = "agree" if lo <= mean <= hi else (
+        "disagree (fewer than the paper)" if mean < lo else "disagree (more than the paper)")
+    return _row("subiterations per step", paper,
+                f"mean {mean:.2f}, per-speed range {min(values):.2f}–{max(values):.2f} "
+                f"({len(values)} speeds)", f"mean over all speeds in [{lo:g}, {hi:g}]",
+                verdict)
+
+
+def claims(results: dict) -> list[dict]:
+    """Every claim of the paper the issue lists, with ours and a computed verdict."""
+    n = Numbers(results)
+    rows = _bc_rows(n)
+    rows += _paper_number_row(n, 1.0, 36.0, 42.5)
+    rows += _paper_number_row(n, 2.0, 57.0, 114.0)
+    rows.append(_above_100_row(n))
+    rows.append(_fig18_row(n))
+    rows += _lco_shape_rows(n)
+    rows += _inplane_rows(n)
+    rows.append(_subiteration_row(n))
+    return rows
+
+
+# -- further sections -------------------------------------------------------------------------
+def onset_comparison(results: dict) -> list[dict]:
+    """Per ramp case: the ramp's onset against the linearised one, within the ramp's
+    speed spacing."""
+    n = Numbers(results)
+    rows = []
+    for name, c in n.cases.items():
+        lin = n.linear(c["theory"], c["bc"], c["alpha_deg"])
+        ur, ul = c.get("flutter_speed"), None if lin is None else lin.get("flutter_speed")
+        speeds = sorted({p["U"] for p in c.get("points", [])})
+        spacing = float(np.max(np.diff(speeds))) if len(speeds) >= 2 else None
+        if ur is None or ul is None or spacing is None:
+            verdict = NOT_COMPUTED
+        else:
+            verdict = "agree" if abs(ur - ul) <= spacing else "disagree"
+        rows.append({"name": name, "ramp": ur, "amplitude": c.get("flutter_speed_from_amplitude"),
+                     "linear": ul, "spacing": spacing, "verdict": verdict})
+    return rows
+
+
+def second_instabilities(results: dict) -> list[str]:
+    """Branches of the linearised analyses that go unstable besides the first one."""
+    lines = []
+    for f in results["flutter_analysis"]:
+        if f.get("error") is not None or not f.get("points"):
+            continue
+        first: dict[int, tuple[float, float]] = {}
+        for p in f["points"]:
+            for k, (z, fr) in enumerate(zip(p["damping_ratios"], p["frequencies_hz"])):
+                if z < 0 and k not in first:
+                    first[k] = (p["U"], fr)
+        if len(first) >= 2:
+            onsets = sorted(first.values())
+            lines.append(f"{f['name']}: {len(first)} unstable branches; after the first "
+                         f"({onsets[0][0]:g} m/s, {onsets[0][1]:.1f} Hz): " +
+                         ", ".join(f"{u:g} m/s at {fr:.1f} Hz" for u, fr in onsets[1:]))
+    return lines
+
+
+def subcritical_branches(results: dict) -> tuple[int, list[str]]:
+    """(cases with a down branch, findings): a down-branch LCO at a speed where the up
+    branch has none (amplitude > 2 × the up one's and > 10 % of the case's largest)."""
+    n_down, lines = 0, []
+    for c in results["cases"]:
+        down = [p for p in c.get("points", []) if p.get("branch") == "down"]
+        if not down:
+            continue
+        n_down += 1
+        up = {p["U"]: p.get("tip_vz_amplitude") or 0.0 for p in c["points"]
+              if p.get("branch", "up") == "up"}
+        top = max(up.values(), default=0.0)
+        hits = [p["U"] for p in down if p.get("tip_vz_amplitude") and top > 0
+                and p["tip_vz_amplitude"] > 2 * up.get(p["U"], 0.0)
+                and p["tip_vz_amplitude"] > 0.1 * top]
+        if hits:
+            lines.append(f"{c['name']}: LCO persists on the way down at "
+                         f"{', '.join(f'{u:g}' for u in sorted(hits))} m/s, where the ramp "
+                         f"up had none: subcritical (hysteresis)")
+    return n_down, lines
+
+
+# -- figures ---------------------------------------------------------------------------------
+def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, list]:
+    """Draw the paper-layout figures into ``out``: ([(title, file name)], [problems])."""
+    drawn, problems = [], []
+    try:
+        from . import plots
+    except ImportError as err:
+        return drawn, [f"no figures: master.plots unavailable ({err})"]
+    ok = [c for c in results["cases"] if c.get("error") is None and c.get("points")]
+    grid = [c for c in ok if not c["name"].endswith("time-history")]
+
+    def draw(caption, filename, fn, *args, **kw):
+        try:
+            fn(Path(out) / filename, *args, **kw)
+            drawn.append((caption, filename))
+        except Exception as err:  # noqa: BLE001 - one bad figure must not lose the report
+            problems.append(f"{filename}: {type(err).__name__}: {err}")
+
+    onsets = [dict(c, label=f"{c['theory']}, {c['bc']} (ramp)") for c in grid]
+    onsets += [dict(f, label=f"{f['theory']}, {f['bc']} (linearised)")
+               for f in results["flutter_analysis"] if f.get("error") is None]
+    if onsets:
+        draw("Flutter speed and frequency against α (Figs. 3–4)", "flutter_vs_alpha.png",
+             plots.plot_flutter_vs_alpha, onsets)
+    for alpha in sorted({c["alpha_deg"] for c in grid}):
+        at = [c for c in grid if c["alpha_deg"] == alpha]
+        draw(f"LCO tip-velocity amplitude and frequency, α = {alpha:g}° (Figs. 5–14)",
+             f"lco_a{alpha:g}.png", plots.plot_lco_vs_speed, at,
+             title=f"α = {alpha:g}°")
+        if thickness is not None and alpha in (0.0, 2.0, 4.0):
+            draw(f"Normalised LCO amplitude v/(ωh), α = {alpha:g}° (Figs. 15–17)",
+                 f"normalised_a{alpha:g}.png", plots.plot_normalised_amplitude, at,
+                 thickness, title=f"α = {alpha:g}°")
+    th = next((c for c in ok if c["name"].endswith("time-history")), None)
+    if th is not None and thickness is not None:
+        history = _history(Path(out) / "cases" / th["name"] / "history.npz")
+        if history is None:
+            problems.append("time_history.png: no readable history.npz")
+        else:
+            draw("Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed (Figs. 18–20)",
+                 "time_history.png", plots.plot_tip_components, history["t"],
+                 history["tip_ux"], history["tip_uy"], history["tip_uz"], thickness,
+                 history["steps"])
+    return drawn, problems
+
+
+def _history(path: Path) -> dict | None:
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            h = {k: np.array(npz[k]) for k in ("t", "U", "tip_ux", "tip_uy", "tip_uz")}
+    except (OSError, KeyError, ValueError):
+        return None
+    change = np.flatnonzero(np.r_[True, np.diff(h["U"]) != 0])
+    h["steps"] = [(float(h["t"][i]), float(h["U"][i])) for i in change]
+    return h
+
+
+# -- the README --------------------------------------------------------------------------------
+def _table(header, rows) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join(str(x).replace("|", "\\|") for x in r) + " |")
+    return lines
+
+
+def readme(data: dict, results: dict, drawn, problems) -> str:
+    rows = claims(results)
+    L = ["# The paper's study, reproduced", "",
+         f"Our results beside every number and claim of {PAPER}, §III. Generated by "
+         "`aefmu study`; do not edit by hand.", "",
+         "Regenerate: `aefmu study --out docs/study` (finished cases are kept; delete "
+         "`docs/study/cases/<name>/` to rerun one), or only this report from the results "
+         "on disk: `aefmu study --report-only --out docs/study`.", ""]
+    statuses = [v[0] for v in data["cases"].values()]
+    L += [f"Cases: {statuses.count('finished')} finished, {statuses.count('failed')} failed, "
+          f"{statuses.count('incomplete')} incomplete; "
+          f"{sum(1 for v in data['flutter'].values() if v[1] is None)} linearised flutter "
+          f"analyses. Total wall time {results['wall_seconds']:.0f} s.", ""]
+    L += ["## The paper's claims", "",
+          "Each verdict is computed from the numbers with the criterion shown.", ""]
+    L += _table(("claim", "paper", "ours", "criterion", "verdict"),
+                [(r["claim"], r["paper"], r["ours"], r["criterion"], r["verdict"])
+                 for r in rows])
+    L += ["", "## Figures", ""]
+    for title, name in drawn:
+        L += [f"### {title}", "", f"![{title}]({name})", ""]
+    if not drawn:
+        L += ["No figures (no results yet).", ""]
+    for p in problems:
+        L += [f"- figure not drawn: {p}"]
+    L += ["", "## Cases", ""]
+    case_rows = []
+    for name, (status, summary, error, spec) in data["cases"].items():
+        s = summary or {}
+        speeds = "" if spec is None or not spec.speeds else \
+            f"{spec.speeds[0]:g}–{spec.speeds[-1]:g} ({len(spec.speeds)})"
+        case_rows.append((name, status if error is None else f"{status}: {error}", speeds,
+                          "" if spec is None else spec.onset_source,
+                          _fmt(s.get("flutter_speed")), _fmt(s.get("flutter_frequency_hz")),
+                          _fmt(s.get("flutter_speed_from_amplitude")),
+                          _fmt(s.get("wall_seconds"), digits=3)))
+    L += _table(("case", "status", "speeds (m/s)", "ramp centred on", "onset, damping (m/s)",
+                 "frequency (Hz)", "onset, A² fit (m/s)", "wall (s)"), case_rows)
+    flutter_rows = [(k, "finished" if e is None else f"failed: {e}",
+                     _fmt((s or {}).get("flutter_speed")),
+                     _fmt((s or {}).get("flutter_frequency_hz")), _fmt((s or {}).get("modes")))
+                    for k, (s, e) in data["flutter"].items()]
+    L += ["", "Linearised flutter analyses:", ""]
+    L += _table(("analysis", "status", "flutter speed (m/s)", "frequency (Hz)", "modes"),
+                flutter_rows) if flutter_rows else ["None run."]
+    L += ["", "## Time-domain onset against the linearised analysis", "",
+          "Criterion: the ramp's damping-crossing onset within one speed spacing of the "
+          "linearised onset.", ""]
+    L += _table(("case", "ramp (m/s)", "A² fit (m/s)", "linearised (m/s)", "spacing (m/s)",
+                 "verdict"),
+                [(r["name"], _fmt(r["ramp"]), _fmt(r["amplitude"]), _fmt(r["linear"]),
+                  _fmt(r["spacing"], digits=3), r["verdict"])
+                 for r in onset_comparison(results)]) or [NOT_COMPUTED]
+    L += ["", "## Convergence and sensitivities", ""]
+    L += _convergence(results["convergence"])
+    L += ["", "## A second, weaker instability", ""]
+    second = second_instabilities(results)
+    L += [f"- {s}" for s in second] if second else [
+        "No linearised analysis shows a second unstable branch." if results[
+            "flutter_analysis"] else NOT_COMPUTED + " (no linearised analysis)."]
+    L += ["", "Whether it persists under mesh and time-step refinement: " + (
+        "see the convergence tables above." if results["convergence"] else NOT_COMPUTED + ".")]
+    L += ["", "## Subcritical LCO branches (ramp down)", ""]
+    n_down, sub = subcritical_branches(results)
+    if n_down == 0:
+        L += [NOT_COMPUTED + ": no case was ramped down (`aefmu study --down`)."]
+    else:
+        L += [f"- {s}" for s in sub] or [f"None of the {n_down} cases ramped down shows an "
+                                         "LCO on the way down where the way up had none."]
+    L += ["", "## Wall time", ""]
+    L += _wall(data, results)
+    return "\n".join(L) + "\n"
+
+
+def _convergence(conv: dict) -> list[str]:
+    L = []
+    known = [k for k, _ in CONVERGENCE_STUDIES]
+    for key, title in CONVERGENCE_STUDIES + tuple((k, k) for k in conv if k not in known):
+        L += [f"### {title}", ""]
+        study = conv.get(key)
+        rows = study.get("rows") if isinstance(study, dict) else None
+        if not rows:
+            L += [NOT_COMPUTED + ".", ""]
+            continue
+        L += _table((study.get("parameter", "value"), "flutter speed (m/s)",
+                     "flutter frequency (Hz)", "LCO amplitude (m/s)"),
+                    [(r.get("value"), _fmt(r.get("flutter_speed")),
+                      _fmt(r.get("flutter_frequency_hz")), _fmt(r.get("lco_amplitude")))
+                     for r in rows])
+        if len(rows) >= 2:
+            changes = []
+            for k, what in (("flutter_speed", "flutter speed"),
+                            ("lco_amplitude", "LCO amplitude")):
+                a, b = rows[-2].get(k), rows[-1].get(k)
+                if a is not None and b not in (None, 0):
+                    changes.append(f"{what} {100 * (b - a) / b:+.2f} %")
+            if changes:
+                L += ["", "Last refinement: " + ", ".join(changes) + "."]
+        if study.get("note"):
+            L += ["", str(study["note"])]
+        L += [""]
+    return L
+
+
+def _wall(data: dict, results: dict) -> list[str]:
+    L = [f"{len(data['runs'])} invocation(s), {results['wall_seconds']:.0f} s in total."]
+    for r in data["runs"]:
+        L.append(f"- {r.get('finished')}: {r.get('wall_seconds', 0):.0f} s, "
+                 f"{r.get('workers')} worker(s){', scheduler ' + r['scheduler'] if r.get('scheduler') else ''}, "
+                 f"{len(r.get('ran', []))} run, {len(r.get('skipped', []))} kept, "
+                 f"{len(r.get('failed', []))} failed")
+    walls = [(c["name"], c["wall_seconds"]) for c in results["cases"]
+             if c.get("wall_seconds") is not None]
+    if walls:
+        total = sum(w for _, w in walls)
+        name, top = max(walls, key=lambda x: x[1])
+        L += ["", f"Ramps: {total:.0f} s of case wall time in all; the longest, {name}, "
+                  f"took {top:.0f} s ({100 * top / total:.0f} %)."]
+    return L
+
+
+def write_report(out: Path, grid_names=None, thickness: float | None = None,
+                 draw_figures: bool = True) -> dict:
+    """Write README.md, the figures (unless ``draw_figures`` is false) and results.json
+    into ``out``; returns their paths, the figure problems and the claim rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = collect(out, grid_names)
+    results = results_json(data)
+    drawn, problems = figures(out, results, thickness) if draw_figures else ([], [])
+    (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    (out / "README.md").write_text(readme(data, results, drawn, problems))
+    return {"readme": out / "README.md", "results": out / "results.json",
+            "figures": [out / name for _, name in drawn], "problems": problems,
+            "claims": claims(results)}

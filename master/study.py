@@ -1,0 +1,623 @@
+"""The paper's study end to end (``aefmu study``): the case grid, run in parallel, resumable.
+
+    aefmu study [--cases NAME|GLOB ...] [--workers N] [--scheduler ADDRESS] [--out DIR]
+
+The grid (Attar, Dowell & White, "Modeling Delta Wing Limit-Cycle Oscillations Using a
+High-Fidelity Structural Model", Journal of Aircraft, §III):
+
+* ``corotational-{fixed,springs}-a{0,1,2,3,4}``: ramps at α = 0…4° for both root conditions;
+* ``von_karman-springs-a{0,2,4}`` and ``von_karman-fixed-a{1,2}``: ramps;
+* ``von_karman-fixed-a{3,4}``: the linearised flutter analysis only (the paper states only
+  that the onset lies above 100 m/s there);
+* ``corotational-fixed-a4-time-history``: the ramp of Figs. 18–20, 21 to 28.5 m/s in
+  steps of 1.5 m/s.
+
+Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
+``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 9) evenly spaced speeds from
+20 % below to 20 % above that onset. Where the analysis finds no flutter (or fails) the
+span is centred on a nominal onset instead: the paper's value where it states one
+(36 m/s and 57 m/s for von Kármán, ``fixed``, α = 1° and 2°), else 27 m/s, the onset
+Fig. 18's caption implies for α = 4°.
+
+Execution: local processes (``ProcessPoolExecutor``, spawn context) with ``--workers N``
+(default: the cores), each limited to cores // N BLAS threads; or, with ``--scheduler``,
+the workers of a Dask distributed cluster (whose nannies start workers with one BLAS
+thread). ``--workers 1`` without a scheduler runs the cases one after the other in this
+process. At most as many cases run at once as there are workers, so "started" on stderr
+means started.
+
+On disk, under ``--out`` (default ``docs/study``):
+
+``flutter/<theory>-<bc>-a<α>.json``  one ``aefmu flutter --json`` summary per analysis
+``cases/<name>/``                    one ramp folder per case (``summary.json``,
+                                     ``history.npz``, ``checkpoint/``, ``progress.log``);
+                                     ``error.json`` while the case's last attempt failed
+``study_runs.json``                  wall time and settings of every invocation
+``convergence.json``                 optional, written by the convergence studies; copied
+                                     into ``results.json`` and the report
+``README.md``, ``*.png``, ``results.json``  the report (:mod:`master.report`)
+
+Resume: a case whose ``summary.json`` has a point for every entry of its schedule is kept
+and skipped; a case with ``checkpoint/meta.json`` resumes through ``Ramp.run(resume=True)``;
+a cached flutter summary is reused. A case that raises is reported with its error and the
+other cases still finish.
+
+The case runners are injected: ``run_case(spec, out_dir) -> ramp summary`` and
+``run_flutter(spec) -> flutter summary`` (defaults: the real ramp and flutter analysis).
+They must be picklable (module-level functions) for the process pool; Dask also takes
+closures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import fnmatch
+import json
+import logging
+import math
+import os
+import sys
+import time
+import traceback
+from concurrent import futures
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from .errors import AefmuError
+
+log = logging.getLogger(__name__)
+
+#: ramp speeds per case, and the ramp's span about the onset (fraction below and above)
+N_SPEEDS = 9
+SPAN = 0.2
+#: the speeds (m/s) of the time-history case of Figs. 18–20
+TIME_HISTORY_SPEEDS = (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
+#: the onset (m/s) a ramp is centred on when the flutter analysis finds none
+NOMINAL_ONSET = 27.0
+PAPER_ONSETS = {("von_karman", "fixed", 1.0): 36.0, ("von_karman", "fixed", 2.0): 57.0}
+#: flutter-analysis speed grids, m/s ("start:stop:step")
+FLUTTER_SPEEDS = "10:60:2.5"
+FLUTTER_SPEEDS_VK_FIXED = "10:80:2.5"
+FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
+BLAS_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+SCHEDULER_TIMEOUT_S = 5.0
+KINDS = ("ramp", "time_history", "flutter")
+
+
+class StudyError(AefmuError, ValueError):
+    """Bad study input (case names, workers, scheduler) found before anything runs."""
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One case of the study: what it varies and how it is run (picklable).
+
+    ``speeds`` (m/s, increasing) is empty until derived from the flutter analysis (ramp
+    cases) or fixed (time history); ``resume`` is set by the study when the case's folder
+    holds a checkpoint; ``onset_source`` says where the ramp's centre came from.
+    """
+
+    name: str
+    kind: str
+    alpha_deg: float
+    bc: str
+    theory: str
+    speeds: tuple[float, ...] = ()
+    flutter_speeds: str = FLUTTER_SPEEDS
+    config_path: str | None = None
+    dwell: float = 2.0
+    down: bool = False
+    tol: float = 1e-6
+    method: str = "iqn-ils"
+    modes: int = 16
+    resume: bool = False
+    onset_source: str = ""
+
+    @property
+    def flutter_key(self) -> str:
+        """The flutter analysis this case needs (shared by cases of equal α, bc, theory)."""
+        return f"{self.theory}-{self.bc}-a{self.alpha_deg:g}"
+
+    @property
+    def schedule_length(self) -> int:
+        n = len(self.speeds)
+        return n + (n - 1 if self.down and n else 0)
+
+
+def case_grid(**options) -> list[CaseSpec]:
+    """The study's cases in a fixed order; ``options`` are CaseSpec fields common to all
+    (``config_path``, ``dwell``, ``down``, ``tol``, ``method``, ``modes``)."""
+    rows = [("corotational", bc, a) for bc in ("fixed", "springs") for a in (0, 1, 2, 3, 4)]
+    rows += [("von_karman", "springs", a) for a in (0, 2, 4)]
+    rows += [("von_karman", "fixed", a) for a in (1, 2)]
+    grid = []
+    for theory, bc, alpha in rows:
+        speeds = FLUTTER_SPEEDS_VK_FIXED if (theory, bc) == ("von_karman", "fixed") \
+            else FLUTTER_SPEEDS
+        grid.append(CaseSpec(f"{theory}-{bc}-a{alpha}", "ramp", float(alpha), bc, theory,
+                             flutter_speeds=speeds, **options))
+    for alpha in (3, 4):
+        grid.append(CaseSpec(f"von_karman-fixed-a{alpha}", "flutter", float(alpha), "fixed",
+                             "von_karman", flutter_speeds=FLUTTER_SPEEDS_ABOVE_100, **options))
+    grid.append(CaseSpec("corotational-fixed-a4-time-history", "time_history", 4.0, "fixed",
+                         "corotational", speeds=TIME_HISTORY_SPEEDS,
+                         onset_source="Figs. 18-20", **options))
+    return grid
+
+
+def select_cases(grid: list[CaseSpec], patterns) -> list[CaseSpec]:
+    """The cases whose names match any of ``patterns`` (names or shell globs), in grid
+    order; all of them when ``patterns`` is empty. An unmatched pattern is an error that
+    lists the valid names."""
+    if not patterns:
+        return list(grid)
+    names = [c.name for c in grid]
+    unmatched = [p for p in patterns if not fnmatch.filter(names, p)]
+    if unmatched:
+        raise StudyError(f"--cases {', '.join(unmatched)}: no such case; valid names: "
+                         f"{', '.join(names)}")
+    return [c for c in grid if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+
+
+def ramp_speeds(onset: float, n: int = N_SPEEDS, span: float = SPAN) -> tuple[float, ...]:
+    """``n`` evenly spaced speeds (m/s, rounded to 0.01) from (1 − span)·onset to
+    (1 + span)·onset."""
+    if not (math.isfinite(onset) and onset > 0):
+        raise StudyError(f"onset = {onset!r} m/s: must be a positive finite speed")
+    if n < 2:
+        raise StudyError(f"n_speeds = {n}: must be >= 2")
+    lo, hi = (1 - span) * onset, (1 + span) * onset
+    return tuple(round(lo + k * (hi - lo) / (n - 1), 2) for k in range(n))
+
+
+def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> CaseSpec:
+    """The ramp case with its speeds centred on the flutter analysis's onset (or the
+    nominal onset when there is none)."""
+    if spec.kind != "ramp":
+        return spec
+    onset = None if flutter is None else flutter.get("flutter_speed")
+    if onset is not None and math.isfinite(onset) and onset > 0:
+        source = "linearised flutter analysis"
+    else:
+        onset = PAPER_ONSETS.get((spec.theory, spec.bc, spec.alpha_deg), NOMINAL_ONSET)
+        source = f"nominal {onset:g} m/s (no onset from the flutter analysis)"
+    return dataclasses.replace(spec, speeds=ramp_speeds(float(onset), n), onset_source=source)
+
+
+# -- the default runners (imported lazily: the cores are heavy, the workers spawn) ---------
+def run_flutter_analysis(spec: CaseSpec) -> dict:
+    """``aefmu flutter --json`` for the case's α, root condition and theory."""
+    from .config import load_config
+    from .flutter import flutter
+
+    config = load_config(spec.config_path)
+    result = flutter(config, spec.alpha_deg, spec.bc, spec.theory, spec.flutter_speeds,
+                     spec.modes)
+    return result.summary()
+
+
+def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
+    """The case's ramp (``aefmu ramp --json`` summary) into ``out_dir``; resumed from its
+    checkpoint when ``spec.resume`` and the saved schedule is the spec's."""
+    from .case import Case
+    from .config import load_config
+    from .coupling import CouplingSettings
+    from .ramp import Progress, Ramp, RampOptions
+
+    out_dir = Path(out_dir)
+    config = load_config(spec.config_path)
+    options = RampOptions(speeds=spec.speeds, down=spec.down, dwell=spec.dwell,
+                          min_dwell=min(0.3, spec.dwell))
+    resume = spec.resume
+    if resume:
+        saved = json.loads((out_dir / "run.json").read_text()) \
+            if (out_dir / "run.json").is_file() else {}
+        if tuple(saved.get("options", {}).get("speeds", ())) != tuple(options.speeds):
+            log.warning("%s: the checkpoint's speeds differ from the case's; starting afresh",
+                        spec.name)
+            resume = False
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "progress.log", "a") as stream:
+        ramp = Ramp(config, Case(spec.alpha_deg, spec.bc, spec.theory), options,
+                    CouplingSettings(method=spec.method, tol=spec.tol), out_dir,
+                    progress=Progress(stream=stream,
+                                      total_sim_s=spec.dwell * spec.schedule_length))
+        return ramp.run(resume=resume)
+
+
+# -- workers ---------------------------------------------------------------------------------
+def blas_threads(workers: int, cores: int | None = None) -> int:
+    """BLAS threads per worker so that workers × threads <= cores (at least 1)."""
+    cores = cores or os.cpu_count() or 1
+    return max(1, cores // max(1, workers))
+
+
+def _init_worker(threads: int) -> None:
+    """Process-pool initializer: the BLAS thread limit, set before numpy loads."""
+    for name in BLAS_VARIABLES:
+        os.environ[name] = str(threads)
+    import numpy  # noqa: F401  (loads BLAS under the limit just set)
+    from threadpoolctl import threadpool_limits
+    threadpool_limits(limits=threads)
+
+
+def _task(kind: str, runner: Callable, spec: CaseSpec, out_dir: str | None) -> dict:
+    """Run one case or analysis; never raises: the error comes back as text."""
+    t0 = time.perf_counter()
+    try:
+        value = runner(spec) if kind == "flutter" else runner(spec, Path(out_dir))
+        return {"ok": True, "value": value, "wall": time.perf_counter() - t0}
+    except BaseException as err:  # noqa: BLE001 - a failed case must not stop the study
+        if isinstance(err, KeyboardInterrupt):
+            raise
+        return {"ok": False, "error": f"{type(err).__name__}: {err}",
+                "traceback": traceback.format_exc(), "wall": time.perf_counter() - t0}
+
+
+class _Serial:
+    """Runs each task when submitted, in this process."""
+
+    slots = 1
+
+    def submit(self, fn, *args):
+        future = futures.Future()
+        future.set_result(fn(*args))
+        return future
+
+    def wait_first(self, pending):
+        return set(pending)
+
+    def close(self):
+        pass
+
+
+class _Local:
+    """A spawn-context process pool with the BLAS limit in every worker."""
+
+    def __init__(self, workers: int) -> None:
+        import multiprocessing
+        self.slots = workers
+        self.pool = futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker, initargs=(blas_threads(workers),))
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args)
+
+    def wait_first(self, pending):
+        return futures.wait(pending, return_when=futures.FIRST_COMPLETED).done
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    """The workers of a Dask distributed cluster."""
+
+    def __init__(self, address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise StudyError("--scheduler needs dask.distributed: pip install "
+                             "'aefmu[study]'") from None
+        try:
+            self.client = Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
+            raise StudyError(f"--scheduler {address}: cannot reach a Dask scheduler within "
+                             f"{timeout:g} s ({type(err).__name__}: {err})") from None
+        self.slots = max(1, sum(self.client.nthreads().values()))
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait_first(self, pending):
+        from dask.distributed import wait
+        with self.client.as_current():           # wait() looks for the current client
+            return set(wait(list(pending), return_when="FIRST_COMPLETED").done)
+
+    def close(self):
+        self.client.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None):
+    """The executor for ``--workers``/``--scheduler`` (checked; a scheduler is contacted)."""
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers
+                                or workers < 1):
+        raise StudyError(f"--workers {workers!r}: must be an integer >= 1")
+    if scheduler:
+        return _Dask(scheduler)
+    workers = workers or os.cpu_count() or 1
+    return _Serial() if workers == 1 else _Local(int(workers))
+
+
+class StudyProgress:
+    """One line per case event on a stream (stderr by default)."""
+
+    def __init__(self, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+
+    def event(self, what: str, name: str, detail: str = "") -> None:
+        print(f"study: {what:>8} {name}{(': ' + detail) if detail else ''}",
+              file=self.stream, flush=True)
+
+
+def _run_all(executor, tasks, progress: StudyProgress, on_done) -> None:
+    """Run ``tasks`` [(label, fn, args)] at most ``executor.slots`` at a time;
+    ``on_done(label, result)`` for each, in completion order."""
+    queue = list(tasks)
+    pending: dict = {}
+    while queue or pending:
+        while queue and len(pending) < executor.slots:
+            label, fn, args, note = queue.pop(0)
+            progress.event("started", label, note)
+            pending[executor.submit(fn, *args)] = label
+        for future in executor.wait_first(pending):
+            label = pending.pop(future)
+            try:
+                result = future.result()
+            except BaseException as err:  # noqa: BLE001 - a dead worker is a failed case
+                if isinstance(err, KeyboardInterrupt):
+                    raise
+                result = {"ok": False, "error": f"{type(err).__name__}: {err}",
+                          "traceback": "", "wall": float("nan")}
+            on_done(label, result)
+
+
+# -- files -------------------------------------------------------------------------------
+def _write_json(path: Path, data) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
+    """The case's summary if it is complete: it is this case's, with one point per entry
+    of the schedule; else None."""
+    summary = _read_json(case_dir / "summary.json")
+    if not isinstance(summary, dict) or not isinstance(summary.get("points"), list):
+        return None
+    same = (summary.get("alpha_deg") == spec.alpha_deg and summary.get("bc") == spec.bc
+            and summary.get("theory") == spec.theory)
+    speeds = [p.get("U") for p in summary["points"] if p.get("branch", "up") == "up"]
+    if not same or len(summary["points"]) != spec.schedule_length or \
+            any(abs(a - b) > 1e-9 for a, b in zip(speeds, spec.speeds)):
+        return None
+    return summary
+
+
+# -- the study -----------------------------------------------------------------------------
+@dataclass
+class StudyResult:
+    out: Path
+    cases: dict            # name -> ramp summary (this run's or kept)
+    flutter: dict          # flutter key -> flutter summary
+    errors: dict           # name or "flutter <key>" -> error text
+    ran: list              # names run in this invocation
+    skipped: list          # names kept from an earlier run
+    wall_seconds: float
+    report: dict | None = None
+
+
+def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
+              scheduler: str | None = None, run_case: Callable | None = None,
+              run_flutter: Callable | None = None, progress: StudyProgress | None = None,
+              n_speeds: int = N_SPEEDS, report: bool = True, thickness: float | None = None,
+              figures: bool = True, executor=None) -> StudyResult:
+    """Run the selected cases into ``out`` (flutter analyses first, then the ramps), then
+    write the report over every case found in ``out``. Raises :class:`StudyError` for bad
+    input before anything runs; a failing case is recorded, never raised."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    run_case = run_case or run_ramp_case
+    run_flutter = run_flutter or run_flutter_analysis
+    progress = progress or StudyProgress()
+    if n_speeds < 2:
+        raise StudyError(f"n_speeds = {n_speeds}: must be >= 2")
+    own_executor = executor is None
+    executor = executor or make_executor(workers, scheduler)
+    try:
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        if own_executor:
+            executor.close()
+        raise StudyError(f"--out {out}: cannot create the folder: {err.strerror}") from None
+    result = StudyResult(out, {}, {}, {}, [], [], 0.0)
+    try:
+        _flutter_phase(cases, out, executor, run_flutter, progress, result)
+        _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
+    finally:
+        if own_executor:
+            executor.close()
+    result.wall_seconds = time.perf_counter() - t0
+    runs = _read_json(out / "study_runs.json") or []
+    runs.append({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                 "wall_seconds": round(result.wall_seconds, 3),
+                 "workers": getattr(executor, "slots", None), "scheduler": scheduler,
+                 "ran": result.ran, "skipped": result.skipped,
+                 "failed": sorted(result.errors)})
+    _write_json(out / "study_runs.json", runs)
+    if report:
+        from . import report as report_module
+        grid = case_grid()
+        result.report = report_module.write_report(out, grid_names=[c.name for c in grid],
+                                                   thickness=thickness, draw_figures=figures)
+    return result
+
+
+def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
+    needed: dict[str, CaseSpec] = {}
+    for spec in cases:
+        if spec.kind in ("ramp", "flutter"):
+            needed.setdefault(spec.flutter_key, spec)
+    tasks = []
+    for key, spec in needed.items():
+        cached = _read_json(out / "flutter" / f"{key}.json")
+        if isinstance(cached, dict) and "flutter_speed" in cached:
+            result.flutter[key] = cached
+            progress.event("kept", f"flutter {key}", _onset_text(cached))
+            continue
+        tasks.append((f"flutter {key}", _task, ("flutter", run_flutter, spec, None), ""))
+
+    def done(label, r):
+        key = label.split(" ", 1)[1]
+        path = out / "flutter" / f"{key}.json"
+        if r["ok"]:
+            _write_json(path, r["value"])
+            (path.with_suffix(".error.json")).unlink(missing_ok=True)
+            result.flutter[key] = r["value"]
+            progress.event("finished", label, f"{_onset_text(r['value'])} "
+                                              f"({r['wall']:.0f} s)")
+        else:
+            _write_json(path.with_suffix(".error.json"),
+                        {"error": r["error"], "traceback": r["traceback"]})
+            result.errors[label] = r["error"]
+            progress.event("failed", label, r["error"])
+
+    _run_all(executor, tasks, progress, done)
+
+
+def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> None:
+    tasks = []
+    for spec in cases:
+        if spec.kind == "flutter":
+            continue
+        spec = with_speeds(spec, result.flutter.get(spec.flutter_key), n_speeds)
+        case_dir = out / "cases" / spec.name
+        kept = finished_summary(spec, case_dir)
+        if kept is not None:
+            result.cases[spec.name] = kept
+            result.skipped.append(spec.name)
+            progress.event("kept", spec.name, "finished earlier")
+            continue
+        resume = (case_dir / "checkpoint" / "meta.json").is_file()
+        spec = dataclasses.replace(spec, resume=resume)
+        case_dir.mkdir(parents=True, exist_ok=True)
+        _write_json(case_dir / "spec.json", dataclasses.asdict(spec))
+        note = (f"{len(spec.speeds)} speeds {spec.speeds[0]:g}..{spec.speeds[-1]:g} m/s"
+                f"{' (resumed)' if resume else ''}")
+        tasks.append((spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
+
+    def done(name, r):
+        case_dir = out / "cases" / name
+        result.ran.append(name)
+        if r["ok"]:
+            summary = r["value"]
+            _write_json(case_dir / "summary.json", summary)
+            (case_dir / "error.json").unlink(missing_ok=True)
+            result.cases[name] = summary
+            progress.event("finished", name, f"in {r['wall']:.0f} s, onset "
+                                             f"{_onset_text(summary)}")
+        else:
+            _write_json(case_dir / "error.json",
+                        {"error": r["error"], "traceback": r["traceback"]})
+            result.errors[name] = r["error"]
+            progress.event("failed", name, f"after {r['wall']:.0f} s: {r['error']}")
+
+    _run_all(executor, tasks, progress, done)
+
+
+def _onset_text(summary: dict) -> str:
+    u, f = summary.get("flutter_speed"), summary.get("flutter_frequency_hz")
+    if u is None:
+        return "no flutter found"
+    return f"flutter {u:.4g} m/s" + ("" if f is None else f", {f:.4g} Hz")
+
+
+# -- the command line -----------------------------------------------------------------------
+def _workers_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: must be >= 1")
+    return value
+
+
+def _positive_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text}: must be a finite number > 0")
+    return value
+
+
+def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
+    """Register ``aefmu study`` on an argparse subparsers object."""
+    p = subparsers.add_parser("study", parents=list(parents),
+                              help="the paper's study: every case, in parallel, resumable, "
+                                   "and the comparison report")
+    p.add_argument("--cases", nargs="+", default=None, metavar="NAME",
+                   help="case names or shell globs, e.g. 'corotational-*' (default: all; "
+                        "--list shows them)")
+    p.add_argument("--list", action="store_true", help="list the case names and exit")
+    p.add_argument("--workers", type=_workers_arg, default=None,
+                   help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask distributed cluster, e.g. tcp://host:8786")
+    p.add_argument("--out", type=Path, default=Path("docs/study"),
+                   help="output folder (default docs/study)")
+    p.add_argument("--config", type=Path, default=None,
+                   help="wing configuration TOML (default: the paper's wing)")
+    p.add_argument("--n-speeds", type=_workers_arg, default=N_SPEEDS,
+                   help=f"ramp speeds per case, over +-{SPAN:.0%} of the onset "
+                        f"(default {N_SPEEDS})")
+    p.add_argument("--dwell", type=_positive_arg, default=2.0, metavar="S",
+                   help="longest hold at one speed, s (default 2)")
+    p.add_argument("--down", action="store_true",
+                   help="ramp every case back down too (LCO hysteresis)")
+    p.add_argument("--tol", type=_positive_arg, default=1e-6,
+                   help="coupling tolerance (default 1e-6)")
+    p.add_argument("--report-only", action="store_true",
+                   help="only regenerate the report from what --out holds")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    """``aefmu study`` from parsed arguments; returns the exit status (1 when a case
+    failed)."""
+    config_path = None if args.config is None else str(args.config)
+    if args.n_speeds < 2:
+        raise StudyError(f"--n-speeds {args.n_speeds}: must be >= 2")
+    if not 0 < args.tol < 1:
+        raise StudyError(f"--tol {args.tol}: must lie in (0, 1)")
+    grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol)
+    if args.list:
+        for spec in grid:
+            print(f"{spec.name:40s} {spec.kind}")
+        return 0
+    selected = select_cases(grid, args.cases)
+    thickness = _thickness(config_path)
+    if args.report_only:
+        from .report import write_report
+        written = write_report(args.out, grid_names=[c.name for c in grid],
+                               thickness=thickness)
+        print(f"wrote {written['readme']}")
+        return 0
+    result = run_study(selected, args.out, workers=args.workers, scheduler=args.scheduler,
+                       n_speeds=args.n_speeds, thickness=thickness)
+    print(f"study: {len(result.ran)} run, {len(result.skipped)} kept, {len(result.errors)} "
+          f"failed in {result.wall_seconds:.0f} s", file=sys.stderr)
+    print(f"wrote {result.report['readme'] if result.report else args.out}")
+    return 1 if result.errors else 0
+
+
+def _thickness(config_path: str | None) -> float | None:
+    try:
+        from .config import load_config
+        return float(load_config(config_path).material.thickness)
+    except AefmuError as err:
+        raise StudyError(f"--config {config_path}: {err}") from None

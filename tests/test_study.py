@@ -1,0 +1,429 @@
+"""The study machinery (``aefmu study``) and its report, with fake case runners.
+
+The fakes stand for the ramp and the flutter analysis: deterministic summaries in the
+exact ``aefmu ramp --json`` / ``aefmu flutter --json`` shapes, built from a synthetic onset
+table. They are module-level functions so that spawned workers can unpickle them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from master import study
+from master.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
+from master.study import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
+                          run_study, select_cases, with_speeds)
+
+THICKNESS = 1.6e-3
+VERDICTS = ("agree", "disagree", "not computed")
+
+
+# -- synthetic physics ---------------------------------------------------------------------
+def onset(theory: str, bc: str, alpha: float) -> tuple[float | None, float]:
+    """(flutter speed m/s or None, frequency Hz) of the synthetic wing."""
+    if theory == "corotational":
+        return 25.0 + 0.5 * alpha, 20.0
+    if bc == "springs":
+        return 22.0 + alpha, 18.0
+    return {1.0: (36.0, 42.5), 2.0: (57.0, 114.0)}.get(alpha, (None, 30.0))
+
+
+def _speeds(text: str) -> list[float]:
+    a, b, s = (float(x) for x in text.split(":"))
+    return [a + k * s for k in range(int(round((b - a) / s)) + 1)]
+
+
+def fake_flutter(spec: CaseSpec) -> dict:
+    uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
+    points = []
+    for U in _speeds(spec.flutter_speeds):
+        z0 = 0.05 if uf is None else 0.01 * (uf - U) / uf
+        points.append({"U": U, "damping_ratios": [z0, 0.05], "frequencies_hz": [f0, 3 * f0]})
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "flutter_speed": uf, "flutter_frequency_hz": None if uf is None else f0,
+            "modes": spec.modes, "points": points}
+
+
+def fake_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
+    spring_factor = 1.0 + 0.05 * (4.0 - spec.alpha_deg) / 4.0 if spec.bc == "springs" else 1.0
+    ratio = 2.0 if spec.theory == "von_karman" else 1.0
+    schedule = [(U, "up") for U in spec.speeds]
+    if spec.down:
+        schedule += [(U, "down") for U in reversed(spec.speeds[:-1])]
+    points = []
+    for U, branch in schedule:
+        above = U > uf
+        f = f0 * (1 + 0.001 * (U - uf))
+        points.append({"U": U, "branch": branch, "mean_tip_uz": 1e-3 * spec.alpha_deg,
+                       "tip_vz_amplitude": 0.5 * (U - uf) * spring_factor if above else None,
+                       "tip_uz_amplitude_over_h": (0.5 * (U - uf) / (2 * math.pi * f)
+                                                   / THICKNESS) if above else None,
+                       "frequency_hz": f, "inplane_frequency_hz": ratio * f,
+                       "damping_ratio": 0.01 * (uf - U) / uf, "subiterations_mean": 2.2,
+                       "rejected_steps": 0})
+    if spec.kind == "time_history":
+        t = np.linspace(0.0, 0.5 * len(spec.speeds), 50 * len(spec.speeds))
+        U = np.repeat(spec.speeds, 50)
+        np.savez(Path(out_dir) / "history.npz", t=t, U=U, tip_uz=1e-3 * np.sin(60 * t),
+                 tip_ux=1e-5 * np.sin(60 * t), tip_uy=2e-5 * np.sin(60 * t))
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "tol": spec.tol, "method": spec.method, "flutter_speed": uf,
+            "flutter_frequency_hz": f0, "flutter_speed_from_amplitude": uf,
+            "points": points, "wall_seconds": 1.0,
+            "simulated_seconds": 2.0 * len(schedule), "out": str(out_dir)}
+
+
+def failing_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    if spec.name == "corotational-fixed-a1":
+        raise RuntimeError("the coupling diverged at t = 1.25 s")
+    return fake_ramp(spec, out_dir)
+
+
+def interrupting_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    """Records each call; the first call of corotational-fixed-a1 leaves a partial summary
+    and a checkpoint behind and is interrupted (Ctrl-C)."""
+    with open(Path(out_dir).parents[1] / "calls.jsonl", "a") as fh:
+        fh.write(json.dumps({"name": spec.name, "resume": spec.resume}) + "\n")
+    if spec.name == "corotational-fixed-a1" and not spec.resume:
+        partial = fake_ramp(spec, out_dir)
+        partial["points"] = partial["points"][:3]
+        (Path(out_dir) / "summary.json").write_text(json.dumps(partial))
+        (Path(out_dir) / "checkpoint").mkdir()
+        (Path(out_dir) / "checkpoint" / "meta.json").write_text('{"index": 3}')
+        raise KeyboardInterrupt
+    return fake_ramp(spec, out_dir)
+
+
+def blas_probe() -> tuple[str | None, int]:
+    from threadpoolctl import threadpool_info
+    return (os.environ.get("OPENBLAS_NUM_THREADS"),
+            max((i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"),
+                default=-1))
+
+
+class Quiet:
+    def __init__(self):
+        self.lines = []
+
+    def event(self, what, name, detail=""):
+        self.lines.append((what, name, detail))
+
+
+def _run(cases, out, **kw):
+    kw.setdefault("run_case", fake_ramp)
+    kw.setdefault("run_flutter", fake_flutter)
+    kw.setdefault("progress", Quiet())
+    kw.setdefault("thickness", THICKNESS)
+    kw.setdefault("workers", 1)
+    kw.setdefault("figures", False)          # drawn in test_figures_in_the_papers_layout
+    return run_study(cases, out, **kw)
+
+
+def _grid_named(*names):
+    return select_cases(case_grid(), list(names))
+
+
+def _without_out(results: dict) -> dict:
+    return [{k: v for k, v in c.items() if k != "out"} for c in results["cases"]]
+
+
+# -- the grid --------------------------------------------------------------------------------
+def test_grid_has_the_papers_cases():
+    names = [c.name for c in case_grid()]
+    expected = [f"corotational-{bc}-a{a}" for bc in ("fixed", "springs") for a in range(5)]
+    expected += [f"von_karman-springs-a{a}" for a in (0, 2, 4)]
+    expected += [f"von_karman-fixed-a{a}" for a in (1, 2)]
+    expected += ["von_karman-fixed-a3", "von_karman-fixed-a4",
+                 "corotational-fixed-a4-time-history"]
+    assert names == expected
+    th = case_grid()[-1]
+    assert (th.kind, th.alpha_deg, th.bc, th.speeds[0], th.speeds[-1]) == \
+        ("time_history", 4.0, "fixed", 21.0, 28.5)
+    assert [c.kind for c in case_grid()].count("flutter") == 2
+
+
+def test_selection_by_name_and_glob_keeps_grid_order():
+    grid = case_grid()
+    chosen = select_cases(grid, ["von_karman-fixed-a2", "corotational-springs-*"])
+    assert [c.name for c in chosen] == [f"corotational-springs-a{a}" for a in range(5)] + \
+        ["von_karman-fixed-a2"]
+    assert select_cases(grid, []) == grid
+
+
+def test_unknown_case_is_refused_with_the_valid_names(tmp_path):
+    with pytest.raises(StudyError) as err:
+        select_cases(case_grid(), ["corotational-fixed-a2", "kirchhoff-*"])
+    text = str(err.value)
+    assert "kirchhoff-*" in text and "corotational-fixed-a2" not in text.split(";")[0]
+    assert all(c.name in text for c in case_grid())
+
+
+def test_ramp_speeds_span_twenty_percent_about_the_onset():
+    speeds = ramp_speeds(30.0)
+    assert len(speeds) == study.N_SPEEDS == 9
+    assert speeds[0] == 24.0 and speeds[-1] == 36.0 and speeds[4] == 30.0
+    assert np.allclose(np.diff(speeds), 1.5)
+    spec = case_grid()[0]
+    assert with_speeds(spec, {"flutter_speed": 30.0}).speeds == speeds
+    fallback = with_speeds(spec, {"flutter_speed": None})
+    assert fallback.speeds == ramp_speeds(study.NOMINAL_ONSET)
+    assert "nominal" in fallback.onset_source
+    vk = _grid_named("von_karman-fixed-a2")[0]
+    assert with_speeds(vk, None).speeds == ramp_speeds(57.0)
+
+
+@pytest.mark.parametrize("workers", [0, -2, 1.5, True])
+def test_bad_worker_counts_are_refused(workers):
+    with pytest.raises(StudyError, match="--workers"):
+        make_executor(workers)
+
+
+def test_blas_threads_times_workers_within_cores():
+    for cores in (1, 2, 8):
+        for workers in (1, 2, 3, 8, 16):
+            threads = study.blas_threads(workers, cores)
+            assert threads >= 1 and (workers * threads <= cores or threads == 1)
+
+
+# -- execution -------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def pool():
+    executor = study._Local(2)
+    yield executor
+    executor.close()
+
+
+def test_pool_workers_limit_blas_threads(pool):
+    results = [pool.submit(blas_probe).result() for _ in range(2)]
+    threads = study.blas_threads(2)
+    assert all(r == (str(threads), threads) for r in results)
+
+
+def test_two_local_workers_give_the_serial_results(tmp_path, pool):
+    cases = _grid_named("corotational-fixed-a[0-2]", "von_karman-fixed-a3")
+    serial = _run(cases, tmp_path / "serial", workers=1)
+    parallel = _run(cases, tmp_path / "parallel", executor=pool)
+    assert sorted(serial.ran) == sorted(parallel.ran) == [f"corotational-fixed-a{a}"
+                                                         for a in range(3)]
+    a = json.loads((tmp_path / "serial" / "results.json").read_text())
+    b = json.loads((tmp_path / "parallel" / "results.json").read_text())
+    assert _without_out(a) == _without_out(b)
+    assert a["flutter_analysis"] == b["flutter_analysis"]
+    assert len(a["flutter_analysis"]) == 4
+
+
+def test_a_failing_case_is_reported_and_the_others_finish(tmp_path):
+    cases = _grid_named("corotational-fixed-a[0-2]")
+    progress = Quiet()
+    result = _run(cases, tmp_path, run_case=failing_ramp, progress=progress)
+    assert set(result.cases) == {"corotational-fixed-a0", "corotational-fixed-a2"}
+    assert "diverged at t = 1.25 s" in result.errors["corotational-fixed-a1"]
+    assert ("failed", "corotational-fixed-a1") in [e[:2] for e in progress.lines]
+    results = json.loads((tmp_path / "results.json").read_text())
+    by_name = {c["name"]: c for c in results["cases"]}
+    assert by_name["corotational-fixed-a1"]["error"].startswith("RuntimeError: the coupling")
+    assert by_name["corotational-fixed-a1"]["points"] == []
+    assert by_name["corotational-fixed-a0"]["error"] is None
+    readme = (tmp_path / "README.md").read_text()
+    assert "failed: RuntimeError: the coupling diverged at t = 1.25 s" in readme
+    # a re-run that succeeds clears the failure
+    again = _run(cases, tmp_path)
+    assert again.ran == ["corotational-fixed-a1"] and not again.errors
+    assert not (tmp_path / "cases" / "corotational-fixed-a1" / "error.json").exists()
+
+
+def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
+    cases = _grid_named("corotational-fixed-a[0-2]")
+    with pytest.raises(KeyboardInterrupt):
+        _run(cases, tmp_path, run_case=interrupting_ramp)
+    progress = Quiet()
+    result = _run(cases, tmp_path, run_case=interrupting_ramp, progress=progress)
+    calls = [json.loads(line) for line in (tmp_path / "calls.jsonl").read_text().split("\n")
+             if line]
+    assert calls == [{"name": "corotational-fixed-a0", "resume": False},
+                     {"name": "corotational-fixed-a1", "resume": False},
+                     {"name": "corotational-fixed-a1", "resume": True},
+                     {"name": "corotational-fixed-a2", "resume": False}]
+    assert result.skipped == ["corotational-fixed-a0"]
+    assert ("kept", "flutter corotational-fixed-a0") in [e[:2] for e in progress.lines]
+    summary = json.loads((tmp_path / "cases" / "corotational-fixed-a1" / "summary.json")
+                         .read_text())
+    assert len(summary["points"]) == study.N_SPEEDS
+    # a third run has nothing left to do
+    third = _run(cases, tmp_path, run_case=interrupting_ramp)
+    assert third.ran == [] and len(third.skipped) == 3
+
+
+def test_dask_local_cluster_runs_the_cases(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    t0 = time.perf_counter()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        result = _run(_grid_named("corotational-springs-a[01]"), tmp_path / "dask",
+                      scheduler=cluster.scheduler_address,
+                      run_case=lambda spec, out: fake_ramp(spec, out))   # a closure is fine
+    assert sorted(result.ran) == ["corotational-springs-a0", "corotational-springs-a1"]
+    serial = _run(_grid_named("corotational-springs-a[01]"), tmp_path / "serial", workers=1)
+    a = json.loads((tmp_path / "dask" / "results.json").read_text())
+    b = json.loads((tmp_path / "serial" / "results.json").read_text())
+    assert _without_out(a) == _without_out(b) and not serial.errors
+    assert time.perf_counter() - t0 < 20
+
+
+def test_unreachable_scheduler_fails_fast_before_anything_runs(tmp_path):
+    t0 = time.perf_counter()
+    with pytest.raises(StudyError, match="tcp://127.0.0.1:9") as err:
+        _run(_grid_named("corotational-fixed-a0"), tmp_path / "out",
+             scheduler="tcp://127.0.0.1:9")
+    assert time.perf_counter() - t0 < 15
+    assert "cannot reach" in str(err.value)
+    assert not (tmp_path / "out").exists()
+
+
+# -- the report ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def full_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    result = _run(case_grid(down=True), out, workers=1, figures=True)
+    return out, result
+
+
+def test_results_json_has_the_contract_shape(full_study):
+    out, result = full_study
+    results = json.loads((out / "results.json").read_text())
+    assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds"}
+    assert len(results["cases"]) == 16 and len(results["flutter_analysis"]) == 17
+    for c in results["cases"]:
+        assert set(c) == set(RAMP_KEYS) | {"name", "error"}
+        assert c["error"] is None
+        assert set(c["points"][0]) == {"U", "branch", "mean_tip_uz", "tip_vz_amplitude",
+                                       "tip_uz_amplitude_over_h", "frequency_hz",
+                                       "inplane_frequency_hz", "damping_ratio",
+                                       "subiterations_mean", "rejected_steps"}
+    for f in results["flutter_analysis"]:
+        assert set(f) == set(FLUTTER_KEYS) | {"name", "error"}
+    runs = json.loads((out / "study_runs.json").read_text())
+    assert results["wall_seconds"] == pytest.approx(sum(r["wall_seconds"] for r in runs),
+                                                    abs=1e-3)
+    # each ramp is centred on its flutter analysis's onset
+    a2 = next(c for c in results["cases"] if c["name"] == "von_karman-fixed-a2")
+    ups = [p["U"] for p in a2["points"] if p["branch"] == "up"]
+    assert ups[0] == pytest.approx(0.8 * 57.0) and ups[-1] == pytest.approx(1.2 * 57.0)
+
+
+def test_every_claim_has_a_computed_verdict(full_study):
+    out, _ = full_study
+    results = json.loads((out / "results.json").read_text())
+    rows = {r["claim"]: r for r in claims(results)}
+    readme = (out / "README.md").read_text()
+    for claim, row in rows.items():
+        assert claim in readme
+        assert row["verdict"].split(" (")[0] in VERDICTS, row
+    v = {k: r["verdict"] for k, r in rows.items()}
+    # the synthetic wing was built to agree with the paper everywhere but two places
+    assert v["corotational: flutter speed vs root in-plane condition"] == "agree"
+    assert v["corotational: LCO amplitude vs root in-plane condition"] == "agree"
+    assert v["corotational: fixed/springs LCO difference against α"] == "agree"
+    assert v["von_karman: flutter speed vs root in-plane condition"] == "agree"
+    assert v["von_karman: LCO amplitude vs root in-plane condition"] == "not computed"
+    assert v["von Kármán, fixed, α = 1°: flutter speed"].startswith("agree (ramp")
+    assert v["von Kármán, fixed, α = 2°: flutter frequency"].startswith("agree (ramp")
+    assert v["von Kármán, fixed, α > 2°: flutter speed"] == "agree"
+    assert v["corotational, fixed, α = 4°: flutter speed implied by Fig. 18's caption"] == \
+        "agree (ramp)"
+    assert v["LCO amplitude against speed"] == "agree"
+    assert v["LCO frequency against speed"] == "agree"
+    assert v["corotational: in-plane vs out-of-plane tip frequency"] == "agree"
+    assert v["von_karman: in-plane vs out-of-plane tip frequency"] == "agree"
+    assert v["subiterations per step"] == "disagree (fewer than the paper)"
+    assert "2.20" in rows["subiterations per step"]["ours"]
+    for section in ("Structural mesh", "VLM mesh", "Time step", "Wake length",
+                    "Spring stiffness", "load transfer"):
+        assert section in readme
+    assert "Attar, Dowell & White" in readme and "../shared" not in readme
+    assert "not computed" in readme          # convergence data: none in this folder
+    # the synthetic flutter analyses have one unstable branch; ramps went up and down
+    assert "No linearised analysis shows a second unstable branch." in readme
+    assert "None of the 16 cases ramped down" in readme
+
+
+def test_verdicts_follow_the_numbers(full_study, tmp_path):
+    out, _ = full_study
+    results = json.loads((out / "results.json").read_text())
+    for c in results["cases"]:
+        if c["name"] == "von_karman-fixed-a1":
+            c["flutter_speed"] = 36.0 * 1.15          # 15 % off the paper's 36 m/s
+        if c["name"] == "corotational-springs-a2":
+            c["flutter_speed"] *= 1.3                 # the root condition matters now
+    v = {r["claim"]: r["verdict"] for r in claims(results)}
+    assert v["von Kármán, fixed, α = 1°: flutter speed"] == "disagree (ramp: +15.0 %)"
+    assert v["corotational: flutter speed vs root in-plane condition"] == "disagree"
+    empty = {"cases": [], "flutter_analysis": [], "convergence": {}, "wall_seconds": 0}
+    assert {r["verdict"] for r in claims(empty)} == {"not computed"}
+
+
+def test_convergence_data_fills_its_section(full_study, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    conv = {"time_step": {"parameter": "structural substep (s)", "note": "alpha 4, fixed",
+                          "rows": [{"value": 5e-4, "flutter_speed": 27.4, "lco_amplitude": 1.0},
+                                   {"value": 1e-4, "flutter_speed": 27.1,
+                                    "lco_amplitude": 0.98}]}}
+    (out / "convergence.json").write_text(json.dumps(conv))
+    written = write_report(out, thickness=THICKNESS, draw_figures=False)
+    readme = written["readme"].read_text()
+    results = json.loads(written["results"].read_text())
+    assert results["convergence"] == conv
+    assert "structural substep (s)" in readme
+    assert f"flutter speed {100 * (27.1 - 27.4) / 27.1:+.2f} %" in readme
+    assert f"LCO amplitude {100 * (0.98 - 1.0) / 0.98:+.2f} %" in readme
+    assert "alpha 4, fixed" in readme
+    assert readme.count("not computed.") == 5   # the other five studies
+
+
+def test_figures_in_the_papers_layout(full_study):
+    pytest.importorskip("master.plots")
+    pytest.importorskip("matplotlib")
+    out, result = full_study
+    names = sorted(p.name for p in result.report["figures"])
+    assert result.report["problems"] == []
+    assert names == sorted(["flutter_vs_alpha.png", "time_history.png"]
+                           + [f"lco_a{a}.png" for a in range(5)]
+                           + [f"normalised_a{a}.png" for a in (0, 2, 4)])
+    for name in names:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({name})" in (out / "README.md").read_text()
+
+
+# -- the command line ------------------------------------------------------------------------
+def _parser():
+    parser = argparse.ArgumentParser(prog="aefmu")
+    sub = parser.add_subparsers(dest="command", required=True)
+    study.add_parser(sub)
+    return parser
+
+
+def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
+    parser = _parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["study", "--workers", "0"])
+    assert "must be >= 1" in capsys.readouterr().err
+    args = parser.parse_args(["study", "--cases", "nope", "--out", str(tmp_path / "o")])
+    with pytest.raises(StudyError, match="no such case"):
+        args.func(args)
+    assert not (tmp_path / "o").exists()
+    args = parser.parse_args(["study", "--list"])
+    assert args.func(args) == 0
+    assert "corotational-fixed-a4-time-history" in capsys.readouterr().out
+    args = parser.parse_args(["study"])
+    assert args.out == Path("docs/study") and args.workers is None
