@@ -239,7 +239,10 @@ def _init_worker(threads: int) -> None:
     for name in BLAS_VARIABLES:
         os.environ[name] = str(threads)
     import numpy  # noqa: F401  (loads BLAS under the limit just set)
-    from threadpoolctl import threadpool_limits
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                  # the environment variables alone then
+        return
     threadpool_limits(limits=threads)
 
 

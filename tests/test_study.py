@@ -8,6 +8,7 @@ table. They are module-level functions so that spawned workers can unpickle them
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import os
@@ -224,11 +225,18 @@ def test_two_local_workers_give_the_serial_results(tmp_path, pool):
 
 def test_a_failing_case_is_reported_and_the_others_finish(tmp_path):
     cases = _grid_named("corotational-fixed-a[0-2]")
-    progress = Quiet()
-    result = _run(cases, tmp_path, run_case=failing_ramp, progress=progress)
+    stream = io.StringIO()
+    result = _run(cases, tmp_path, run_case=failing_ramp,
+                  progress=study.StudyProgress(stream))
     assert set(result.cases) == {"corotational-fixed-a0", "corotational-fixed-a2"}
     assert "diverged at t = 1.25 s" in result.errors["corotational-fixed-a1"]
-    assert ("failed", "corotational-fixed-a1") in [e[:2] for e in progress.lines]
+    lines = stream.getvalue().splitlines()
+    assert "study:  started corotational-fixed-a1: 9 speeds 20.4..30.6 m/s" in lines
+    assert any(line.startswith("study:   failed corotational-fixed-a1: after ") and
+               line.endswith("RuntimeError: the coupling diverged at t = 1.25 s")
+               for line in lines)
+    assert any(line.startswith("study: finished corotational-fixed-a2: in ") and
+               line.endswith("onset flutter 26 m/s, 20 Hz") for line in lines)
     results = json.loads((tmp_path / "results.json").read_text())
     by_name = {c["name"]: c for c in results["cases"]}
     assert by_name["corotational-fixed-a1"]["error"].startswith("RuntimeError: the coupling")
@@ -427,3 +435,27 @@ def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
     assert "corotational-fixed-a4-time-history" in capsys.readouterr().out
     args = parser.parse_args(["study"])
     assert args.out == Path("docs/study") and args.workers is None
+
+
+# -- the real ramp, end to end (slow: builds the FMUs of a coarse wing) ----------------------
+COARSE_TOML = "[structure]\nn_chord_elements = 8\n\n[aero]\nn_chord = 8\nn_span = 8\n"
+
+
+@pytest.mark.slow
+def test_real_ramp_runs_and_is_kept_on_a_rerun(tmp_path):
+    pytest.importorskip("fmpy")
+    config = tmp_path / "coarse.toml"
+    config.write_text(COARSE_TOML)
+    spec = CaseSpec("coarse-a0", "time_history", 0.0, "fixed", "corotational",
+                    speeds=(20.0, 24.0), config_path=str(config), dwell=0.05)
+    progress = Quiet()
+    first = _run([spec], tmp_path / "out", run_case=None, progress=progress)
+    assert not first.errors, first.errors
+    summary = first.cases["coarse-a0"]
+    assert [p["U"] for p in summary["points"]] == [20.0, 24.0]
+    assert summary["simulated_seconds"] >= 0.1 - 1e-9
+    case_dir = tmp_path / "out" / "cases" / "coarse-a0"
+    assert (case_dir / "checkpoint" / "meta.json").is_file()
+    assert (case_dir / "progress.log").read_text().strip()
+    again = _run([spec], tmp_path / "out", run_case=None)
+    assert again.ran == [] and again.skipped == ["coarse-a0"]
