@@ -199,14 +199,22 @@ class Numbers:
         return sorted(pts, key=lambda p: p["U"])
 
 
-def bc_difference_lco(a: dict, b: dict, numbers: Numbers) -> float | None:
+def bc_difference_lco(a: dict, b: dict, numbers: Numbers,
+                      relative: bool = False) -> float | None:
     """max |A_a(U) − A_b(U)| / max A over the speeds both LCO curves span (linear
-    interpolation of the tip-velocity amplitude); None without an overlap."""
+    interpolation of the tip-velocity amplitude); with ``relative``, against U / U_f of
+    each case instead of U. None without an overlap."""
     pa, pb = numbers.lco_points(a), numbers.lco_points(b)
     if len(pa) < 2 or len(pb) < 2:
         return None
-    ua, aa = np.array([p["U"] for p in pa]), np.array([p["tip_vz_amplitude"] for p in pa])
-    ub, ab = np.array([p["U"] for p in pb]), np.array([p["tip_vz_amplitude"] for p in pb])
+    fa = a.get("flutter_speed") if relative else 1.0
+    fb = b.get("flutter_speed") if relative else 1.0
+    if not fa or not fb:
+        return None
+    ua = np.array([p["U"] for p in pa]) / fa
+    ub = np.array([p["U"] for p in pb]) / fb
+    aa = np.array([p["tip_vz_amplitude"] for p in pa])
+    ab = np.array([p["tip_vz_amplitude"] for p in pb])
     lo, hi = max(ua[0], ub[0]), min(ua[-1], ub[-1])
     if hi <= lo:
         return None
@@ -252,7 +260,11 @@ def _bc_rows(n: Numbers) -> list[dict]:
             if cf is not None and cs is not None:
                 d = bc_difference_lco(cf, cs, n)
                 if d is not None:
-                    lco.append((a, d))
+                    lco.append((a, d, "U"))
+                else:
+                    d = bc_difference_lco(cf, cs, n, relative=True)
+                    if d is not None:
+                        lco.append((a, d, "U/U_f"))
         paper = ("flutter results of the corotational (high-fidelity) model barely depend on "
                  "the root's in-plane condition" if theory == "corotational" else
                  "von Kármán flutter results differ substantially between the two root "
@@ -276,13 +288,14 @@ def _bc_rows(n: Numbers) -> list[dict]:
                      "condition" if theory == "corotational" else
                      "von Kármán LCO results depend on the root condition")
         if lco:
-            worst = max(d for _, d in lco)
+            worst = max(d for _, d, _ in lco)
             ok = worst <= BC_INSENSITIVE_LCO if wants == "insensitive" \
                 else worst > BC_INSENSITIVE_LCO
             rows.append(_row(f"{theory}: LCO amplitude vs root in-plane condition", paper_lco,
-                             "; ".join(f"α = {a}°: {_pct(d)}" for a, d in lco),
-                             f"{wants}: largest max|ΔA| / max A over common speeds "
-                             f"{'≤' if wants == 'insensitive' else '>'} "
+                             "; ".join(f"α = {a}°: {_pct(d)} (against {x})"
+                                       for a, d, x in lco),
+                             f"{wants}: largest max|ΔA| / max A over common speeds U "
+                             f"(else common U/U_f) {'≤' if wants == 'insensitive' else '>'} "
                              f"{BC_INSENSITIVE_LCO:.0%}", "agree" if ok else "disagree"))
         else:
             rows.append(_row(f"{theory}: LCO amplitude vs root in-plane condition", paper_lco,
@@ -295,6 +308,7 @@ def _bc_rows(n: Numbers) -> list[dict]:
 
 def _trend_row(lco) -> dict:
     paper = "the small fixed/springs LCO differences decrease as α increases"
+    lco = [(a, d) for a, d, x in lco if x == "U"]
     if len(lco) < 3:
         return _row("corotational: fixed/springs LCO difference against α", paper,
                     f"{len(lco)} α with both LCO curves", "slope of the difference "

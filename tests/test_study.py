@@ -343,7 +343,10 @@ def test_every_claim_has_a_computed_verdict(full_study):
     assert v["corotational: LCO amplitude vs root in-plane condition"] == "agree"
     assert v["corotational: fixed/springs LCO difference against α"] == "agree"
     assert v["von_karman: flutter speed vs root in-plane condition"] == "agree"
-    assert v["von_karman: LCO amplitude vs root in-plane condition"] == "not computed"
+    # von Kármán fixed and springs ramps share no speed: compared against U/U_f
+    assert v["von_karman: LCO amplitude vs root in-plane condition"] == "agree"
+    assert rows["von_karman: LCO amplitude vs root in-plane condition"]["ours"] == \
+        f"α = 2°: {100 * (1 - 0.5 * 24 * 1.025 / (0.5 * 57)):.1f} % (against U/U_f)"
     assert v["von Kármán, fixed, α = 1°: flutter speed"].startswith("agree (ramp")
     assert v["von Kármán, fixed, α = 2°: flutter frequency"].startswith("agree (ramp")
     assert v["von Kármán, fixed, α > 2°: flutter speed"] == "agree"
@@ -459,3 +462,15 @@ def test_real_ramp_runs_and_is_kept_on_a_rerun(tmp_path):
     assert (case_dir / "progress.log").read_text().strip()
     again = _run([spec], tmp_path / "out", run_case=None)
     assert again.ran == [] and again.skipped == ["coarse-a0"]
+
+
+def test_cli_report_only_rewrites_the_report(full_study, tmp_path, capsys):
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    (out / "README.md").unlink()
+    (out / "results.json").unlink()
+    args = _parser().parse_args(["study", "--report-only", "--out", str(out)])
+    assert args.func(args) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {out / 'README.md'}"
+    assert json.loads((out / "results.json").read_text()) == \
+        json.loads((full_study[0] / "results.json").read_text())
