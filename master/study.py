@@ -277,14 +277,23 @@ class _Serial:
 
 
 class _Local:
-    """A spawn-context process pool with the BLAS limit in every worker."""
+    """A spawn-context process pool with the BLAS limit in every worker.
+
+    The limit is in the environment the workers start with (set here for the pool's
+    lifetime, as the workers spawn on demand), so it holds before anything in a worker
+    imports numpy; the initializer applies it again through threadpoolctl, for BLAS
+    libraries the worker's start-up may already have loaded.
+    """
 
     def __init__(self, workers: int) -> None:
         import multiprocessing
         self.slots = workers
+        threads = blas_threads(workers)
+        self._saved_env = {k: os.environ.get(k) for k in BLAS_VARIABLES}
+        os.environ.update({k: str(threads) for k in BLAS_VARIABLES})
         self.pool = futures.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker, initargs=(blas_threads(workers),))
+            initializer=_init_worker, initargs=(threads,))
 
     def submit(self, fn, *args):
         return self.pool.submit(fn, *args)
@@ -293,7 +302,14 @@ class _Local:
         return futures.wait(pending, return_when=futures.FIRST_COMPLETED).done
 
     def close(self):
-        self.pool.shutdown(wait=True, cancel_futures=True)
+        try:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            for key, value in self._saved_env.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
 
 
 class _Dask:

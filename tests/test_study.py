@@ -204,10 +204,28 @@ def pool():
     executor.close()
 
 
-def test_pool_workers_limit_blas_threads(pool):
-    results = [pool.submit(blas_probe).result() for _ in range(2)]
+def test_pool_workers_limit_blas_threads(monkeypatch):
+    for name in study.BLAS_VARIABLES:       # what the parent would hand down otherwise
+        monkeypatch.setenv(name, "4")
+    executor = study._Local(2)
+    try:
+        results = [f.result() for f in [executor.submit(blas_probe) for _ in range(4)]]
+    finally:
+        executor.close()
     threads = study.blas_threads(2)
+    assert threads * 2 <= max(2, os.cpu_count())
     assert all(r == (str(threads), threads) for r in results)
+
+
+def test_pool_restores_the_parents_environment(monkeypatch):
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "7")
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    executor = study._Local(2)
+    try:
+        assert os.environ["OPENBLAS_NUM_THREADS"] == str(study.blas_threads(2))
+    finally:
+        executor.close()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "7" and "MKL_NUM_THREADS" not in os.environ
 
 
 def test_two_local_workers_give_the_serial_results(tmp_path, pool):
