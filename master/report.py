@@ -405,7 +405,8 @@ def _lco_shape_rows(n: Numbers) -> list[dict]:
     if lin_rows:
         bad = [r for r in lin_rows if r[1] < LINEAR_R2]
         rows.append(_row("LCO amplitude against speed", "grows nearly linearly with U",
-                         f"R² ≥ {LINEAR_R2} in {len(lin_rows) - len(bad)} of {len(lin_rows)} "
+                         f"R² ≥ {LINEAR_R2} in {len(lin_rows) - len(bad)} of "
+                         f"{len(lin_rows)} "
                          f"cases; lowest {min(r[1] for r in lin_rows):.3f} "
                          f"({min(lin_rows, key=lambda r: r[1])[0]})",
                          f"every case with ≥ 3 LCO points: R² of a straight line ≥ "
@@ -492,8 +493,9 @@ def onset_comparison(results: dict) -> list[dict]:
             verdict = NOT_COMPUTED
         else:
             verdict = "agree" if abs(ur - ul) <= spacing else "disagree"
-        rows.append({"name": name, "ramp": ur, "amplitude": c.get("flutter_speed_from_amplitude"),
-                     "linear": ul, "spacing": spacing, "verdict": verdict})
+        rows.append({"name": name, "ramp": ur,
+                     "amplitude": c.get("flutter_speed_from_amplitude"), "linear": ul,
+                     "spacing": spacing, "verdict": verdict})
     return rows
 
 
@@ -595,7 +597,7 @@ def _history(path: Path) -> dict | None:
     return h
 
 
-# -- the README --------------------------------------------------------------------------------
+# -- the README ------------------------------------------------------------------------
 def _table(header, rows) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
@@ -710,8 +712,9 @@ def _convergence(conv: dict) -> list[str]:
 def _wall(data: dict, results: dict) -> list[str]:
     L = [f"{len(data['runs'])} invocation(s), {results['wall_seconds']:.0f} s in total."]
     for r in data["runs"]:
+        where = f", scheduler {r['scheduler']}" if r.get("scheduler") else ""
         L.append(f"- {r.get('finished')}: {r.get('wall_seconds', 0):.0f} s, "
-                 f"{r.get('workers')} worker(s){', scheduler ' + r['scheduler'] if r.get('scheduler') else ''}, "
+                 f"{r.get('workers')} worker(s){where}, "
                  f"{len(r.get('ran', []))} run, {len(r.get('skipped', []))} kept, "
                  f"{len(r.get('failed', []))} failed")
     walls = [(c["name"], c["wall_seconds"]) for c in results["cases"]

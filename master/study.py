@@ -5,7 +5,7 @@
 The grid (Attar, Dowell & White, "Modeling Delta Wing Limit-Cycle Oscillations Using a
 High-Fidelity Structural Model", Journal of Aircraft, §III):
 
-* ``corotational-{fixed,springs}-a{0,1,2,3,4}``: ramps at α = 0…4° for both root conditions;
+* ``corotational-{fixed,springs}-a{0,1,2,3,4}``: ramps at α = 0…4°, both root conditions;
 * ``von_karman-springs-a{0,2,4}`` and ``von_karman-fixed-a{1,2}``: ramps;
 * ``von_karman-fixed-a{3,4}``: the linearised flutter analysis only (the paper states only
   that the onset lies above 100 m/s there);

@@ -405,7 +405,8 @@ def test_convergence_data_fills_its_section(full_study, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(full_study[0], out)
     conv = {"time_step": {"parameter": "structural substep (s)", "note": "alpha 4, fixed",
-                          "rows": [{"value": 5e-4, "flutter_speed": 27.4, "lco_amplitude": 1.0},
+                          "rows": [{"value": 5e-4, "flutter_speed": 27.4,
+                                    "lco_amplitude": 1.0},
                                    {"value": 1e-4, "flutter_speed": 27.1,
                                     "lco_amplitude": 0.98}]}}
     (out / "convergence.json").write_text(json.dumps(conv))
