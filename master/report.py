@@ -717,13 +717,20 @@ def _wall(data: dict, results: dict) -> list[str]:
                  f"{r.get('workers')} worker(s){where}, "
                  f"{len(r.get('ran', []))} run, {len(r.get('skipped', []))} kept, "
                  f"{len(r.get('failed', []))} failed")
-    walls = [(c["name"], c["wall_seconds"]) for c in results["cases"]
-             if c.get("wall_seconds") is not None]
-    if walls:
-        total = sum(w for _, w in walls)
-        name, top = max(walls, key=lambda x: x[1])
-        L += ["", f"Ramps: {total:.0f} s of case wall time in all; the longest, {name}, "
-                  f"took {top:.0f} s ({100 * top / total:.0f} %)."]
+    tasks: dict[str, float] = {}
+    for r in data["runs"]:                   # every attempt of a task costs its time
+        for label, wall in (r.get("task_wall_seconds") or {}).items():
+            tasks[label] = tasks.get(label, 0.0) + float(wall)
+    flutter = sum(w for k, w in tasks.items() if k.startswith("flutter "))
+    ramps = {k: w for k, w in tasks.items() if not k.startswith("flutter ")}
+    if tasks:
+        L += ["", f"Task wall time (summed over workers and attempts): linearised flutter "
+                  f"analyses {flutter:.0f} s, ramps {sum(ramps.values()):.0f} s."]
+    if ramps:
+        name, top = max(ramps.items(), key=lambda x: x[1])
+        total = sum(ramps.values())
+        L += [f"The longest ramp, {name}, took {top:.0f} s "
+              f"({100 * top / total if total else 0:.0f} % of the ramps' time)."]
     return L
 
 

@@ -424,6 +424,7 @@ class StudyResult:
     ran: list              # names run in this invocation
     skipped: list          # names kept from an earlier run
     wall_seconds: float
+    task_walls: dict = dataclasses.field(default_factory=dict)   # label -> wall s
     report: dict | None = None
 
 
@@ -463,7 +464,9 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
                  "wall_seconds": round(result.wall_seconds, 3),
                  "workers": getattr(executor, "slots", None), "scheduler": scheduler,
                  "ran": result.ran, "skipped": result.skipped,
-                 "failed": sorted(result.errors)})
+                 "failed": sorted(result.errors),
+                 "task_wall_seconds": {k: round(v, 3) for k, v in result.task_walls.items()
+                                       if math.isfinite(v)}})
     _write_json(out / "study_runs.json", runs)
     if report:
         from . import report as report_module
@@ -488,6 +491,7 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
         tasks.append((f"flutter {key}", _task, ("flutter", run_flutter, spec, None), ""))
 
     def done(label, r):
+        result.task_walls[label] = r["wall"]
         key = label.split(" ", 1)[1]
         path = out / "flutter" / f"{key}.json"
         if r["ok"]:
@@ -527,6 +531,7 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
         tasks.append((spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
 
     def done(name, r):
+        result.task_walls[name] = r["wall"]
         case_dir = out / "cases" / name
         result.ran.append(name)
         if r["ok"]:

@@ -293,7 +293,7 @@ def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
 def test_dask_local_cluster_runs_the_cases(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     t0 = time.perf_counter()
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         result = _run(_grid_named("corotational-springs-a[01]"), tmp_path / "dask",
                       scheduler=cluster.scheduler_address,
@@ -339,6 +339,10 @@ def test_results_json_has_the_contract_shape(full_study):
     for f in results["flutter_analysis"]:
         assert set(f) == set(FLUTTER_KEYS) | {"name", "error"}
     runs = json.loads((out / "study_runs.json").read_text())
+    assert set(runs[0]["task_wall_seconds"]) == {c["name"] for c in results["cases"]} | {
+        f"flutter {f['name']}" for f in results["flutter_analysis"]}
+    assert "Task wall time (summed over workers and attempts)" in \
+        (out / "README.md").read_text()
     assert results["wall_seconds"] == pytest.approx(sum(r["wall_seconds"] for r in runs),
                                                     abs=1e-3)
     # each ramp is centred on its flutter analysis's onset
