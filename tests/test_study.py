@@ -497,3 +497,27 @@ def test_cli_report_only_rewrites_the_report(full_study, tmp_path, capsys):
     assert capsys.readouterr().out.strip() == f"wrote {out / 'README.md'}"
     assert json.loads((out / "results.json").read_text()) == \
         json.loads((full_study[0] / "results.json").read_text())
+
+
+def test_lco_points_follow_the_ramps_verdicts_where_known(full_study, tmp_path):
+    from master.report import Numbers, collect, results_json
+
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    name = "corotational-springs-a0"
+    summary = json.loads((out / "cases" / name / "summary.json").read_text())
+    points = [dict(p, state="lco" if p["U"] >= 27.5 else "decayed")
+              for p in summary["points"]]
+    (out / "cases" / name / "points.json").write_text(json.dumps(points))
+    (out / "cases" / "corotational-fixed-a0" / "points.json").write_text(
+        json.dumps(points[:2]))                        # not this case's: ignored
+    data = collect(out)
+    assert set(data["states"]) == {name}
+    numbers = Numbers(results_json(data), data["states"])
+    expected = sorted(p["U"] for p in summary["points"]
+                      if p["U"] >= 27.5 and p["branch"] == "up")
+    assert [p["U"] for p in numbers.lco_points(numbers.ramp(name))] == expected == \
+        [27.5, 28.75, 30.0]
+    # without verdicts: the points above the onset (25 m/s)
+    assert [p["U"] for p in numbers.lco_points(numbers.ramp("corotational-fixed-a0"))] == \
+        [26.25, 27.5, 28.75, 30.0]
