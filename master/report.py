@@ -98,6 +98,8 @@ def collect(out: Path, grid_names=None) -> dict:
     flutter = {}
     if (out / "flutter").is_dir():
         for path in sorted((out / "flutter").glob("*.json")):
+            if path.name.endswith(".inputs.json"):
+                continue
             if path.name.endswith(".error.json"):
                 key = path.name[: -len(".error.json")]
                 if key not in flutter:

@@ -29,6 +29,8 @@ means started.
 On disk, under ``--out`` (default ``docs/study``):
 
 ``flutter/<theory>-<bc>-a<α>.json``  one ``aefmu flutter --json`` summary per analysis
+                                     (``.inputs.json`` beside it: what it was run with;
+                                     reused only for the same inputs)
 ``cases/<name>/``                    one ramp folder per case (``summary.json``,
                                      ``history.npz``, ``checkpoint/``, ``progress.log``);
                                      ``error.json`` while the case's last attempt failed
@@ -484,7 +486,9 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
     tasks = []
     for key, spec in needed.items():
         cached = _read_json(out / "flutter" / f"{key}.json")
-        if isinstance(cached, dict) and "flutter_speed" in cached:
+        inputs = _read_json(out / "flutter" / f"{key}.inputs.json")
+        if isinstance(cached, dict) and "flutter_speed" in cached and \
+                inputs == _flutter_inputs(spec):
             result.flutter[key] = cached
             progress.event("kept", f"flutter {key}", _onset_text(cached))
             continue
@@ -496,6 +500,7 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
         path = out / "flutter" / f"{key}.json"
         if r["ok"]:
             _write_json(path, r["value"])
+            _write_json(path.with_suffix(".inputs.json"), _flutter_inputs(needed[key]))
             (path.with_suffix(".error.json")).unlink(missing_ok=True)
             result.flutter[key] = r["value"]
             progress.event("finished", label, f"{_onset_text(r['value'])} "
@@ -507,6 +512,18 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
             progress.event("failed", label, r["error"])
 
     _run_all(executor, tasks, progress, done)
+
+
+def _flutter_inputs(spec: CaseSpec) -> dict:
+    """What a cached flutter summary depends on (besides the code)."""
+    config = None
+    if spec.config_path is not None:
+        try:
+            config = Path(spec.config_path).read_text()
+        except OSError:
+            config = spec.config_path
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "flutter_speeds": spec.flutter_speeds, "modes": spec.modes, "config": config}
 
 
 def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> None:
@@ -568,6 +585,26 @@ def _workers_arg(text: str) -> int:
     return value
 
 
+def _speed_grid_arg(text: str) -> str:
+    """A flutter-analysis speed grid, "A:B:S" or "U1,U2,...", m/s, checked; kept as text."""
+    try:
+        if ":" in text:
+            a, b, step = (float(v) for v in text.split(":"))
+            values = [a, b] if b > a else [a, b, b]
+            ok = step > 0 and a > 0
+        else:
+            values = [float(v) for v in text.split(",")]
+            ok = all(v > 0 for v in values)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected A:B:S or a list U1,U2,... "
+                                         f"(m/s)") from None
+    if not (ok and all(math.isfinite(v) for v in values)
+            and all(y > x for x, y in zip(values, values[1:]))):
+        raise argparse.ArgumentTypeError(f"{text!r}: speeds must be positive and "
+                                         f"increase, the step > 0")
+    return text
+
+
 def _positive_arg(text: str) -> float:
     try:
         value = float(text)
@@ -604,6 +641,12 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="ramp every case back down too (LCO hysteresis)")
     p.add_argument("--tol", type=_positive_arg, default=1e-6,
                    help="coupling tolerance (default 1e-6)")
+    p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
+                   help=f"speed grid of every linearised flutter analysis, m/s (default "
+                        f"{FLUTTER_SPEEDS}; {FLUTTER_SPEEDS_VK_FIXED} for von Kármán fixed; "
+                        f"{FLUTTER_SPEEDS_ABOVE_100} for the flutter-only cases)")
+    p.add_argument("--modes", type=_workers_arg, default=16,
+                   help="deformed-state modes of the flutter analysis (default 16)")
     p.add_argument("--report-only", action="store_true",
                    help="only regenerate the report from what --out holds")
     p.set_defaults(func=run)
@@ -618,7 +661,10 @@ def run(args) -> int:
         raise StudyError(f"--n-speeds {args.n_speeds}: must be >= 2")
     if not 0 < args.tol < 1:
         raise StudyError(f"--tol {args.tol}: must lie in (0, 1)")
-    grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol)
+    grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol,
+                     modes=args.modes)
+    if args.flutter_speeds:
+        grid = [dataclasses.replace(c, flutter_speeds=args.flutter_speeds) for c in grid]
     if args.list:
         for spec in grid:
             print(f"{spec.name:40s} {spec.kind}")

@@ -8,6 +8,7 @@ table. They are module-level functions so that spawned workers can unpickle them
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import io
 import json
 import math
@@ -288,6 +289,12 @@ def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
     # a third run has nothing left to do
     third = _run(cases, tmp_path, run_case=interrupting_ramp)
     assert third.ran == [] and len(third.skipped) == 3
+    # a flutter analysis is reused only for the same inputs
+    progress = Quiet()
+    wider = [dataclasses.replace(c, flutter_speeds="10:40:2.5") for c in cases[:1]]
+    fourth = _run(wider, tmp_path, run_case=interrupting_ramp, progress=progress)
+    assert ("finished", "flutter corotational-fixed-a0") in [e[:2] for e in progress.lines]
+    assert fourth.skipped == ["corotational-fixed-a0"]      # same onset: same speeds
 
 
 def test_dask_local_cluster_runs_the_cases(tmp_path):
@@ -456,6 +463,11 @@ def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
     with pytest.raises(StudyError, match="no such case"):
         args.func(args)
     assert not (tmp_path / "o").exists()
+    for bad in ("10:5:1", "10:40:0", "a:b:c", "20,10", "-5,10"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["study", "--flutter-speeds", bad])
+    assert parser.parse_args(["study", "--flutter-speeds", "15:45:2.5"]).flutter_speeds == \
+        "15:45:2.5"
     args = parser.parse_args(["study", "--list"])
     assert args.func(args) == 0
     assert "corotational-fixed-a4-time-history" in capsys.readouterr().out
