@@ -735,7 +735,8 @@ def _wall(data: dict, results: dict) -> list[str]:
     for r in data["runs"]:
         where = f", scheduler {r['scheduler']}" if r.get("scheduler") else ""
         L.append(f"- {r.get('finished')}: {r.get('wall_seconds', 0):.0f} s, "
-                 f"{r.get('workers')} worker(s){where}, "
+                 f"{r.get('workers')} worker(s){where}"
+                 f"{', interrupted' if r.get('interrupted') else ''}, "
                  f"{len(r.get('ran', []))} run, {len(r.get('skipped', []))} kept, "
                  f"{len(r.get('failed', []))} failed")
     tasks: dict[str, float] = {}

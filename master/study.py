@@ -454,28 +454,35 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
             executor.close()
         raise StudyError(f"--out {out}: cannot create the folder: {err.strerror}") from None
     result = StudyResult(out, {}, {}, {}, [], [], 0.0)
+    completed = False
     try:
         _flutter_phase(cases, out, executor, run_flutter, progress, result)
         _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
+        completed = True
     finally:
         if own_executor:
             executor.close()
-    result.wall_seconds = time.perf_counter() - t0
-    runs = _read_json(out / "study_runs.json") or []
-    runs.append({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                 "wall_seconds": round(result.wall_seconds, 3),
-                 "workers": getattr(executor, "slots", None), "scheduler": scheduler,
-                 "ran": result.ran, "skipped": result.skipped,
-                 "failed": sorted(result.errors),
-                 "task_wall_seconds": {k: round(v, 3) for k, v in result.task_walls.items()
-                                       if math.isfinite(v)}})
-    _write_json(out / "study_runs.json", runs)
+        result.wall_seconds = time.perf_counter() - t0
+        _record_run(out, result, executor, scheduler, completed)
     if report:
         from . import report as report_module
         grid = case_grid()
         result.report = report_module.write_report(out, grid_names=[c.name for c in grid],
                                                    thickness=thickness, draw_figures=figures)
     return result
+
+
+def _record_run(out: Path, result: StudyResult, executor, scheduler, completed) -> None:
+    """Append this invocation (also an interrupted one) to ``study_runs.json``."""
+    runs = _read_json(out / "study_runs.json") or []
+    runs.append({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                 "wall_seconds": round(result.wall_seconds, 3),
+                 "workers": getattr(executor, "slots", None), "scheduler": scheduler,
+                 "interrupted": not completed, "ran": result.ran,
+                 "skipped": result.skipped, "failed": sorted(result.errors),
+                 "task_wall_seconds": {k: round(v, 3) for k, v in result.task_walls.items()
+                                       if math.isfinite(v)}})
+    _write_json(out / "study_runs.json", runs)
 
 
 def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:

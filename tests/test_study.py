@@ -282,6 +282,9 @@ def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
                      {"name": "corotational-fixed-a1", "resume": True},
                      {"name": "corotational-fixed-a2", "resume": False}]
     assert result.skipped == ["corotational-fixed-a0"]
+    runs = json.loads((tmp_path / "study_runs.json").read_text())
+    assert [r["interrupted"] for r in runs] == [True, False]
+    assert runs[0]["ran"] == ["corotational-fixed-a0"]
     assert ("kept", "flutter corotational-fixed-a0") in [e[:2] for e in progress.lines]
     summary = json.loads((tmp_path / "cases" / "corotational-fixed-a1" / "summary.json")
                          .read_text())
