@@ -118,6 +118,7 @@ def collect(out: Path, grid_names=None) -> dict:
     convergence = _read(out / "convergence.json")
     runs = _read(out / "study_runs.json")
     return {"cases": cases, "flutter": flutter, "states": states,
+            "grid_names": list(grid_names or []),
             "convergence": convergence if isinstance(convergence, dict) else {},
             "runs": runs if isinstance(runs, list) else []}
 
@@ -652,6 +653,12 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     for p in problems:
         L += [f"- figure not drawn: {p}"]
     L += ["", "## Cases", ""]
+    from .study import case_grid
+    flutter_only = {c.name for c in case_grid() if c.kind == "flutter"}
+    not_run = [n for n in data["grid_names"] if n not in data["cases"]
+               and not (n in flutter_only and n in data["flutter"])]
+    if not_run:
+        L += ["Not run yet: " + ", ".join(not_run) + ".", ""]
     case_rows = []
     for name, (status, summary, error, spec) in data["cases"].items():
         s = summary or {}
