@@ -159,6 +159,7 @@ def _newton(problem: _Problem, alpha: float, u: np.ndarray, tol: float,
     model = problem.c.model
     free = problem.free
     size = model.thickness
+    length = float(np.sqrt(np.mean(problem.c.iface.node_area)))
     for it in range(max_iterations + 1):
         r, p, _, _, scale = problem.residual(alpha, u)
         norm = float(np.abs(r).max() / scale) if np.all(np.isfinite(r)) else math.inf
@@ -185,14 +186,21 @@ def _newton(problem: _Problem, alpha: float, u: np.ndarray, tol: float,
             return None
         full = np.zeros(6 * problem.n_nodes)
         full[free] = du
-        u = _apply_correction(model, u, full.reshape(-1, 6))
-        # a displacement criterion besides the force one: membrane round-off of a thin
-        # plate makes residual forces that a far smaller correction would not remove
-        step = np.abs(du).max()
-        if step <= 1e-12 * max(np.abs(u).max(), 1e-6 * size):
+        du = full.reshape(-1, 6)
+        u = _apply_correction(model, u, du)
+        # a displacement criterion besides the force one: round-off in the membrane
+        # forces of a thin plate is far above the residual of small loads (the model's
+        # static solve does the same); rotations count times the element size, and the
+        # motion scale has a floor of 1e-3 h
+        if _size(du, length) <= tol * max(_size(u, length), 1e-3 * size):
             r, p, _, _, scale = problem.residual(alpha, u)
             return u, it + 1, float(np.abs(r).max() / scale)
     return None
+
+
+def _size(u: np.ndarray, length: float) -> float:
+    """Largest translation or rotation times ``length`` (m) of u (n_nodes, 6)."""
+    return max(float(np.abs(u[:, :3]).max()), length * float(np.abs(u[:, 3:]).max()))
 
 
 def divergence_ratio(problem: _Problem, u: np.ndarray, p: np.ndarray) -> float:
