@@ -1,0 +1,304 @@
+"""Linearised flutter analysis (master/flutter.py): the discrete system against its own
+full state matrix, a typical section against Theodorsen, invariance at alpha = 0, modal
+truncation, the real cores stepped in time, and the command line."""
+
+import argparse
+import io
+import json
+import math
+from contextlib import redirect_stdout
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.optimize import brentq
+from scipy.special import hankel2
+
+from fmus.shell_structure import ShellState
+from fmus.shell_structure.rotations import rotation_matrix, rotation_vector
+from fmus.vlm_aero import AeroState, StepInputs, VortexLattice
+from master import flutter as fl
+from master.config import config_from_dict
+
+COARSE = {"structure": {"n_chord_elements": 8}, "aero": {"n_chord": 8, "n_span": 8}}
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    return config_from_dict(COARSE)
+
+
+# -- the z-domain elimination against the full discrete system ----------------------------
+@pytest.mark.parametrize("alpha_deg", [0.0, 3.0])
+def test_branches_are_the_dominant_eigenvalues_of_the_full_state_matrix(coarse, alpha_deg):
+    """The tracked eigenvalues solve the eigenproblem of the full transition matrix
+    (3 n_m + n_p + N n_s states, assembled column by column from the step), and no
+    eigenvalue of that matrix outside them comes closer to the unit circle."""
+    analysis = fl.FlutterAnalysis(coarse, alpha_deg, n_modes=8)
+    system, _ = analysis.system(18.0)
+    z, _, _, res = fl.initial_branches(system)
+    assert res < 1e-10
+    full = np.linalg.eigvals(system.dense_matrix())
+    gap = np.abs(full[:, None] - z[None, :]).min(axis=0)
+    assert np.all(gap < 1e-8 * np.abs(z))
+    others = full[np.abs(full[:, None] - np.concatenate([z, z.conj()])[None, :]).min(axis=1)
+                  > 1e-8]
+    assert np.abs(others).max() < np.abs(z).min()
+
+
+def test_eigen_motion_is_reproduced_by_the_full_step(coarse):
+    analysis = fl.FlutterAnalysis(coarse, 2.0, n_modes=6)
+    system, _ = analysis.system(15.0)
+    z, x, _, _ = fl.initial_branches(system)
+    X = system.eigen_state(z[1], x[1])
+    np.testing.assert_allclose(system.step(X.real) + 1j * system.step(X.imag), z[1] * X,
+                               atol=1e-10 * np.abs(X).max())
+
+
+# -- a typical section against Theodorsen ---------------------------------------------------
+def theodorsen(k):
+    h1, h0 = hankel2(1, k), hankel2(0, k)
+    return h1 / (h1 + 1j * h0)
+
+
+def theodorsen_flutter(mu, r2, x_a, a, sigma):
+    """(U_F / (b w_a), w_F / w_a) of the pitch-plunge section, k method (Im X = 0)
+    with Theodorsen's 2-D loads; h down, alpha nose up, a and x_a in semichords."""
+    def eig(k):
+        C = theodorsen(k)
+        l_h, l_a = -1 + 2j * C / k, 1j / k + a + 2 * C / k * (1 / k + 1j * (0.5 - a))
+        m_h = -a + 2j * C / k * (a + 0.5)
+        m_a = (-1j * (0.5 - a) / k + 1 / 8 + a * a
+               + 2 * C / k * (a + 0.5) * (1 / k + 1j * (0.5 - a)))
+        A0 = np.array([[-mu + l_h, -mu * x_a + l_a], [-mu * x_a - m_h, -mu * r2 - m_a]])
+        return np.sort_complex(scipy.linalg.eigvals(A0, -np.diag([mu * sigma ** 2, mu * r2])))
+
+    ks = np.linspace(0.05, 2.0, 200)
+    found = []
+    for j in range(2):
+        im = np.array([eig(k)[j].imag for k in ks])
+        for i in np.flatnonzero(np.sign(im[:-1]) != np.sign(im[1:])):
+            k = brentq(lambda k: eig(k)[j].imag, ks[i], ks[i + 1], xtol=1e-14)
+            X = eig(k)[j].real
+            if X > 0:
+                found.append((1 / math.sqrt(X) / k, 1 / math.sqrt(X)))
+    return min(found)
+
+
+def typical_section_flutter(n_chord, mu=20.0, r2=0.25, x_a=0.1, a=-0.2, sigma=0.4):
+    """(U_F / (b w_a), w_F / w_a) of the same section in the machinery of master/flutter.py:
+    a rigid chord on a 100-chord-span lattice (one strip, mirrored: nearly 2-D), wake 20
+    chords, time step one panel chord of travel."""
+    c, rho, w_a = 1.0, 1.225, 2 * math.pi * 5.0
+    b, span = c / 2, 100.0 * c
+    vl = VortexLattice.tapered_wing(c, c, span, 0.0, n_chord=n_chord, n_span=1,
+                                    wake_chords=20.0)
+    lat = vl.lattice
+    x_ea = b * (1 + a)
+    m = mu * math.pi * rho * b * b * span
+    M = np.array([[m, -m * x_a * b], [-m * x_a * b, m * r2 * b * b]])   # h up, pitch up
+    K = np.diag([m * (sigma * w_a) ** 2, m * r2 * b * b * w_a ** 2])
+    xf, xc = lat.force_points[:, 0], lat.collocation[:, 0]
+    section = fl.ModalStructure(
+        M=M, C=np.zeros((2, 2)), K=K, force=np.vstack([lat.area, -lat.area * (xf - x_ea)]),
+        slope=np.column_stack([np.zeros(lat.n_panels), -np.ones(lat.n_panels)]),
+        upwash=np.column_stack([np.ones(lat.n_panels), -(xc - x_ea)]))
+    ops = fl.LatticeOperators(vl)
+
+    def least_stable(U):
+        dt = c / n_chord / U
+        z = fl.initial_branches(fl.AeroelasticSystem(section, ops, U, rho, dt))[0]
+        g, _, f = fl.continuous(z, dt)
+        return g.max(), f[np.argmax(g)]
+
+    U = brentq(lambda U: least_stable(U)[0], 0.8 * 2.2 * b * w_a, 1.2 * 2.2 * b * w_a,
+               xtol=1e-6)
+    return U / (b * w_a), 2 * math.pi * least_stable(U)[1] / w_a
+
+
+def test_theodorsen_reference_values():
+    np.testing.assert_allclose(theodorsen(0.1), 0.8319 - 0.1723j, atol=1e-4)
+    np.testing.assert_allclose(theodorsen(0.5), 0.5979 - 0.1507j, atol=1e-4)
+
+
+def test_typical_section_converges_to_theodorsen_flutter():
+    """mu = 20, r^2 = 0.25, x_a = 0.1, a = -0.2, w_h/w_a = 0.4: the discrete lattice's
+    flutter speed and frequency approach Theodorsen's at first order in the panel size
+    (= the time step), and their Richardson extrapolation agrees to 0.2 %."""
+    U_ref, w_ref = theodorsen_flutter(20.0, 0.25, 0.1, -0.2, 0.4)
+    coarse_u, coarse_w = typical_section_flutter(16)
+    fine_u, fine_w = typical_section_flutter(32)
+    assert abs(coarse_u / U_ref - 1) < 0.006 and abs(fine_u / U_ref - 1) < 0.0025
+    assert abs(coarse_w / w_ref - 1) < 0.021 and abs(fine_w / w_ref - 1) < 0.011
+    assert abs((2 * fine_u - coarse_u) / U_ref - 1) < 0.002
+    assert abs((2 * fine_w - coarse_w) / w_ref - 1) < 0.002
+
+
+# -- the wing ---------------------------------------------------------------------------------
+def test_alpha_zero_is_the_same_for_every_theory_and_root_condition(coarse):
+    """The linearisation about the flat plate does not depend on the theory, nor on the
+    root's in-plane condition (the bending modes do not see ux, uy, rz)."""
+    speeds = [14.0, 22.0]
+    reference = None
+    for theory in ("corotational", "von_karman", "linear"):
+        for bc in ("fixed", "springs"):
+            r = fl.flutter(coarse, 0.0, bc, theory, speeds, n_modes=6, refine=False)
+            z = np.array([p.z for p in r.points])
+            if reference is None:
+                reference = z
+            else:
+                np.testing.assert_allclose(z, reference, rtol=1e-9, atol=1e-12)
+
+
+def test_more_modes_do_not_move_the_flutter_speed(coarse):
+    """Coarse wing, alpha = 0: the bending-torsion flutter speed and frequency with 8,
+    12 and 16 deformed-state modes agree to 0.1 % (the coarse mesh's weak single-mode
+    instability near 55 Hz starts below these speeds and is not a crossing here)."""
+    results = [fl.flutter(coarse, 0.0, speeds=[19.0, 21.5], n_modes=n)
+               for n in (8, 12, 16)]
+    speeds = np.array([r.flutter_speed for r in results])
+    freqs = np.array([r.flutter_frequency_hz for r in results])
+    assert np.all(np.abs(speeds / speeds[-1] - 1) < 1e-3)
+    assert np.all(np.abs(freqs / freqs[-1] - 1) < 1e-3)
+    assert all(r.coalescing_modes[0]["mode"] in (1, 2) for r in results)
+
+
+# -- the real cores stepped in time ------------------------------------------------------------
+def _coupled_run(analysis, system, static, z, x, n_steps, eps):
+    """Step VortexLattice.step and ShellModel.step, tightly coupled by fixed-point
+    iteration with Aitken relaxation, from the equilibrium plus eps times the eigen-motion
+    (z, x); returns the modal coordinates (n_steps+1, n_m) of the response."""
+    c = analysis.cores
+    model, vl, iface = c.model, c.vl, c.iface
+    n, dt, U, rho = system.s.n_modes, system.dt, system.U, c.rho
+    alpha = math.radians(analysis.alpha_deg)
+    shapes = system.s.shapes.reshape(n, -1)
+    free = model.assembler.free_ids
+    phi = shapes[:, free].T
+    mass = model.mass[free]
+    X = system.eigen_state(z, x)
+    q, v, a = (eps * (X[k * n:(k + 1) * n]).real for k in range(3))
+    n_p = c.vl.n_panels
+    G = eps * X[3 * n:3 * n + n_p].real
+    W = eps * X[3 * n + n_p:].real.reshape(system.n_rows, -1)
+
+    def disp(qq):
+        return np.tensordot(qq, system.s.shapes, axes=(0, 0))
+
+    u0 = static.u
+    R0 = rotation_matrix(u0[:, 3:])
+    du = disp(q)
+    u = u0.copy()
+    u[:, :3] += du[:, :3]
+    u[:, 3:] = rotation_vector(rotation_matrix(du[:, 3:]) @ R0)
+    zeros = np.zeros_like(u)
+    s_state = ShellState(0.0, u, disp(v), disp(a), zeros, zeros, np.zeros(model.n_nodes), 0.0)
+    edges = c.wake_edges(U)
+    steady = vl.steady(alpha, U, rho, slope=iface.E_slope @ static.uz, wake_length=edges[-1])
+    g0 = steady.gamma + G
+    a_state = AeroState(gamma=g0, gamma_prev=g0.copy(),
+                        wake_gamma=steady.gamma[system.ops.te][None, :] + W,
+                        wake_edges=edges, U_inf=U, time=0.0, step_count=0)
+
+    def modal(state):
+        d = np.zeros_like(state.u)
+        d[:, :3] = state.u[:, :3] - u0[:, :3]
+        d[:, 3:] = rotation_vector(rotation_matrix(state.u[:, 3:]) @ R0.transpose(0, 2, 1))
+        return phi.T @ (mass * d.reshape(-1)[free])
+
+    history = [modal(s_state)]
+    for _ in range(n_steps):
+        guess = np.concatenate([s_state.u[:, 2] + dt * s_state.v[:, 2], s_state.v[:, 2]])
+        previous_residual, omega = None, 0.5
+        for it in range(60):
+            uz, vz = np.split(guess, 2)
+            new_a, out = vl.step(a_state, iface.step_inputs(U, rho, alpha, uz, vz), dt)
+            new_s, _ = model.step(s_state, iface.P @ out.dp, dt, tol=1e-10)
+            result = np.concatenate([new_s.u[:, 2], new_s.v[:, 2]])
+            residual = result - guess
+            scale = np.abs(result[:model.n_nodes] - u0[:, 2]).max() + 1e-30
+            if np.abs(residual[:model.n_nodes]).max() < 1e-9 * scale:
+                break
+            if previous_residual is not None:
+                d = residual - previous_residual
+                omega = -omega * (previous_residual @ d) / (d @ d)
+            guess = guess + omega * residual
+            previous_residual = residual
+        else:
+            raise AssertionError("the coupled step did not converge")
+        s_state, a_state = new_s, new_a
+        history.append(modal(s_state))
+    return np.array(history)
+
+
+def _prony_pair(y):
+    """Discrete eigenvalue z of a response y (n_steps, n) made of one mode Re(c z^n):
+    least squares for y_(n+1) = 2 Re z y_n - |z|^2 y_(n-1)."""
+    A = np.stack([y[1:-1].reshape(-1), -y[:-2].reshape(-1)], axis=1)
+    (a1, a2), *_ = np.linalg.lstsq(A, y[2:].reshape(-1), rcond=None)
+    return complex(0.5 * a1, math.sqrt(max(a2 - 0.25 * a1 * a1, 0.0)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha_deg", [0.0, 2.0])
+def test_eigenvalue_predicts_the_decay_of_the_coupled_cores(coarse, alpha_deg):
+    """Below the flutter speed, the real cores started from the equilibrium plus a small
+    eigen-motion of the least stable aeroelastic branch decay with that eigenvalue."""
+    analysis = fl.FlutterAnalysis(coarse, alpha_deg, n_modes=12)
+    system, static = analysis.system(11.0)
+    z, x, _, _ = fl.initial_branches(system)
+    k = int(np.argmax(np.abs(z[:4])))          # the least stable of the low branches
+    history = _coupled_run(analysis, system, static, z[k], x[k], 300,
+                           eps=1e-4 * analysis.cores.model.thickness / np.abs(x[k][:12]).max())
+    z_fit = _prony_pair(history[50:])
+    g_lin, _, f_lin = fl.continuous(np.array([z[k]]), system.dt)
+    g_fit, _, f_fit = fl.continuous(np.array([z_fit]), system.dt)
+    assert abs(f_fit[0] - f_lin[0]) < 0.002 * f_lin[0]
+    assert abs(g_fit[0] - g_lin[0]) < 0.02 * abs(g_lin[0])
+
+
+# -- the command line ----------------------------------------------------------------------
+def _parse(argv):
+    parser = argparse.ArgumentParser()
+    fl.add_parser(parser.add_subparsers(dest="command"))
+    return parser.parse_args(argv)
+
+
+def test_json_output_has_exactly_the_contract_keys(tmp_path, capsys):
+    cfg = tmp_path / "coarse.toml"
+    cfg.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
+    args = _parse(["flutter", "--config", str(cfg), "--speeds", "14,18,22", "--modes", "4",
+                   "--json", "--out", str(tmp_path / "out")])
+    assert fl.run(args) == 0
+    out = capsys.readouterr().out
+    data = json.loads(out)
+    assert set(data) == {"alpha_deg", "bc", "theory", "flutter_speed",
+                         "flutter_frequency_hz", "modes", "points"}
+    assert data["modes"] == 4 and [p["U"] for p in data["points"]] == [14.0, 18.0, 22.0]
+    assert all(set(p) == {"U", "damping_ratios", "frequencies_hz"} for p in data["points"])
+    assert all(len(p["damping_ratios"]) == 4 for p in data["points"])
+    for name in ("flutter.json", "damping_frequency.png", "root_locus.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
+    assert json.loads((tmp_path / "out" / "flutter.json").read_text()) == data
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--speeds", "10,-5"], "positive"),
+    (["--speeds", "0:10:1"], "positive"),
+    (["--speeds", "20:10:1"], "below"),
+    (["--speeds", "10:20:0"], "step"),
+    (["--speeds", "fast"], "comma-separated"),
+    (["--alpha", "20"], "[-15.0, 15.0]"),
+    (["--modes", "0"], ">= 1"),
+])
+def test_bad_input_gives_a_clear_error(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        _parse(["flutter"] + argv)
+    assert message in capsys.readouterr().err
+
+
+def test_speed_ranges():
+    assert fl.parse_speeds("10:12:0.5") == [10.0, 10.5, 11.0, 11.5, 12.0]
+    assert fl.parse_speeds("20, 25,30") == [20.0, 25.0, 30.0]
+    with pytest.raises(fl.FlutterError, match="increase"):
+        fl.check_speeds([20.0, 10.0])
