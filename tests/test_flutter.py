@@ -213,7 +213,7 @@ def _coupled_run(analysis, system, static, z, x, n_steps, eps):
         for it in range(60):
             uz, vz = np.split(guess, 2)
             new_a, out = vl.step(a_state, iface.step_inputs(U, rho, alpha, uz, vz), dt)
-            new_s, _ = model.step(s_state, iface.P @ out.dp, dt, tol=1e-10)
+            new_s, _ = model.step(s_state, iface.P @ out.dp, dt, tol=1e-7)
             result = np.concatenate([new_s.u[:, 2], new_s.v[:, 2]])
             residual = result - guess
             scale = np.abs(result[:model.n_nodes] - u0[:, 2]).max() + 1e-30
@@ -239,22 +239,27 @@ def _prony_pair(y):
     return complex(0.5 * a1, math.sqrt(max(a2 - 0.25 * a1 * a1, 0.0)))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("alpha_deg", [0.0, 2.0])
-def test_eigenvalue_predicts_the_decay_of_the_coupled_cores(coarse, alpha_deg):
-    """Below the flutter speed, the real cores started from the equilibrium plus a small
-    eigen-motion of the least stable aeroelastic branch decay with that eigenvalue."""
+@pytest.mark.parametrize("alpha_deg, branch", [
+    pytest.param(0.0, 3, marks=pytest.mark.slow), pytest.param(2.0, 1, marks=pytest.mark.slow),
+    (2.0, 3)])
+def test_eigenvalue_predicts_the_decay_of_the_coupled_cores(coarse, alpha_deg, branch):
+    """Below the bending-torsion flutter speed (coarse wing, U = 11 m/s), the real cores
+    (VortexLattice.step and ShellModel.step, tightly coupled), started from the static
+    aeroelastic equilibrium plus a small eigen-motion of a branch of the 12-mode
+    linearisation, decay at that branch's rate and oscillate at its frequency. At
+    alpha = 2 deg this checks the linearisation about the deformed state: follower-load
+    and geometric stiffness, deformed modes, the pressure forces on the deformed surface."""
     analysis = fl.FlutterAnalysis(coarse, alpha_deg, n_modes=12)
     system, static = analysis.system(11.0)
     z, x, _, _ = fl.initial_branches(system)
-    k = int(np.argmax(np.abs(z[:4])))          # the least stable of the low branches
-    history = _coupled_run(analysis, system, static, z[k], x[k], 300,
-                           eps=1e-4 * analysis.cores.model.thickness / np.abs(x[k][:12]).max())
-    z_fit = _prony_pair(history[50:])
-    g_lin, _, f_lin = fl.continuous(np.array([z[k]]), system.dt)
+    history = _coupled_run(analysis, system, static, z[branch], x[branch], 300,
+                           eps=1e-3 * analysis.cores.model.thickness
+                           / np.abs(x[branch][:12]).max())
+    z_fit = _prony_pair(history[20:])
+    g_lin, _, f_lin = fl.continuous(z[branch:branch + 1], system.dt)
     g_fit, _, f_fit = fl.continuous(np.array([z_fit]), system.dt)
-    assert abs(f_fit[0] - f_lin[0]) < 0.002 * f_lin[0]
-    assert abs(g_fit[0] - g_lin[0]) < 0.02 * abs(g_lin[0])
+    assert abs(f_fit[0] - f_lin[0]) < 1e-4 * f_lin[0]
+    assert abs(g_fit[0] - g_lin[0]) < 0.01 * abs(g_lin[0])
 
 
 # -- the command line ----------------------------------------------------------------------
@@ -302,3 +307,22 @@ def test_speed_ranges():
     assert fl.parse_speeds("20, 25,30") == [20.0, 25.0, 30.0]
     with pytest.raises(fl.FlutterError, match="increase"):
         fl.check_speeds([20.0, 10.0])
+
+
+if __name__ == "__main__":     # diagnostics of the time-domain cross-check
+    import sys
+    import time
+    cfg = config_from_dict(COARSE)
+    analysis = fl.FlutterAnalysis(cfg, float(sys.argv[1]), n_modes=12)
+    system, static = analysis.system(float(sys.argv[2]))
+    z, x, _, _ = fl.initial_branches(system)
+    g, zeta, f = fl.continuous(z, system.dt)
+    print("branches", np.round(f, 2), np.round(zeta, 4))
+    k = int(np.argmax(np.abs(z[:4])))
+    t = time.time()
+    h = _coupled_run(analysis, system, static, z[k], x[k], int(sys.argv[3]),
+                     eps=1e-3 * analysis.cores.model.thickness / np.abs(x[k][:12]).max())
+    print("time", time.time() - t)
+    for start in (0, 20, 50, 100):
+        zf = _prony_pair(h[start:])
+        print(start, fl.continuous(np.array([zf]), system.dt), fl.continuous(z[k:k + 1], system.dt))
