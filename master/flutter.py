@@ -315,6 +315,17 @@ class AeroelasticSystem:
         cols = [self.step(e) for e in np.eye(n)]
         return np.array(cols).T
 
+    def dominant_eigenvalues(self, k: int = 40, tol: float = 1e-10) -> np.ndarray:
+        """The k largest-modulus eigenvalues of the full system by Arnoldi (ARPACK, 'LM')
+        on the matrix-free step: an independent check that no eigenvalue outside the
+        tracked branches approaches the unit circle (the wake's sit well inside it)."""
+        import scipy.sparse.linalg as spla
+
+        n = self.state_size()
+        op = spla.LinearOperator((n, n), matvec=self.step, dtype=float)
+        return spla.eigs(op, k=k, which="LM", return_eigenvectors=False, tol=tol,
+                         maxiter=20 * n)
+
     def eigen_state(self, z: complex, x: np.ndarray) -> np.ndarray:
         """Full complex state of the eigen-motion (z, x): bound and wake circulation."""
         n = self._n
