@@ -223,11 +223,13 @@ def divergence_ratio(problem: _Problem, u: np.ndarray, p: np.ndarray) -> float:
 def static_aeroelastic(config: Config, alpha_deg: float, U: float,
                        root_bc: str | None = None, theory: str | None = None, *,
                        cores: CorePieces | None = None, tol: float = 1e-9,
-                       max_iterations: int = 25, check_divergence: bool = True
-                       ) -> StaticSolution:
+                       max_iterations: int = 25, check_divergence: bool = True,
+                       u0: np.ndarray | None = None) -> StaticSolution:
     """Nonlinear static aeroelastic equilibrium at alpha_deg (deg) and U (m/s).
 
     ``cores`` reuses the built cores (they must match config, root_bc and theory).
+    ``u0`` (n_nodes, 6), e.g. the solution at a nearby speed, starts Newton at the full
+    alpha; where that fails the solve restarts from the flat plate with continuation.
     ``tol`` bounds max |r| / max |f_p| (relative residual) at the solution. Raises
     :class:`StaticConvergenceError` if Newton fails even with small alpha increments and
     :class:`StaticDivergenceError` if the equilibrium is statically unstable.
@@ -243,6 +245,11 @@ def static_aeroelastic(config: Config, alpha_deg: float, U: float,
     alpha = math.radians(alpha_deg)
     u = np.zeros((cores.model.n_nodes, 6))
     done, increment, iterations, steps = 0.0, 1.0, 0, 0
+    if u0 is not None:
+        trial = _newton(problem, alpha, np.array(u0, dtype=float), tol, max_iterations)
+        if trial is not None:
+            u, iterations, _ = trial
+            done, steps = 1.0, 1
     while done < 1.0 - 1e-12:
         target = min(1.0, done + increment)
         trial = _newton(problem, target * alpha, u, tol, max_iterations)

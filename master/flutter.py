@@ -479,6 +479,7 @@ class FlutterAnalysis:
         self.ops = LatticeOperators(self.cores.vl)
         self.n_sub = max(1, math.ceil(config.aero.dt / config.structure.max_substep - 1e-9))
         self._flat: tuple[StaticSolution, ModalStructure] | None = None
+        self._statics: list[StaticSolution] = []      # warm starts for nearby speeds
 
     def system(self, U: float) -> tuple[AeroelasticSystem, StaticSolution]:
         """The linear system about the equilibrium at speed U (m/s)."""
@@ -487,7 +488,10 @@ class FlutterAnalysis:
             static, structure = self._flat       # the flat plate at every speed
             static = static_aeroelastic(self.config, 0.0, U, cores=c, check_divergence=False)
         else:
-            static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c)
+            near = min(self._statics, key=lambda s: abs(s.U - U), default=None)
+            static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
+                                        u0=None if near is None else near.u)
+            self._statics.append(static)
             structure = wing_structure(c, static, self.n_modes)
             if self.alpha_deg == 0.0:
                 self._flat = (static, structure)

@@ -153,14 +153,18 @@ def test_alpha_zero_is_the_same_for_every_theory_and_root_condition(coarse):
 def test_more_modes_do_not_move_the_flutter_speed(coarse):
     """Coarse wing, alpha = 0: the bending-torsion flutter speed and frequency with 8,
     12 and 16 deformed-state modes agree to 0.1 % (the coarse mesh's weak single-mode
-    instability near 55 Hz starts below these speeds and is not a crossing here)."""
-    results = [fl.flutter(coarse, 0.0, speeds=[19.0, 21.5], n_modes=n)
+    instability near 55 Hz starts below these speeds and is not a crossing here), and so
+    do the two lowest branches' eigenvalues."""
+    results = [fl.flutter(coarse, 0.0, speeds=[19.0, 21.5], n_modes=n, refine=False)
                for n in (8, 12, 16)]
     speeds = np.array([r.flutter_speed for r in results])
     freqs = np.array([r.flutter_frequency_hz for r in results])
     assert np.all(np.abs(speeds / speeds[-1] - 1) < 1e-3)
     assert np.all(np.abs(freqs / freqs[-1] - 1) < 1e-3)
     assert all(r.coalescing_modes[0]["mode"] in (1, 2) for r in results)
+    for r in results[:-1]:
+        for p, ref in zip(r.points, results[-1].points):
+            np.testing.assert_allclose(np.log(p.z[:2]), np.log(ref.z[:2]), rtol=2e-3)
 
 
 # -- the real cores stepped in time ------------------------------------------------------------
