@@ -118,15 +118,37 @@ def pressure_force_matrix(model, u: np.ndarray) -> np.ndarray:
     return F
 
 
-def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int
-                   ) -> ModalStructure:
-    """The wing's :class:`ModalStructure` about the equilibrium ``static``."""
+def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
+                   reference: np.ndarray | None = None, extra: int = 4) -> ModalStructure:
+    """The wing's :class:`ModalStructure` about the equilibrium ``static``.
+
+    Without ``reference`` the basis is the n_modes lowest modes of the deformed state.
+    With ``reference`` (n_modes, n_nodes, 6), the basis at a nearby speed, it is the
+    n_modes of the lowest n_modes + ``extra`` that match those best (MAC, one to one): the
+    deformed modes near the top of the basis change order with the speed, and a basis
+    that swapped one mode for another would break the branches' continuity.
+    """
     from .cli import describe_mode
 
     model, iface = cores.model, cores.iface
     free = model.assembler.free_ids
     u0, p0 = static.u, static.p
-    f_hz, shapes = model.modes(n_modes, u0, p0)
+    if reference is None:
+        f_hz, shapes = model.modes(n_modes, u0, p0)
+    else:
+        f_all, all_shapes = model.modes(n_modes + extra, u0, p0)
+        a = all_shapes.reshape(len(f_all), -1)
+        b = reference.reshape(n_modes, -1)
+        overlap = (a @ b.T) ** 2 / np.outer((a * a).sum(1), (b * b).sum(1))
+        chosen: list[int] = []
+        for _ in range(n_modes):
+            masked = overlap.copy()
+            masked[chosen] = -1.0
+            i, j = np.unravel_index(np.argmax(masked), masked.shape)
+            chosen.append(int(i))
+            overlap[:, j] = -1.0
+        keep = np.sort(chosen)
+        f_hz, shapes = f_all[keep], all_shapes[keep]
     phi = shapes.reshape(n_modes, -1)[:, free].T                     # (n_free, n_m)
     K_t = model.tangent_matrix(u0, None, p0)
     K = phi.T @ (K_t @ phi)
@@ -454,6 +476,7 @@ class FlutterResult:
     seconds_per_point: float = 0.0
     labels: tuple[str, ...] = ()
     base_frequencies_hz: list[float] = field(default_factory=list)
+    crossings: list[dict] = field(default_factory=list)
 
     def summary(self) -> dict:
         """The ``--json`` object (exactly the contract's keys)."""
@@ -478,23 +501,26 @@ class FlutterAnalysis:
         self.cores = CorePieces(config, root_bc, theory)
         self.ops = LatticeOperators(self.cores.vl)
         self.n_sub = max(1, math.ceil(config.aero.dt / config.structure.max_substep - 1e-9))
-        self._flat: tuple[StaticSolution, ModalStructure] | None = None
-        self._statics: list[StaticSolution] = []      # warm starts for nearby speeds
+        self._flat: ModalStructure | None = None
+        # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
+        self._solved: list[tuple[StaticSolution, ModalStructure]] = []
 
     def system(self, U: float) -> tuple[AeroelasticSystem, StaticSolution]:
         """The linear system about the equilibrium at speed U (m/s)."""
         c = self.cores
-        if self.alpha_deg == 0.0 and self._flat is not None:
-            static, structure = self._flat       # the flat plate at every speed
+        if self.alpha_deg == 0.0:
+            # the flat plate at every speed: one structure serves the whole sweep
             static = static_aeroelastic(self.config, 0.0, U, cores=c, check_divergence=False)
+            if self._flat is None:
+                self._flat = wing_structure(c, static, self.n_modes)
+            structure = self._flat
         else:
-            near = min(self._statics, key=lambda s: abs(s.U - U), default=None)
+            near = min(self._solved, key=lambda s: abs(s[0].U - U), default=None)
             static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
-                                        u0=None if near is None else near.u)
-            self._statics.append(static)
-            structure = wing_structure(c, static, self.n_modes)
-            if self.alpha_deg == 0.0:
-                self._flat = (static, structure)
+                                        u0=None if near is None else near[0].u)
+            structure = wing_structure(c, static, self.n_modes,
+                                       reference=None if near is None else near[1].shapes)
+            self._solved.append((static, structure))
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 
     def point(self, U: float, previous: SpeedPoint | None, guess=None) -> SpeedPoint:
@@ -550,6 +576,7 @@ class FlutterAnalysis:
 
     def _onset(self, result: FlutterResult, refine: bool) -> None:
         pts = result.points
+        result.crossings = all_crossings(pts)
         for a, b in zip(pts[:-1], pts[1:]):
             ga, gb = a.growth, b.growth
             crossing = np.flatnonzero((ga < 0) & (gb >= 0))
@@ -603,6 +630,22 @@ class FlutterAnalysis:
                 side = 1
             U = lo.U + g_lo / (g_lo - g_hi) * (hi.U - lo.U)
         return U, float(p.frequencies_hz[k])
+
+
+def all_crossings(points: list[SpeedPoint]) -> list[dict]:
+    """Every branch's crossings of the unit circle between the speed points, linearly
+    interpolated in the growth rate: {"branch", "U", "frequency_hz", "direction"}
+    (direction +1 destabilising, -1 restabilising), in order of speed."""
+    out = []
+    for a, b in zip(points[:-1], points[1:]):
+        ga, gb = a.growth, b.growth
+        for k in np.flatnonzero(np.sign(ga) != np.sign(gb)):
+            w = ga[k] / (ga[k] - gb[k])
+            out.append({"branch": int(k + 1), "U": float(a.U + w * (b.U - a.U)),
+                        "frequency_hz": float(a.frequencies_hz[k] + w * (
+                            b.frequencies_hz[k] - a.frequencies_hz[k])),
+                        "direction": 1 if gb[k] > ga[k] else -1})
+    return sorted(out, key=lambda c: c["U"])
 
 
 class _StepTooLarge(Exception):
@@ -773,6 +816,10 @@ def report_text(result: FlutterResult) -> str:
         for m in result.coalescing_modes:
             lines.append(f"  mode {m['mode']:2d} ({m['frequency_hz']:.2f} Hz, {m['shape']}): "
                          f"{100 * m['participation']:.1f} %")
+    for c in result.crossings:
+        word = "unstable" if c["direction"] > 0 else "stable again"
+        lines.append(f"  branch {c['branch']:2d} {word} at {c['U']:.2f} m/s, "
+                     f"{c['frequency_hz']:.2f} Hz (interpolated)")
     lines.append(f"{'U (m/s)':>8}  least stable: {'f (Hz)':>8} {'zeta':>9}")
     for p in result.points:
         k = int(np.argmax(p.growth))
