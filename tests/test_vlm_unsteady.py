@@ -98,7 +98,9 @@ def test_impulsive_start_converges_to_steady(small):
 
 
 def test_wake_matrix_is_built_once_at_constant_speed_and_on_speed_change(small):
-    vl = VortexLattice.delta_wing(n_chord=6, n_span=6)
+    # the exact wake model's cache (the default table model never assembles A_w: see
+    # tests/test_vlm_wake.py); the shedding geometry checked here is the same for both
+    vl = VortexLattice.delta_wing(n_chord=6, n_span=6, wake_model="exact")
     state = vl.initial_state(U, DT)
     state, _ = run(vl, state, StepInputs(U, RHO, alpha=0.01), 10)
     assert vl.wake_builds == 1

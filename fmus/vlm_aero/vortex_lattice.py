@@ -19,8 +19,24 @@ Each step, at t_(n+1) = t_n + dt with speed U:
 
 Γ_TE^n convected at the start of the next step makes the trailing-edge segment carry
 Γ_TE^(n+1) − Γ_TE^n: the shed starting vorticity of Katz & Plotkin (2001) §13.8.
-While U and dt are constant the wake rows sit at fixed offsets k·U·dt, so A_w is a fixed
-matrix; it is cached keyed on the exact row-edge offsets and rebuilt when they change.
+
+The wake term A_w Γ_w (``wake_model``):
+
+- ``"table"`` (default): the planar wake is a sum of semi-infinite horseshoes, one per
+  spanwise row edge, whose influence R(s) depends on the edge's offset s only; R is
+  tabulated once per lattice and interpolated (:mod:`wake`). The cost per step is the
+  same for any history of step sizes and speeds (speed changes, odd or halved steps), and
+  the upwash agrees with the exact A_w to about 1e-9 (relative; measured in the tests).
+- ``"exact"``: A_w assembled from the row edges, cached keyed on their exact bytes. While
+  U and dt are constant the offsets repeat bit for bit and A_w is built once; any other
+  history rebuilds it every step until the irregular rows have left. The reference.
+
+Within one step the wake term depends on the state and U·dt only, not on the inputs
+slope, vz, alpha: it is kept for the latest (state, U·dt), so a master repeating a step
+from the same state with other inputs (coupling subiterations) skips it.
+
+Sizes are bounded: a speed and step whose rows U·dt would fill the wake with more than
+:data:`MAX_WAKE_ROWS` rows are refused with :class:`VlmInputError`.
 """
 
 from __future__ import annotations
@@ -36,6 +52,7 @@ import scipy.linalg
 
 from .errors import VlmInputError
 from .influence import bound_influence, steady_influence, wake_influence
+from .wake import WakeTable, edge_strengths, shedding_distance
 from .lattice import Lattice, build_lattice, delta_wing_corners, trapezoidal_wing_corners
 from .loads import integrate_loads, pressure_jump
 from .state import (AeroState, StepInputs, StepOutputs, finite, finite_array,
@@ -47,6 +64,18 @@ logger = logging.getLogger(__name__)
 CORE_FRACTION = 1e-6
 #: "infinite" steady wake length as a multiple of the planform size
 _INFINITE_WAKE = 1e6
+#: most wake rows a speed and step may imply (wake length / (U·dt)); beyond, the state,
+#: its copies and the shedding would grow without useful accuracy (rows far shorter than
+#: a panel), so :meth:`VortexLattice.initial_state` and :meth:`VortexLattice.step` refuse
+MAX_WAKE_ROWS = 10000
+#: wake models of :class:`VortexLattice` (see the module docstring)
+WAKE_MODELS = ("table", "exact")
+#: wake table: node spacing in ln(1 + s/s_ref), Lagrange degree, and the interpolation
+#: error (relative, per offset) checked when the table is built; du is halved (at most
+#: twice) until the check passes
+TABLE_DU = 0.1
+TABLE_ORDER = 7
+TABLE_TOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -69,12 +98,15 @@ class VortexLattice:
     as in :func:`lattice.build_lattice`. ``symmetric`` mirrors the wing in y = 0 (the
     paper's wing is mounted on the tunnel wall at its root). ``wake_chords``: wake length
     in reference (root) chords. ``core_radius`` defaults to 1e-6 reference chords.
+    ``wake_model`` is ``"table"`` or ``"exact"`` (module docstring); ``wake_cache_size``
+    is the number of exact A_w patterns kept by :meth:`wake_matrix`.
     """
 
     def __init__(self, corners: np.ndarray, *, wake_chords: float = 4.0,
                  symmetric: bool = False, reference_chord: float | None = None,
                  moment_reference: tuple[float, float] = (0.0, 0.0),
-                 core_radius: float | None = None, wake_cache_size: int = 4) -> None:
+                 core_radius: float | None = None, wake_cache_size: int = 4,
+                 wake_model: str = "table") -> None:
         t0 = _time.perf_counter()
         self.lattice: Lattice = build_lattice(corners, symmetric=symmetric,
                                               reference_chord=reference_chord,
@@ -86,6 +118,12 @@ class VortexLattice:
         if isinstance(wake_cache_size, bool) or int(wake_cache_size) < 1:
             raise VlmInputError(f"wake_cache_size = {wake_cache_size!r}: must be >= 1")
         self._wake_cache_size = int(wake_cache_size)
+        if wake_model not in WAKE_MODELS:
+            raise VlmInputError(f"wake_model = {wake_model!r}: must be one of {WAKE_MODELS}")
+        self.wake_model = wake_model
+        self._wake_table: WakeTable | None = None
+        self._wake_term: tuple[bytes, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.wake_term_reuses = 0       # steps that reused the wake term (diagnostic)
         self._wake_cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self._steady_lu: dict[float, tuple] = {}
         self.wake_builds = 0            # number of A_w assemblies so far (diagnostic)
@@ -206,22 +244,22 @@ class VortexLattice:
             raise VlmInputError("initial_state: give both U_inf and dt, or neither")
         U_inf = finite_positive("U_inf", U_inf)
         dt = finite_positive("dt", dt)
-        edges, wake_gamma = empty.wake_edges, empty.wake_gamma
-        while True:
-            grown_edges, grown_gamma = self._shed(edges, wake_gamma, np.zeros(self.n_span),
-                                                  U_inf * dt)
-            if len(grown_edges) == len(edges):
-                break
-            edges, wake_gamma = grown_edges, grown_gamma
+        row = self._row_length(U_inf, dt)
+        # the offsets repeated shedding at this U·dt reaches: edge k is h added k times
+        # (np.cumsum adds in sequence, so the values are bitwise those of the steps)
+        n_max = int(math.ceil(self.wake_length / row)) + 2
+        offsets = np.concatenate(([0.0], np.cumsum(np.full(n_max, row))))
+        n_rows = int(np.count_nonzero(offsets[:-1] < self.wake_length))
+        edges = offsets[:n_rows + 1]
+        wake_gamma = np.zeros((n_rows, self.n_span))
         gamma = np.zeros(self.n_panels)
         if steady_alpha is not None:
             alpha = finite("steady_alpha", steady_alpha)
             slope = self._collocation_array("slope", slope)
             a_fixed = bound_influence(self.lattice, self.core_radius)
-            a_w = self.wake_matrix(edges).reshape(self.n_panels, -1, self.n_span)
-            a_fixed[:, self._te] += a_w.sum(axis=1)
+            a_fixed[:, self._te] += self._uniform_wake_influence(edges)
             gamma = scipy.linalg.solve(a_fixed, -U_inf * (alpha - slope))
-            wake_gamma = np.repeat(gamma[self._te][None, :], len(edges) - 1, axis=0)
+            wake_gamma = np.repeat(gamma[self._te][None, :], n_rows, axis=0)
         return AeroState(gamma=gamma, gamma_prev=gamma.copy(), wake_gamma=wake_gamma,
                          wake_edges=edges, U_inf=U_inf if steady_alpha is not None else 0.0,
                          time=0.0, step_count=0)
@@ -240,12 +278,10 @@ class VortexLattice:
         slope = self._collocation_array("slope", inputs.slope)
         vz = self._collocation_array("vz", inputs.vz)
         self._check_state(state)
+        row = self._row_length(U, dt)
 
-        edges, wake_gamma = self._shed(state.wake_edges, state.wake_gamma,
-                                       state.gamma[self._te], U * dt)
-        rhs = -U * (alpha - slope) + vz
-        if len(wake_gamma):
-            rhs = rhs - self.wake_matrix(edges) @ wake_gamma.reshape(-1)
+        edges, wake_gamma, w_wake = self._shed_wake(state, row)
+        rhs = -U * (alpha - slope) + vz - w_wake
         gamma = scipy.linalg.lu_solve(self._lu_b, rhs, check_finite=False)
         dp = pressure_jump(self.lattice, gamma, (gamma - state.gamma) / dt, U, rho)
         loads = integrate_loads(self.lattice, dp, U, rho)
@@ -257,8 +293,46 @@ class VortexLattice:
                               rolling_moment=loads.rolling_moment)
         return new_state, outputs
 
+    def wake_upwash(self, wake_edges: np.ndarray, wake_gamma: np.ndarray) -> np.ndarray:
+        """(n_panels,) m/s: A_w Γ_w, the wake's upwash at the collocation points for rows
+        between ``wake_edges`` (n_rows+1,) m carrying ``wake_gamma`` (n_rows, n_span) m²/s,
+        with this lattice's ``wake_model``."""
+        wake_gamma = np.asarray(wake_gamma, dtype=np.float64)
+        if wake_gamma.shape[0] == 0:
+            return np.zeros(self.n_panels)
+        if self.wake_model == "exact":
+            return self.wake_matrix(wake_edges) @ wake_gamma.reshape(-1)
+        return self.wake_table(float(wake_edges[-1])).upwash(wake_edges,
+                                                              edge_strengths(wake_gamma))
+
+    def wake_table(self, s_max: float = 0.0) -> WakeTable:
+        """The lattice's table of R(s) (:mod:`wake`), built on first use and extended to
+        offsets ``s_max`` (m) when needed. The first build checks the interpolation error
+        at midpoints between nodes and refines the grid until it is below TABLE_TOL."""
+        table = self._wake_table
+        if table is None:
+            s_ref = shedding_distance(self.lattice)
+            if not s_ref > 0.0:
+                raise VlmInputError("a collocation point lies on the shedding line: the "
+                                    "lattice is degenerate")
+            for refinement in range(3):
+                table = WakeTable(self.lattice, self.core_radius, s_ref,
+                                  TABLE_DU / 2 ** refinement, TABLE_ORDER)
+                table.reserve(1.25 * self.wake_length)
+                sample = np.arange(0, table.n_nodes - table.order - 1, 4) + 0.5
+                error = table.interpolation_error(sample)
+                if error <= TABLE_TOL:
+                    break
+                logger.warning("wake table: interpolation error %.2g > %.2g with du = %g; "
+                               "refining", error, TABLE_TOL, table.du)
+            logger.debug("wake table: %d nodes, du = %g, error %.2g, %.1f MB, %.3f s",
+                         table.n_nodes, table.du, error, table.nbytes / 1e6, table.build_s)
+            self._wake_table = table
+        table.reserve(s_max)
+        return table
+
     def wake_matrix(self, wake_edges: np.ndarray) -> np.ndarray:
-        """A_w (n_panels, n_rows·n_span) for row edges ``wake_edges``, from the cache.
+        """Exact A_w (n_panels, n_rows·n_span) for row edges ``wake_edges``, from the cache.
 
         The cache is keyed on the exact bytes of the edge offsets, so a constant U·dt (whose
         offsets repeat bit for bit) never rebuilds. Do not modify the returned array.
@@ -291,6 +365,50 @@ class VortexLattice:
         return state_from_arrays(arrays, n_panels=self.n_panels, n_span=self.n_span)
 
     # -- helpers ------------------------------------------------------------------------
+    def _row_length(self, U: float, dt: float) -> float:
+        """U·dt (m), refused (VlmInputError) when the wake would need more than
+        MAX_WAKE_ROWS rows of it."""
+        row = U * dt
+        rows = self.wake_length / row if row > 0.0 else math.inf
+        if not rows <= MAX_WAKE_ROWS:
+            raise VlmInputError(
+                f"U_inf = {U!r} m/s and dt = {dt!r} s shed wake rows of U_inf·dt = "
+                f"{row:.3g} m: the {self.wake_length:.4g} m wake ({self.wake_chords:g} "
+                f"chords) would hold {rows:.3g} rows, more than MAX_WAKE_ROWS = "
+                f"{MAX_WAKE_ROWS}; raise U_inf or dt (U_inf·dt >= "
+                f"{self.wake_length / MAX_WAKE_ROWS:.3g} m) or shorten wake_chords")
+        return row
+
+    def _shed_wake(self, state: AeroState, row: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Shed and convect the wake of ``state`` by ``row`` (m); return the new edges,
+        wake circulation and the wake's upwash at the collocation points. The result of
+        the latest call is kept and returned (as copies) when state and row repeat
+        bitwise, which is what the inputs-only changes of subiterations do."""
+        gamma_te = state.gamma[self._te]
+        key = b"".join((np.float64(row).tobytes(), state.wake_edges.tobytes(),
+                        gamma_te.tobytes(), state.wake_gamma.tobytes()))
+        cached = self._wake_term
+        if cached is not None and cached[0] == key:
+            self.wake_term_reuses += 1
+            return cached[1].copy(), cached[2].copy(), cached[3]
+        edges, wake_gamma = self._shed(state.wake_edges, state.wake_gamma, gamma_te, row)
+        w_wake = self.wake_upwash(edges, wake_gamma)
+        w_wake.setflags(write=False)
+        self._wake_term = (key, edges.copy(), wake_gamma.copy(), w_wake)
+        return edges, wake_gamma, w_wake
+
+    def _uniform_wake_influence(self, edges: np.ndarray) -> np.ndarray:
+        """(n_panels, n_span) upwash of the wake rows between ``edges`` when every row of
+        strip j carries the unit circulation (the steady wake of strip j's TE ring)."""
+        n_rows = len(edges) - 1
+        if self.wake_model == "exact":
+            a_w = self.wake_matrix(edges).reshape(self.n_panels, n_rows, self.n_span)
+            return a_w.sum(axis=1)
+        g = np.zeros((2, self.n_span, self.n_span))      # interior edges carry nothing
+        g[0], g[1] = np.eye(self.n_span), -np.eye(self.n_span)
+        return self.wake_table(float(edges[-1])).upwash(edges[[0, -1]], g)
+
     def _shed(self, edges: np.ndarray, wake_gamma: np.ndarray, gamma_te: np.ndarray,
               row_length: float) -> tuple[np.ndarray, np.ndarray]:
         """Convect the wake by ``row_length``, shed a new row with ``gamma_te``, truncate."""
