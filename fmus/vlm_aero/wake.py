@@ -27,6 +27,7 @@ circulation in m²/s, upwash in m/s.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time as _time
@@ -115,20 +116,32 @@ def shedding_distance(lattice: Lattice) -> float:
     return float(d.min())
 
 
+@functools.lru_cache(maxsize=None)
+def _lagrange_denominators(order: int) -> np.ndarray:
+    """c_k = 1/Π_(m≠k)(k − m), k = 0 … order (the integer nodes' barycentric weights)."""
+    k = np.arange(order + 1)
+    diff = (k[:, None] - k[None, :]).astype(float)
+    np.fill_diagonal(diff, 1.0)
+    return 1.0 / diff.prod(axis=1)
+
+
 def lagrange_weights(u: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
     """Local Lagrange interpolation on the integer grid: for each u (n,) >= 0 the first node
     index m0 (n,) and the weights (n, order+1) of nodes m0 … m0+order, the stencil centred
-    on u's interval (one-sided near 0). A u on a node gets weight 1 there, 0 elsewhere."""
+    on u's interval (one-sided near 0). A u on a node gets weight 1 there, 0 elsewhere.
+
+    w_k = c_k · Π_(m<k)(t − m) · Π_(m>k)(t − m), t = u − m0, c_k = 1/Π_(m≠k)(k − m).
+    """
     u = np.asarray(u, float)
     m0 = np.maximum(np.floor(u).astype(np.int64) - (order - 1) // 2, 0)
-    t = u - m0                                              # position in the stencil, (n,)
-    diff = t[:, None] - np.arange(order + 1, dtype=float)[None, :]      # (n, p+1)
-    w = np.ones((len(u), order + 1))
-    for k in range(order + 1):
-        for m in range(order + 1):
-            if m != k:
-                w[:, k] *= diff[:, m] / (k - m)
-    return m0, w
+    nodes = np.arange(order + 1)
+    c = _lagrange_denominators(order)
+    diff = (u - m0)[:, None] - nodes[None, :]                         # (n, p+1)
+    left = np.ones_like(diff)
+    right = np.ones_like(diff)
+    left[:, 1:] = np.cumprod(diff[:, :-1], axis=1)
+    right[:, :-1] = np.cumprod(diff[:, :0:-1], axis=1)[:, ::-1]
+    return m0, c[None, :] * left * right
 
 
 class WakeTable:
@@ -187,20 +200,20 @@ class WakeTable:
 
     def project(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Node strengths y (n_used, n_s, …) = Σ_i φ_m(s_i) g_i of strengths ``g``
-        (n_e, n_s, …) on edges at offsets ``edges`` (n_e,) m; n_used follows from the
-        largest offset. Sums run in edge order (deterministic)."""
+        (n_e, n_s, …) on edges at increasing offsets ``edges`` (n_e,) m; n_used follows
+        from the largest offset. Sums run in edge order (deterministic)."""
         m0, w = lagrange_weights(self.node_index(edges), self.order)
-        n_used = int(m0.max()) + self.order + 1
+        n_used = int(m0[-1]) + self.order + 1               # edges increase, so m0 does
         g = np.asarray(g, float)
-        tail = g.shape[1:]
-        width = int(np.prod(tail))
-        flat = g.reshape(len(g), 1, width)
-        contrib = (w[:, :, None] * flat).reshape(-1, width)               # (n_e·(p+1), W)
-        rows = (m0[:, None] + np.arange(self.order + 1)).reshape(-1)
-        cols = np.arange(width)
-        y = np.bincount((rows[:, None] * width + cols[None, :]).reshape(-1),
-                        weights=contrib.reshape(-1), minlength=n_used * width)
-        return y.reshape((n_used,) + tail)
+        flat = g.reshape(len(g), -1)                                       # (n_e, W)
+        # edges sharing a stencil (m0 is non-decreasing) are summed first, in order
+        starts = np.flatnonzero(np.r_[True, m0[1:] != m0[:-1]])
+        summed = np.add.reduceat(w[:, :, None] * flat[:, None, :], starts, axis=0)
+        first = m0[starts]                                                 # distinct
+        y = np.zeros((n_used, flat.shape[1]))
+        for k in range(self.order + 1):
+            y[first + k] += summed[:, k]
+        return y.reshape((n_used,) + g.shape[1:])
 
     def upwash(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Σ_i R(s_i) g_i with R interpolated from the table: (n_p,) for ``g`` (n_e, n_s),
