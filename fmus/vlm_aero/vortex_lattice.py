@@ -76,6 +76,9 @@ WAKE_MODELS = ("table", "exact")
 TABLE_DU = 0.1
 TABLE_ORDER = 7
 TABLE_TOL = 1e-7
+#: largest exact A_w (wake_model "exact") assembled, bytes
+MAX_EXACT_WAKE_BYTES = 1 << 30
+_WAKE_TERMS_KEPT = 2
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,9 @@ class VortexLattice:
             raise VlmInputError(f"wake_model = {wake_model!r}: must be one of {WAKE_MODELS}")
         self.wake_model = wake_model
         self._wake_table: WakeTable | None = None
-        self._wake_term: tuple[bytes, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # latest wake terms: key bytes -> (edges, wake_gamma, upwash); two entries keep the
+        # first substep's term when a master repeats a step of several substeps
+        self._wake_terms: OrderedDict[bytes, tuple[np.ndarray, ...]] = OrderedDict()
         self.wake_term_reuses = 0       # steps that reused the wake term (diagnostic)
         self._wake_cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self._steady_lu: dict[float, tuple] = {}
@@ -226,9 +231,9 @@ class VortexLattice:
         """State at t = 0.
 
         Without arguments: wing and wake at rest, no wake rows yet (the wake then grows one
-        row per step, so A_w changes every step until it reaches full length). With U_inf
-        and dt: the full-length wake geometry of that speed and step, carrying zero
-        circulation — physically the same impulsive start, but A_w is built once. With
+        row per step until it reaches full length). With U_inf and dt: the full-length wake
+        geometry of that speed and step (the offsets repeated shedding reaches, bit for
+        bit), carrying zero circulation — physically the same impulsive start. With
         ``steady_alpha`` (rad, and optionally a static ``slope``) as well: the converged
         steady solution of the discrete unsteady system, an exact fixed point of
         :meth:`step` at those inputs.
@@ -269,7 +274,10 @@ class VortexLattice:
         """Advance ``state`` by ``dt`` (s) with ``inputs`` at the end of the step.
 
         Pure: neither argument is modified; the returned state shares no arrays with
-        ``state``. Raises :class:`VlmInputError` for invalid inputs or a foreign state.
+        ``state``, and the same state and inputs give bitwise the same result (the kept
+        wake term is bitwise the one a new computation gives). Raises
+        :class:`VlmInputError` for invalid inputs, a foreign state, or a U_inf·dt that
+        implies more than MAX_WAKE_ROWS wake rows.
         """
         dt = finite_positive("dt", dt)
         U = finite_positive("U_inf", inputs.U_inf)
@@ -343,6 +351,12 @@ class VortexLattice:
         if cached is not None:
             self._wake_cache.move_to_end(key)
             return cached
+        n_bytes = 8 * self.n_panels * self.n_span * (len(edges) - 1)
+        if n_bytes > MAX_EXACT_WAKE_BYTES:
+            raise VlmInputError(
+                f"exact A_w for {len(edges) - 1} wake rows would take {n_bytes / 2**30:.3g} "
+                f"GiB, more than MAX_EXACT_WAKE_BYTES = {MAX_EXACT_WAKE_BYTES / 2**30:g} GiB: "
+                f"use wake_model='table'")
         t0 = _time.perf_counter()
         a_w = wake_influence(self.lattice, edges, self.core_radius)
         self.last_wake_build_s = _time.perf_counter() - t0
@@ -388,14 +402,17 @@ class VortexLattice:
         gamma_te = state.gamma[self._te]
         key = b"".join((np.float64(row).tobytes(), state.wake_edges.tobytes(),
                         gamma_te.tobytes(), state.wake_gamma.tobytes()))
-        cached = self._wake_term
-        if cached is not None and cached[0] == key:
+        cached = self._wake_terms.get(key)
+        if cached is not None:
+            self._wake_terms.move_to_end(key)
             self.wake_term_reuses += 1
-            return cached[1].copy(), cached[2].copy(), cached[3]
+            return cached[0].copy(), cached[1].copy(), cached[2]
         edges, wake_gamma = self._shed(state.wake_edges, state.wake_gamma, gamma_te, row)
         w_wake = self.wake_upwash(edges, wake_gamma)
         w_wake.setflags(write=False)
-        self._wake_term = (key, edges.copy(), wake_gamma.copy(), w_wake)
+        self._wake_terms[key] = (edges.copy(), wake_gamma.copy(), w_wake)
+        while len(self._wake_terms) > _WAKE_TERMS_KEPT:
+            self._wake_terms.popitem(last=False)
         return edges, wake_gamma, w_wake
 
     def _uniform_wake_influence(self, edges: np.ndarray) -> np.ndarray:

@@ -198,22 +198,21 @@ class WakeTable:
         logger.debug("wake table: %d nodes (s up to %.4g m, %.1f MB) in %.3f s", n_new,
                      float(self.node_offsets(n_new - 1)), values.nbytes / 1e6, elapsed)
 
-    def project(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """Node strengths y (n_used, n_s, …) = Σ_i φ_m(s_i) g_i of strengths ``g``
-        (n_e, n_s, …) on edges at increasing offsets ``edges`` (n_e,) m; n_used follows
-        from the largest offset. Sums run in edge order (deterministic)."""
+    def projection(self, edges: np.ndarray) -> np.ndarray:
+        """P (n_used, n_e): node m's weight φ_m(s_i) for edges at increasing offsets
+        ``edges`` (n_e,) m; n_used follows from the largest offset."""
         m0, w = lagrange_weights(self.node_index(edges), self.order)
         n_used = int(m0[-1]) + self.order + 1               # edges increase, so m0 does
+        p = np.zeros((n_used, len(m0)))
+        p[m0[:, None] + np.arange(self.order + 1), np.arange(len(m0))[:, None]] = w
+        return p
+
+    def project(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """Node strengths y = P g (n_used, n_s, …) of strengths ``g`` (n_e, n_s, …) on
+        edges at increasing offsets ``edges`` (n_e,) m."""
         g = np.asarray(g, float)
-        flat = g.reshape(len(g), -1)                                       # (n_e, W)
-        # edges sharing a stencil (m0 is non-decreasing) are summed first, in order
-        starts = np.flatnonzero(np.r_[True, m0[1:] != m0[:-1]])
-        summed = np.add.reduceat(w[:, :, None] * flat[:, None, :], starts, axis=0)
-        first = m0[starts]                                                 # distinct
-        y = np.zeros((n_used, flat.shape[1]))
-        for k in range(self.order + 1):
-            y[first + k] += summed[:, k]
-        return y.reshape((n_used,) + g.shape[1:])
+        y = self.projection(edges) @ g.reshape(len(g), -1)
+        return y.reshape((len(y),) + g.shape[1:])
 
     def upwash(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Σ_i R(s_i) g_i with R interpolated from the table: (n_p,) for ``g`` (n_e, n_s),
