@@ -195,10 +195,10 @@ def test_subiterations_reuse_the_wake_term(pair):
     table_vl.step(state, StepInputs(U, RHO, alpha=0.02), DT * 0.5)     # other U·dt
     assert table_vl.wake_term_reuses == reuses + 3
     # a repeated step of two substeps: the first substep's term is still kept
-    for _ in range(2):
-        s1, _ = table_vl.step(state, StepInputs(U, RHO, alpha=0.01), DT)
-        table_vl.step(s1, StepInputs(U, RHO, alpha=0.01), DT)
-    assert table_vl.wake_term_reuses == reuses + 4
+    for alpha in (0.01, 0.02):
+        s1, _ = table_vl.step(state, StepInputs(U, RHO, alpha=alpha), DT)     # kept
+        table_vl.step(s1, StepInputs(U, RHO, alpha=alpha), DT)                # new
+    assert table_vl.wake_term_reuses == reuses + 5
     fresh = VortexLattice.delta_wing(n_chord=8, n_span=8)
     _, ref = fresh.step(state, StepInputs(U, RHO, alpha=0.02,
                                           slope=np.full(fresh.n_panels, 3e-3)), DT)
