@@ -141,6 +141,20 @@ def test_rows_longer_than_the_wake_extend_the_table(pair):
     assert np.array_equal(out_before.dp, out_after.dp)
 
 
+def test_rows_beyond_the_table_limit_are_evaluated_directly(pair):
+    """U·dt of 1e5 wake lengths: the table does not grow to it, and CL is the exact one."""
+    table_vl, exact_vl = pair
+    state = table_vl.initial_state(U, DT, steady_alpha=0.02)
+    table_vl.wake_table()
+    schedule = [(1e5 * table_vl.wake_length / 0.01, 0.01), (U, DT), (U, DT)]
+    cl, _ = run(table_vl, state, schedule)
+    cl_ref, _ = run(exact_vl, state, schedule)
+    table = table_vl.wake_table()
+    assert table.node_offsets(table.n_nodes - 1) < 2 * table.s_limit
+    assert np.all(np.isfinite(cl))
+    np.testing.assert_allclose(cl, cl_ref, rtol=1e-9)
+
+
 @pytest.mark.parametrize("model", ["table", "exact"])
 def test_steady_initial_state_is_a_fixed_point(model):
     vl = VortexLattice.delta_wing(n_chord=8, n_span=8, wake_model=model)
@@ -205,7 +219,8 @@ def test_subiterations_reuse_the_wake_term(pair):
     assert np.array_equal(outs[3].dp, ref.dp)
 
 
-@pytest.mark.parametrize("speed, dt", [(1e-6, DT), (U, 1e-300), (1e-6, 1e-320)])
+@pytest.mark.parametrize("speed, dt", [(1e-6, DT), (U, 1e-300), (1e-6, 1e-320),
+                                       (1e200, 1e200)])
 def test_too_many_wake_rows_are_refused_fast(pair, speed, dt):
     vl, _ = pair
     state = vl.initial_state(U, DT)
@@ -216,7 +231,9 @@ def test_too_many_wake_rows_are_refused_fast(pair, speed, dt):
             call()
         assert time.perf_counter() - t0 < 0.05
         message = str(err.value)
-        for part in ("U_inf", "dt", "rows", f"MAX_WAKE_ROWS = {MAX_WAKE_ROWS}"):
+        parts = ("U_inf", "dt", "overflows") if speed * dt > 1e300 else (
+            "U_inf", "dt", "rows", f"MAX_WAKE_ROWS = {MAX_WAKE_ROWS}")
+        for part in parts:
             assert part in message
 
 

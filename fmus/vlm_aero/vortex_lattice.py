@@ -76,6 +76,9 @@ WAKE_MODELS = ("table", "exact")
 TABLE_DU = 0.1
 TABLE_ORDER = 7
 TABLE_TOL = 1e-7
+#: the table covers offsets up to this many wake lengths (rows of a longer U·dt are
+#: evaluated directly, so the table stays below about 40 MB for the paper's lattice)
+TABLE_WAKE_LENGTHS = 100.0
 #: largest exact A_w (wake_model "exact") assembled, bytes
 MAX_EXACT_WAKE_BYTES = 1 << 30
 _WAKE_TERMS_KEPT = 2
@@ -325,7 +328,8 @@ class VortexLattice:
                                     "lattice is degenerate")
             for refinement in range(3):
                 table = WakeTable(self.lattice, self.core_radius, s_ref,
-                                  TABLE_DU / 2 ** refinement, TABLE_ORDER)
+                                  TABLE_DU / 2 ** refinement, TABLE_ORDER,
+                                  s_limit=TABLE_WAKE_LENGTHS * self.wake_length)
                 table.reserve(1.25 * self.wake_length)
                 sample = np.arange(0, table.n_nodes - table.order - 1, 4) + 0.5
                 error = table.interpolation_error(sample)
@@ -383,6 +387,9 @@ class VortexLattice:
         """U·dt (m), refused (VlmInputError) when the wake would need more than
         MAX_WAKE_ROWS rows of it."""
         row = U * dt
+        if not math.isfinite(row):
+            raise VlmInputError(f"U_inf = {U!r} m/s and dt = {dt!r} s: the wake row "
+                                f"U_inf·dt overflows")
         rows = self.wake_length / row if row > 0.0 else math.inf
         if not rows <= MAX_WAKE_ROWS:
             raise VlmInputError(

@@ -68,9 +68,8 @@ def semi_infinite_upwash(points: np.ndarray, starts: np.ndarray, core_radius: fl
         rx = p[:, 0:1] - a[None, :, 0]
         ry = sign * p[:, 1:2] - a[None, :, 1]
         r = np.sqrt(rx * rx + ry * ry)
-        upstream = rx < 0.0
-        safe = np.where(upstream, r * (r - rx), 1.0)
-        one_plus_cos = np.where(upstream, ry * ry / np.where(safe > 0.0, safe, 1.0),
+        upstream = rx < 0.0                              # there r − r_x >= |r_x| > 0
+        one_plus_cos = np.where(upstream, ry * ry / np.where(upstream, r * (r - rx), 1.0),
                                 1.0 + rx / np.maximum(r, 1e-300))
         out += ry * one_plus_cos / (_FOUR_PI * (ry * ry + core_radius ** 2))
     return out
@@ -150,16 +149,18 @@ class WakeTable:
     ``s_ref`` (m) sets where the grid turns from uniform (s ≪ s_ref, spacing s_ref·du) to
     geometric (ratio e^du); ``du`` and ``order`` set the accuracy. Node values depend only
     on their index, and every product uses the leading block of the table, so a table
-    extended later gives bitwise the same results.
+    extended later gives bitwise the same results. Edges beyond ``s_limit`` (m; rows far
+    longer than any wake) are evaluated directly instead, which bounds the table's size.
     """
 
     def __init__(self, lattice: Lattice, core_radius: float, s_ref: float, du: float,
-                 order: int) -> None:
+                 order: int, s_limit: float = math.inf) -> None:
         self.lattice = lattice
         self.core_radius = float(core_radius)
         self.s_ref = float(s_ref)
         self.du = float(du)
         self.order = int(order)
+        self.s_limit = float(s_limit)
         self._n_s, self._n_p = lattice.n_span, lattice.n_panels
         self._values = np.empty((0, self._n_p))   # (n_nodes·n_s, n_p), node-major, C order
         self.n_nodes = 0
@@ -178,7 +179,8 @@ class WakeTable:
         return np.log1p(np.asarray(s, float) / self.s_ref) / self.du
 
     def reserve(self, s_max: float) -> None:
-        """Tabulate every node that an offset up to ``s_max`` (m) needs."""
+        """Tabulate every node that an offset up to ``s_max`` (m, at most s_limit) needs."""
+        s_max = min(s_max, self.s_limit)
         self._ensure(int(math.floor(float(self.node_index(s_max)))) + self.order + 1)
 
     def _ensure(self, n_nodes: int) -> None:
@@ -217,12 +219,18 @@ class WakeTable:
     def upwash(self, edges: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Σ_i R(s_i) g_i with R interpolated from the table: (n_p,) for ``g`` (n_e, n_s),
         (n_p, k) for ``g`` (n_e, n_s, k)."""
-        y = self.project(edges, g)
+        edges = np.asarray(edges, float)
+        g = np.asarray(g, float)
+        n_in = int(np.searchsorted(edges, self.s_limit, side="right"))
+        y = self.project(edges[:n_in], g[:n_in])
         self._ensure(len(y))
         n_rows = len(y) * self._n_s
         block = self._values[:n_rows]                        # leading block, contiguous
-        return block.T @ y.reshape(n_rows, -1)[:, 0] if y.ndim == 2 else \
-            block.T @ y.reshape(n_rows, -1)
+        w = block.T @ (y.reshape(-1) if y.ndim == 2 else y.reshape(n_rows, -1))
+        if n_in < len(edges):                                # beyond the table: direct
+            far = horseshoe_upwash(self.lattice, edges[n_in:], self.core_radius)
+            w = w + np.einsum("esp,es...->p...", far, g[n_in:])
+        return w
 
     def interpolation_error(self, u: np.ndarray) -> float:
         """Largest relative error max|R_table − R|/max|R| over the fractional node indices
