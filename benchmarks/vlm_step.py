@@ -231,6 +231,11 @@ def main() -> None:
     parser.add_argument("--no-reference", action="store_true",
                         help="skip the CL comparison with the exact rebuild (slow)")
     args = parser.parse_args()
+    # load every BLAS (numpy's and scipy's OpenBLAS are two libraries) before limiting:
+    # threadpoolctl limits only the libraries loaded when the limit is set
+    import scipy.linalg  # noqa: F401
+
+    import fmus.vlm_aero  # noqa: F401
     default = default_blas_threads()
     limit = contextlib.nullcontext()
     if args.blas_threads is not None:
