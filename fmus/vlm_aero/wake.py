@@ -224,9 +224,15 @@ class WakeTable:
         n_in = int(np.searchsorted(edges, self.s_limit, side="right"))
         y = self.project(edges[:n_in], g[:n_in])
         self._ensure(len(y))
-        n_rows = len(y) * self._n_s
-        block = self._values[:n_rows]                        # leading block, contiguous
-        w = block.T @ (y.reshape(-1) if y.ndim == 2 else y.reshape(n_rows, -1))
+        flat = y.reshape(len(y) * self._n_s, -1)
+        w = np.zeros((self._n_p, flat.shape[1]))
+        # only nodes some edge touches: with no row shorter than the fine grid near s = 0
+        # (any U·dt well above s_ref) most of it stays untouched — edge 0 sits on node 0
+        used = np.any(y.reshape(len(y), -1) != 0.0, axis=1)
+        bounds = np.flatnonzero(np.diff(np.r_[False, used, False]))
+        for start, stop in zip(bounds[::2] * self._n_s, bounds[1::2] * self._n_s):
+            w += self._values[start:stop].T @ flat[start:stop]
+        w = w[:, 0] if y.ndim == 2 else w
         if n_in < len(edges):                                # beyond the table: direct
             far = horseshoe_upwash(self.lattice, edges[n_in:], self.core_radius)
             w = w + np.einsum("esp,es...->p...", far, g[n_in:])
