@@ -24,9 +24,13 @@ The wake term A_w Γ_w (``wake_model``):
 
 - ``"table"`` (default): the planar wake is a sum of semi-infinite horseshoes, one per
   spanwise row edge, whose influence R(s) depends on the edge's offset s only; R is
-  tabulated once per lattice and interpolated (:mod:`wake`). The cost per step is the
-  same for any history of step sizes and speeds (speed changes, odd or halved steps), and
-  the upwash agrees with the exact A_w to about 1e-9 (relative; measured in the tests).
+  tabulated once per lattice (about 100 offsets, 23 MB and 1 s for the paper's 30 x 30
+  lattice) and interpolated (:mod:`wake`). The cost per step is the same for any history
+  of step sizes and speeds (speed changes, odd or halved steps) and no more than the
+  product with a regular-pattern A_w. R is interpolated within TABLE_TOL (checked when
+  the table is built; 9e-9 measured on the paper's lattice), and CL over speed changes,
+  odd and halved steps agrees with the exact rebuild to about 1e-11 (tests/test_vlm_wake.py,
+  benchmarks/vlm_step.py).
 - ``"exact"``: A_w assembled from the row edges, cached keyed on their exact bytes. While
   U and dt are constant the offsets repeat bit for bit and A_w is built once; any other
   history rebuilds it every step until the irregular rows have left. The reference.
@@ -52,11 +56,11 @@ import scipy.linalg
 
 from .errors import VlmInputError
 from .influence import bound_influence, steady_influence, wake_influence
-from .wake import WakeTable, edge_strengths, shedding_distance
 from .lattice import Lattice, build_lattice, delta_wing_corners, trapezoidal_wing_corners
 from .loads import integrate_loads, pressure_jump
 from .state import (AeroState, StepInputs, StepOutputs, finite, finite_array,
                     finite_positive, state_from_arrays, state_to_arrays)
+from .wake import WakeTable, edge_strengths, shedding_distance
 
 logger = logging.getLogger(__name__)
 
