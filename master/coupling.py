@@ -63,7 +63,7 @@ class CouplingSettings:
     relaxation: float = 0.5
     reuse: int = 8
     filter_limit: float = 1e-2
-    predictor_order: int = 3
+    predictor_order: int | str = 3
     max_halvings: int = 6
     grow_after: int = 8
 
