@@ -24,14 +24,17 @@ from machine import machine_info  # noqa: E402
 
 
 def run_scheme(config, case, method: str, U: float, sim_time: float, start) -> dict:
-    from master.case import open_case
-    from master.coupling import CoupledRun, Coupling, CouplingSettings
+    from master.case import NEWTON_TOL_FACTOR, open_case
+    from master.coupling import CoupledRun, Coupling, CouplingSettings, reference_scales
     from master.ramp import _pulse
 
-    oc = open_case(config, case, U, start=start)
+    tol = 1e-6
+    oc = open_case(config, case, U, start=start,
+                   newton_tol=min(config.structure.newton_tol, NEWTON_TOL_FACTOR * tol))
     try:
         coupling = Coupling(oc.aero, oc.structure, oc.n_nodes,
-                            CouplingSettings(method=method, tol=1e-6))
+                            CouplingSettings(method=method, tol=tol),
+                            scales=reference_scales(oc.thickness, U, oc.rho_air))
         coupling.start()
         coupling.external_pressure = _pulse(0.0, 2.0, 0.01)
         loop = CoupledRun(coupling, h0=oc.aero_dt)

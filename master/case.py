@@ -23,6 +23,9 @@ from .fmu_handle import FmuHandle
 from .participants import FmuParticipant
 
 ALPHA_LIMIT_DEG = 15.0
+#: the structure's Newton tolerance relative to the coupling tolerance: the structure's
+#: answer must be converged well below the changes the coupling test resolves
+NEWTON_TOL_FACTOR = 1e-2
 STRUCTURE_OUTPUTS = ("uz", "vz", "az", "ux", "uy", "tip_ux", "tip_uy", "tip_uz", "tip_vz",
                      "tip_az")
 AERO_OUTPUTS = ("p", "lift", "CL")
@@ -61,6 +64,7 @@ class OpenCase:
     n_nodes: int
     aero_dt: float               # s, the lattice's step: the coupling's base step
     thickness: float             # m, for u_z/h
+    rho_air: float               # kg/m^3
     paths: dict
 
     def close(self) -> None:
@@ -69,14 +73,16 @@ class OpenCase:
 
 
 def open_case(config: Config, case: Case, U0: float, *, fmus: dict | None = None,
-              start: dict | None = None, log_fmi: bool = False) -> OpenCase:
+              start: dict | None = None, log_fmi: bool = False,
+              newton_tol: float | None = None) -> OpenCase:
     """Instantiate and initialise both FMUs for ``case`` at speed ``U0`` (m/s).
 
     ``fmus`` maps ``shell_structure``/``vlm_aero`` to FMU files (default: the build cache
     for ``config``). ``start`` with ``p`` and ``uz`` (n_nodes,) starts from that static
     equilibrium; without it both start at rest, undeformed, with an empty-circulation
     wake. Raises :class:`FmuError` naming the file when an FMU cannot be loaded or is not
-    the one expected.
+    the one expected. ``newton_tol`` overrides the configuration's Newton tolerance of
+    the structure (the coupling sets it below its own tolerance).
     """
     if fmus is None:
         from .fmu_cache import cached_fmus
@@ -105,15 +111,18 @@ def open_case(config: Config, case: Case, U0: float, *, fmus: dict | None = None
             aero_start.update(wake_start="steady", uz=np.asarray(start["uz"], float))
         elif "wake_start" in aero_handle.vr:
             aero_start["wake_start"] = "empty"
-        structure_handle.initialize(parameters={"theory": case.theory, "root_bc": case.bc},
-                                    start_values=shell_start)
+        shell_parameters = {"theory": case.theory, "root_bc": case.bc}
+        if newton_tol is not None:
+            shell_parameters["newton_tol"] = float(newton_tol)
+        structure_handle.initialize(parameters=shell_parameters, start_values=shell_start)
         aero_handle.initialize(parameters={"alpha_deg": float(case.alpha_deg)},
                                start_values=aero_start)
         structure = FmuParticipant(structure_handle, STRUCTURE_OUTPUTS)
         aero = FmuParticipant(aero_handle, AERO_OUTPUTS)
         return OpenCase(aero=aero, structure=structure, n_nodes=n,
                         aero_dt=float(aero_handle.get("aero_dt")),
-                        thickness=float(structure_handle.get("thickness")), paths=paths)
+                        thickness=float(structure_handle.get("thickness")),
+                        rho_air=float(aero_handle.get("rho_air")), paths=paths)
     except BaseException:
         for handle in (aero_handle, structure_handle):
             if handle is not None:

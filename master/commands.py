@@ -19,6 +19,7 @@ from .case import Case
 from .config import ROOT_BCS, THEORIES, load_config
 from .coupling import CRITERIA, METHODS, CouplingSettings
 from .errors import ConfigError
+from .predictors import PREDICTORS
 from .ramp import Progress, Ramp, RampOptions, load_run_options, parse_speeds
 
 DEFAULTS = {"tol": 1e-6, "method": "iqn-ils", "alpha": 0.0, "bc": "fixed",
@@ -77,6 +78,10 @@ def _common(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--criterion", choices=CRITERIA, default="change",
                         help="convergence test: change between subiterations (the paper's) "
                              "or fixed-point residual (default change)")
+    parser.add_argument("--predictor", choices=PREDICTORS, default="newmark",
+                        help="first iterate of a step: Taylor series of order 2 (the "
+                             "paper's) or 3, or Newmark-consistent u, v from an extrapolated "
+                             "acceleration (default newmark)")
     parser.add_argument("--max-subiterations", type=int, default=25,
                         help="subiterations before a step is rejected and halved (default 25)")
     parser.add_argument("--start", choices=("static", "rest"), default="static",
@@ -136,7 +141,7 @@ def _out_folder(args, what: str) -> Path:
 
 def _settings(args) -> CouplingSettings:
     return CouplingSettings(method=args.method, tol=args.tol, criterion=args.criterion,
-                            max_iterations=args.max_subiterations)
+                            max_iterations=args.max_subiterations, predictor=args.predictor)
 
 
 def _report(summary: dict, args, what: str) -> int:
@@ -169,7 +174,8 @@ def cmd_ramp(args) -> int:
         options = dict(saved["options"])
         options["speeds"] = tuple(options["speeds"])
         settings = dict(saved["settings"])
-        settings["floors"] = tuple(settings["floors"])
+        if settings.get("floors") is not None:
+            settings["floors"] = tuple(settings["floors"])
         ramp = Ramp(config, case, RampOptions(**options), CouplingSettings(**settings),
                     args.resume, progress=Progress(),
                     start_equilibrium=saved["start_equilibrium"])

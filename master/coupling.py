@@ -34,7 +34,7 @@ import numpy as np
 from .acceleration import make_accelerator
 from .convergence import ConvergenceTest, FieldMeasure
 from .errors import CouplingError
-from .predictors import TaylorPredictor
+from .predictors import PREDICTORS, TaylorPredictor
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +50,11 @@ class CouplingSettings:
 
     ``tol`` is the relative tolerance of every field; ``floors`` the absolute floors
     (u_z in m, v_z in m/s, p in Pa) below which a change counts as converged whatever the
-    field's size. ``max_halvings``: how often a step may be halved before the run stops;
+    field's size. By default (None) each floor is ``tol`` times the field's reference
+    scale (:func:`reference_scales`: the plate thickness h, h·2π·20 Hz, the dynamic
+    pressure): a field at rest, or one whose size is much below its scale (v_z about a
+    static equilibrium), is then converged to ``tol`` of its physical scale rather than
+    to round-off. ``max_halvings``: how often a step may be halved before the run stops;
     ``grow_after``: successes at a reduced step before it is doubled again.
     """
 
@@ -59,11 +63,11 @@ class CouplingSettings:
     criterion: str = "change"
     min_iterations: int = 1
     max_iterations: int = 25
-    floors: tuple[float, float, float] = (1e-12, 1e-9, 1e-6)
+    floors: tuple[float, float, float] | None = None
     relaxation: float = 0.5
     reuse: int = 8
     filter_limit: float = 1e-2
-    predictor_order: int | str = 3
+    predictor: str = "newmark"
     max_halvings: int = 6
     grow_after: int = 8
 
@@ -72,12 +76,15 @@ class CouplingSettings:
             raise CouplingError(f"{name} = {value!r}: {rule}")
         if self.method not in METHODS:
             bad("method", self.method, f"must be one of {', '.join(METHODS)}")
+        if self.predictor not in PREDICTORS:
+            bad("predictor", self.predictor, f"must be one of {', '.join(PREDICTORS)}")
         if self.criterion not in CRITERIA:
             bad("criterion", self.criterion, f"must be one of {', '.join(CRITERIA)}")
         if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
                 and 0.0 < self.tol < 1.0):
             bad("tol", self.tol, "must be a number in (0, 1)")
-        if len(self.floors) != 3 or not all(math.isfinite(f) and f >= 0 for f in self.floors):
+        if self.floors is not None and (len(self.floors) != 3 or not all(
+                math.isfinite(f) and f >= 0 for f in self.floors)):
             bad("floors", self.floors, "must be three finite numbers >= 0 (uz m, vz m/s, p Pa)")
         for name in ("min_iterations", "max_iterations", "grow_after", "reuse"):
             value = getattr(self, name)
@@ -116,15 +123,30 @@ class CouplingStats:
                                                     "exchange": 0.0, "master": 0.0})
 
 
+#: frequency of the v_z reference scale, Hz (the wing's flutter and LCO frequencies are
+#: 15-45 Hz)
+REFERENCE_FREQUENCY_HZ = 20.0
+
+
+def reference_scales(thickness: float, U: float, rho_air: float) -> tuple[float, float, float]:
+    """Physical scales of the transferred fields: u_z ~ h (m), v_z ~ h·2π·20 Hz (m/s),
+    p ~ ½ρU² (Pa)."""
+    return (float(thickness), float(thickness) * 2 * math.pi * REFERENCE_FREQUENCY_HZ,
+            0.5 * float(rho_air) * float(U) ** 2)
+
+
 class Coupling:
     """Implicit (or explicit) coupling of an aero and a structure participant.
 
     ``aero`` takes inputs ``U_inf``, ``uz``, ``vz`` and has outputs ``p``, ``lift``;
     ``structure`` takes ``p`` and has outputs ``uz``, ``vz``, ``az`` and the tip channels.
-    Both carry N interface nodes in the same order.
+    Both carry N interface nodes in the same order. ``scales`` (u_z m, v_z m/s, p Pa)
+    set the default absolute floors (see :class:`CouplingSettings`); change them with
+    :meth:`set_scales` when the speed changes.
     """
 
-    def __init__(self, aero, structure, n_nodes: int, settings: CouplingSettings) -> None:
+    def __init__(self, aero, structure, n_nodes: int, settings: CouplingSettings,
+                 scales: tuple[float, float, float] = (1e-3, 1e-1, 1e2)) -> None:
         self.aero, self.structure, self.n = aero, structure, int(n_nodes)
         self.settings = settings
         n = self.n
@@ -138,19 +160,25 @@ class Coupling:
                                    "singularity_limit": settings.filter_limit},
                        }[settings.method]
             self.accelerator = make_accelerator(settings.method, self._fields, **options)
-        kind = settings.criterion
-        self.test = ConvergenceTest(
-            [FieldMeasure("uz", settings.tol, settings.floors[0], kind),
-             FieldMeasure("vz", settings.tol, settings.floors[1], kind),
-             FieldMeasure("p", settings.tol, settings.floors[2], "change")],
-            min_iterations=settings.min_iterations,
-            max_iterations=1 if settings.method == "explicit" else settings.max_iterations)
-        self.predictor = TaylorPredictor(n, settings.predictor_order)
+        self.set_scales(scales)
+        self.predictor = TaylorPredictor(n, settings.predictor)
         self.stats = CouplingStats()
         self._clock = _Clock()
         #: optional ``f(t) -> Pa`` (scalar or (N,)) added to the structure's pressure input
         #: at the end of each step: the ramp's disturbance pulse
         self.external_pressure = None
+
+    def set_scales(self, scales: tuple[float, float, float]) -> None:
+        """The fields' reference scales (u_z m, v_z m/s, p Pa), for the default floors."""
+        st = self.settings
+        floors = st.floors if st.floors is not None else tuple(st.tol * s for s in scales)
+        self.floors = floors
+        self.test = ConvergenceTest(
+            [FieldMeasure("uz", st.tol, floors[0], st.criterion),
+             FieldMeasure("vz", st.tol, floors[1], st.criterion),
+             FieldMeasure("p", st.tol, floors[2], "change")],
+            min_iterations=st.min_iterations,
+            max_iterations=1 if st.method == "explicit" else st.max_iterations)
 
     # ---------------------------------------------------------------------------------
     def start(self) -> None:

@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from . import postprocess as pp
-from .case import Case, OpenCase, open_case
+from .case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from .config import Config
-from .coupling import Coupling, CoupledRun, CouplingSettings
+from .coupling import Coupling, CoupledRun, CouplingSettings, reference_scales
 from .errors import ConfigError, CouplingError
 from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
                        write_json)
@@ -255,9 +255,13 @@ class Ramp:
 
     def _open_case(self, start) -> None:
         U0 = self.options.schedule()[0][0]
-        self._open = open_case(self.config, self.case, U0, fmus=self.fmus, start=start)
+        newton_tol = min(self.config.structure.newton_tol,
+                         NEWTON_TOL_FACTOR * self.settings.tol)
+        self._open = open_case(self.config, self.case, U0, fmus=self.fmus, start=start,
+                               newton_tol=newton_tol)
         oc = self._open
-        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings)
+        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings,
+                            scales=reference_scales(oc.thickness, U0, oc.rho_air))
         self._run = CoupledRun(coupling, h0=oc.aero_dt, on_failure=self._save_failure)
 
     def _save_failure(self, t: float, norms: dict) -> str | None:
@@ -341,6 +345,7 @@ class Ramp:
         o, run, h = self.options, self._run, self.history
         coupling = run.coupling
         coupling.reset_acceleration()
+        coupling.set_scales(reference_scales(self._open.thickness, U, self._open.rho_air))
         t_start = run.t
         first = len(h)
         if o.disturbance_pa > 0:
