@@ -371,6 +371,8 @@ class CoupledRun:
         self.grid._grow_after = coupling.settings.grow_after
         self.records: list[StepRecord] = []
         self.on_failure = on_failure
+        #: optional ``f(record)`` called after every accepted step (e.g. VTU snapshots)
+        self.after_step = None
 
     @property
     def t(self) -> float:
@@ -391,6 +393,8 @@ class CoupledRun:
                                     tips={c: float(outputs[c]) for c in TIP_CHANNELS},
                                     lift=float(outputs["lift"]))
                 self.records.append(record)
+                if self.after_step is not None:
+                    self.after_step(record)
                 return record
             rejections += 1
             if not grid.halve():

@@ -263,6 +263,13 @@ class Ramp:
         coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings,
                             scales=reference_scales(oc.thickness, U0, oc.rho_air))
         self._run = CoupledRun(coupling, h0=oc.aero_dt, on_failure=self._save_failure)
+        if self.options.vtu:
+            from .snapshots import Snapshots
+            snapshots = Snapshots(self.out, self.config, self.options.vtu_interval,
+                                  oc.n_nodes)
+            self._snapshots = snapshots
+            self._run.after_step = lambda r: snapshots.maybe_write(
+                r.t, oc.structure, oc.aero, r.U, r.h)
 
     def _save_failure(self, t: float, norms: dict) -> str | None:
         """The participants are back at the last accepted state: save it."""
@@ -308,6 +315,8 @@ class Ramp:
         self.history.load({k[8:]: v for k, v in master.items() if k.startswith("history.")})
         self.points = list(meta["points"])
         self.index = int(meta["index"])
+        if self.options.vtu:
+            self._snapshots.resume_at(run.grid.t)
         self.wall_seconds_before = float(meta.get("wall_seconds", 0.0))
 
     # -- the experiment --------------------------------------------------------------------

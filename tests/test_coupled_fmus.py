@@ -138,3 +138,41 @@ def test_resume_gives_the_same_numbers(fmus, tmp_path):
     b = np.load(tmp_path / "part" / "history.npz")
     np.testing.assert_array_equal(a["tip_uz"], b["tip_uz"])
     assert json.loads((tmp_path / "part" / "summary.json").read_text())["points"]
+
+
+CONTRACT_KEYS = {"alpha_deg", "bc", "theory", "tol", "method", "flutter_speed",
+                 "flutter_frequency_hz", "flutter_speed_from_amplitude", "points",
+                 "wall_seconds", "simulated_seconds", "out"}
+POINT_KEYS = {"U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",
+              "frequency_hz", "inplane_frequency_hz", "damping_ratio", "subiterations_mean",
+              "rejected_steps"}
+
+
+def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
+    """``aefmu ramp`` on a coarse wing: FMUs built on demand into the cache, the
+    contract's JSON on stdout, every result file written, VTU snapshots readable."""
+    from master.cli import main
+
+    monkeypatch.setenv("AEFMU_CACHE", str(tmp_path / "cache"))
+    config = tmp_path / "coarse.toml"
+    config.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
+    out = tmp_path / "ramp"
+    rc = main(["ramp", "--config", str(config), "--alpha", "1", "--speeds", "16,20",
+               "--dwell", "0.06", "--down", "--vtu", "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    summary = json.loads(captured.out)
+    assert set(summary) == CONTRACT_KEYS
+    assert [(p["U"], p["branch"]) for p in summary["points"]] == [
+        (16.0, "up"), (20.0, "up"), (16.0, "down")]
+    assert all(set(p) == POINT_KEYS for p in summary["points"])
+    assert summary["simulated_seconds"] == pytest.approx(0.18)
+    for name in ("history.npz", "tip.csv", "diagnostics.csv", "summary.json", "points.json",
+                 "tip_history.png", "lco_vs_speed.png", "structure.pvd", "aero.pvd"):
+        assert (out / name).is_file(), name
+    assert "U =" in captured.err                      # progress on stderr
+    header = (out / "tip.csv").read_text().splitlines()[0]
+    assert header == "t,U,tip_ux,tip_uy,tip_uz,tip_vz,tip_az,lift"
+    meshio = pytest.importorskip("meshio")
+    snapshot = sorted((out / "structure").glob("*.vtu"))[-1]
+    assert len(meshio.read(snapshot).points) == 45
