@@ -13,8 +13,8 @@ after histories that break the regular wake pattern:
 Each is timed with the default wake model (tabulated, :mod:`fmus.vlm_aero.wake`) against
 the regular-pattern step, and its CL compared with the exact A_w rebuilt at every step
 (``wake_model="exact"``, the former behaviour; ``--no-reference`` skips that slow part).
-Timings are the best of ``--repeats`` runs of each block, the blocks interleaved, so that
-load from other processes inflates them less.
+The history runs are interleaved ``--repeats`` times and timed per step (median, and the
+mean of the fastest run), so that load from other processes inflates them less.
 
     python benchmarks/vlm_step.py [--steps 2000] [--history-steps 100] [--repeats 3]
                                   [--blas-threads N] [--no-reference]
@@ -73,23 +73,31 @@ def _ms_per_step(vl, state, schedule, repeats: int) -> float:
     return min(_run(vl, state, schedule)[2].mean() for _ in range(repeats)) * 1e3
 
 
-def histories(vl, start, n: int, repeats: int, reference: bool) -> dict:
-    """Per-step times of the regular pattern and of the irregular histories (interleaved,
-    best of ``repeats``), and CL against the exact rebuild."""
+def histories(vl, state, n: int, repeats: int, reference: bool) -> dict:
+    """Per-step times of the regular pattern and of the irregular histories, and CL
+    against the exact rebuild. All start from the same state, whose wake carries the
+    10 Hz oscillation (150 regular steps). The runs are interleaved ``repeats`` times;
+    the time per step is the median over all steps of all runs (robust to load from
+    other processes), ``ms_per_step_mean`` the mean of the fastest run."""
     from fmus.vlm_aero import VortexLattice
     schedules = _schedules(n)
-    best = {name: np.inf for name in schedules}
+    start, _, _ = _run(vl, state, schedules["regular"] + [(U, DT)] * 50)
+    times = {name: [] for name in schedules}
     for _ in range(repeats):
         for name, schedule in schedules.items():
-            best[name] = min(best[name], _run(vl, start, schedule)[2].mean() * 1e3)
-    regular = best["regular"]
-    out = {"regular_ms_per_step": round(regular, 4)}
+            times[name].append(_run(vl, start, schedule)[2])
+    median = {name: float(np.median(np.concatenate(t))) * 1e3 for name, t in times.items()}
+    mean = {name: min(r.mean() for r in t) * 1e3 for name, t in times.items()}
+    regular = median["regular"]
+    out = {"regular_ms_per_step": round(regular, 4),
+           "regular_ms_per_step_mean": round(mean["regular"], 4)}
     exact = VortexLattice.delta_wing(wake_model="exact") if reference else None
     for name, schedule in schedules.items():
         if name == "regular":
             continue
-        case = {"steps": n, "ms_per_step": round(best[name], 4),
-                "ratio_to_regular": round(best[name] / regular, 3)}
+        case = {"steps": n, "ms_per_step": round(median[name], 4),
+                "ms_per_step_mean": round(mean[name], 4),
+                "ratio_to_regular": round(median[name] / regular, 3)}
         if exact is not None:
             _, cl, _ = _run(vl, start, schedule)
             _, cl_exact, t_exact = _run(exact, start, schedule)
@@ -151,7 +159,7 @@ def blas_threads(vl, state, repeats: int, default: int | None, n: int = 300) -> 
             "ms_per_step_default_threads": round(many, 4)}
 
 
-def benchmark(steps: int = 2000, history_steps: int = 100, repeats: int = 3,
+def benchmark(steps: int = 2000, history_steps: int = 100, repeats: int = 5,
               reference: bool = True, default_threads: int | None = None) -> dict:
     from fmus.shell_structure.mesh import delta_wing_mesh
     from fmus.vlm_aero import Interface, StepInputs, VortexLattice
@@ -225,7 +233,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--history-steps", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--blas-threads", type=int, default=None,
                         help="limit the BLAS threads for the whole run (threadpoolctl)")
     parser.add_argument("--no-reference", action="store_true",
