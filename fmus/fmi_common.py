@@ -2,7 +2,7 @@
 
 This module is copied into every FMU under a unique per-FMU name (``aefmu_shell_fmi``,
 ``aefmu_vlm_fmi``) because pythonfmu imports bundled modules by file name and caches them
-per interpreter (DESIGN.md section 5). It therefore imports nothing from this project:
+per interpreter (docs/architecture.md). It therefore imports nothing from this project:
 only numpy and pythonfmu.
 
 Five jobs:

@@ -145,9 +145,13 @@ class FmuHandle:
 
     # ------------------------------------------------------------------ life cycle
     def initialize(self, start_time: float = 0.0, parameters: Mapping | None = None,
-                   start_values: Mapping | None = None) -> None:
+                   start_values: Mapping | None = None, check_errors: bool = True) -> None:
         """setupExperiment, set parameters/start values (by name; arrays as arrays),
-        enter and exit initialization mode (where the FMU does its heavy set-up)."""
+        enter and exit initialization mode (where the FMU does its heavy set-up).
+
+        With ``check_errors`` an error message the FMU logs meanwhile (a refused value,
+        a failed set-up) raises :class:`FmuError` with that message; without it the
+        instance is left as the FMU leaves it (every step then discarded)."""
         errors_before = self.errors_logged
         self._call("fmi2SetupExperiment", self._fmu.setupExperiment, None, start_time)
         for values in (parameters or {}, start_values or {}):
@@ -158,7 +162,7 @@ class FmuHandle:
         # the aefmu FMUs refuse a bad value at set time with status OK and an error
         # message (pythonfmu 0.7.0 can return no fmi2Error, and libcosim aborts on
         # fmi2Fatal): an error logged while initialising fails the initialisation here
-        if self.errors_logged > errors_before:
+        if check_errors and self.errors_logged > errors_before:
             errors = [m for status, m in self.messages if status > _DISCARD]
             errors = errors[-(self.errors_logged - errors_before):]
             raise FmuError(f"{self.name}: initialization of {self.path.name} failed: "

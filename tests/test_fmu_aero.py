@@ -128,7 +128,15 @@ def test_zero_speed_is_discard_and_bad_parameter_is_refused(aero_fmu):
         fmu.set_real("U_inf", 15.0)
         assert fmu.do_step(0.0, 1e-3)
     with FmuHandle(aero_fmu, "bad") as fmu:
-        fmu.initialize(parameters={"rho_air": -1.0})
+        fmu.initialize(check_errors=False, parameters={"rho_air": -1.0})
         assert any("rho_air = -1.0: must lie in (0, inf) kg/m3" in text
                    for status, text in fmu.messages if status == 3), fmu.messages
         assert fmu.do_step(0.0, 1e-3) is False
+
+
+def test_the_master_handle_fails_initialization_with_the_fmus_reason(aero_fmu):
+    # the FMU refuses the value with status OK and an error message (it cannot return
+    # fmi2Error through pythonfmu 0.7.0); the master's handle turns it into an error
+    with FmuHandle(aero_fmu, "strict") as fmu:
+        with pytest.raises(FmuError, match=r"alpha_deg = 30.0: must lie in \[-15, 15\] deg"):
+            fmu.initialize(parameters={"alpha_deg": 30.0})

@@ -254,7 +254,7 @@ def test_a_build_with_a_tiny_aero_step_is_refused_at_initialization(tmp_path):
     fmu_path = aero_fmu_with_lattice(tmp_path / "tiny_dt", dt=1e-300)   # [aero] dt = 1e-300
     t0 = time.perf_counter()
     with FmuHandle(fmu_path, "tiny-dt") as fmu:
-        fmu.initialize()
+        fmu.initialize(check_errors=False)
         assert fmu.do_step(0.0, 1e-3) is False
         assert "aero_dt: dt = 1e-300: must lie in [1e-06, 0.1] s" in fmu.messages[-1][1]
     assert time.perf_counter() - t0 < 30.0

@@ -173,7 +173,7 @@ def test_core_failure_is_discard_with_state_unchanged(standin_shell):
 def test_bad_parameter_is_refused_with_an_error_message_and_no_step(standin_shell, name,
                                                                      value, message):
     with FmuHandle(standin_shell, "bad") as fmu:
-        fmu.initialize(parameters={name: value})        # every call returns fmi2OK ...
+        fmu.initialize(check_errors=False, parameters={name: value})        # every call returns fmi2OK ...
         errors = [text for status, text in fmu.messages if status == 3]
         assert errors and message in errors[0], fmu.messages
         assert fmu.do_step(0.0, 1e-3) is False          # ... and no step is taken
@@ -183,14 +183,14 @@ def test_bad_parameter_is_refused_with_an_error_message_and_no_step(standin_shel
 
 def test_a_corrected_value_clears_the_refusal(standin_shell):
     with FmuHandle(standin_shell, "fixed-up") as fmu:
-        fmu.initialize(parameters={"nu": 0.7}, start_values={"nu": 0.3})   # set twice
+        fmu.initialize(check_errors=False, parameters={"nu": 0.7}, start_values={"nu": 0.3})   # set twice
         assert fmu.get("nu") == 0.3
         assert fmu.do_step(0.0, 1e-3)
 
 
 def test_fixed_parameter_cannot_change_after_initialization(standin_shell):
     with FmuHandle(standin_shell, "fixed") as fmu:
-        fmu.initialize()
+        fmu.initialize(check_errors=False)
         fmu.set("max_substep", 2e-4)                       # tunable: fine
         assert fmu.get("max_substep") == 2e-4
         assert fmu.do_step(0.0, 1e-3)

@@ -8,7 +8,7 @@ pythonfmu imports by file name and caches modules per interpreter). The build al
 ``resources/aefmu_shell_build.json``: the mesh definition, the node coordinates it gives
 and the parameter defaults of the wing configuration.
 
-Variables (DESIGN.md section 4): parameters ``E nu rho thickness beta k_translation
+Variables (the interface contract, docs/architecture.md): parameters ``E nu rho thickness beta k_translation
 k_rotation`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
 initial_state``, integer ``blas_threads``; calculated parameters ``x0[k] y0[k] n_nodes``;
 input ``p[k]``; outputs ``ux[k] uy[k] uz[k] vz[k] az[k] tip_ux tip_uy tip_uz tip_vz

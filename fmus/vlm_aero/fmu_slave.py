@@ -8,7 +8,7 @@ of the code: pythonfmu imports by file name and caches modules per interpreter).
 step and the interface node cloud fixed at build time (the shell mesh nodes by default,
 or any x, y cloud from a CSV).
 
-Variables (DESIGN.md section 4): parameters ``rho_air alpha_deg wake_chords`` (fixed,
+Variables (the interface contract, docs/architecture.md): parameters ``rho_air alpha_deg wake_chords`` (fixed,
 ranges from the core's ``parameters.py``), string ``wake_start``, integer
 ``blas_threads``; inputs ``U_inf uz[k] vz[k]``; outputs ``p[k] lift CL`` and the force
 balance of the pressure transfer of the last step, ``lift_lattice`` (lift integrated on
@@ -30,15 +30,15 @@ of initialization the wake starts empty and stepping needs U_inf > 0.
 
 Wake size: a wake of ``wake_chords`` root chords shed at ``U_inf * aero_dt`` per step
 has ``ceil(wake_chords * c / (U_inf * aero_dt))`` rows; a speed that implies more rows
-than :data:`MAX_WAKE_ROWS` (or a wake influence matrix larger than
-:data:`MAX_WAKE_MATRIX_BYTES`) is refused with a message naming U_inf, aero_dt,
+than the core's :data:`MAX_WAKE_ROWS` is refused with a message naming U_inf, aero_dt,
 wake_chords, the implied rows and the lowest acceptable speed: at initialization (the
 set-up fails) and at any step (fmi2Discard).
 
 Time stepping: the lattice advances in steps of ``aero_dt``. A communication step that
 is a multiple of it (to 1e-9 relative) is taken as that many steps of exactly
 ``aero_dt``; any other communication step h is taken in ``ceil(h / aero_dt)`` equal
-sub-steps. Inputs are held constant over the communication step (``canInterpolateInputs``
+sub-steps, at the same cost per sub-step (the wake's influence is tabulated per row
+edge, so no spacing of the rows is more expensive than another). Inputs are held constant over the communication step (``canInterpolateInputs``
 is false) and apply at the end of every sub-step, the core's convention. A step whose
 outputs would not be finite is discarded. ``blas_threads`` (default 1) limits the BLAS
 threads of the set-up and of every step (threadpoolctl).
@@ -88,7 +88,6 @@ WAKE_STARTS = ("steady", "empty")
 DEFAULT_U_INF = 25.0            # m/s, used when the build file has no positive default
 #: wake rows allowed: the core's bound where it defines one
 MAX_WAKE_ROWS = int(getattr(_vl_module, "MAX_WAKE_ROWS", 10_000))
-MAX_WAKE_MATRIX_BYTES = 512 * 2**20     # A_w (n_panels, rows * n_span) float64
 
 BALANCE_OUTPUTS = (
     ("lift_lattice", "N", "lift of the last step's pressure integrated on the lattice "
@@ -249,9 +248,7 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
         bounds allow."""
         chords = self.ports.get("wake_chords")
         chord = float(self._wing["root_chord"])
-        n_panels = int(self._lattice["n_chord"]) * int(self._lattice["n_span"])
-        row_bytes = 8 * n_panels * int(self._lattice["n_span"])
-        limit = min(MAX_WAKE_ROWS, MAX_WAKE_MATRIX_BYTES // row_bytes)
+        limit = MAX_WAKE_ROWS
         rows = wake_rows(U, dt, chords, chord)
         if rows > limit:
             u_min = chords * chord / (limit * dt)      # m/s
