@@ -223,6 +223,7 @@ class AeroelasticSystem:
         n, n_s = structure.n_modes, ops.n_s
         self.phi_s, self.gam_s = newmark_transition(structure, dt, n_sub)
         self.E = np.eye(3 * n)[: 2 * n]
+        self.failure = ""           # why the last branch continuation was refused
         edges = ops.vl.initial_state(U, dt).wake_edges
         self.n_rows = len(edges) - 1
         self.A_w = np.asarray(ops.vl.wake_matrix(edges))                 # (n_p, N n_s)
@@ -411,19 +412,28 @@ class SpeedPoint:
 
 def _solve_branches(system: AeroelasticSystem, guesses, previous_shapes, aero_scale=1.0,
                     min_mac: float = 0.6):
-    """Solve every branch from its guess; None where continuity or uniqueness fails."""
+    """Solve every branch from its guess; None where continuity or uniqueness fails.
+
+    Continuity (MAC of the nodal shape with the previous point's >= ``min_mac``) is asked
+    of every branch but the two highest: those live at the top of the truncated basis,
+    where the deformed-state modes that make up the basis change with the speed (a mode
+    from above the basis takes a place in it), so their shapes may jump; they are far
+    above any flutter frequency and are followed by their eigenvalue alone.
+    """
     zs, xs, shapes, worst = [], [], [], 0.0
     n = system.s.n_modes
+    checked = n - 2 if n > 3 else n
     for k, z0 in enumerate(guesses):
         z, x, res = system.solve_eigen(z0, aero_scale)
         worst = max(worst, res)
         shape = system.s.physical(x[:n])
-        if previous_shapes is not None and mac(shape, previous_shapes[k]) < min_mac:
-            log.debug("branch %d at U = %.4g: MAC %.3f with the previous point", k,
-                      system.U, mac(shape, previous_shapes[k]))
+        if (previous_shapes is not None and k < checked
+                and mac(shape, previous_shapes[k]) < min_mac):
+            system.failure = (f"branch {k + 1} changed shape (MAC "
+                              f"{mac(shape, previous_shapes[k]):.3f} < {min_mac})")
             return None
         if res > 1e-8:
-            log.debug("branch %d at U = %.4g: residual %.2e", k, system.U, res)
+            system.failure = f"branch {k + 1} did not converge (residual {res:.2e})"
             return None
         zs.append(z)
         xs.append(x)
@@ -431,7 +441,8 @@ def _solve_branches(system: AeroelasticSystem, guesses, previous_shapes, aero_sc
     zs = np.array(zs)
     gaps = np.abs(zs[:, None] - zs[None, :]) + np.eye(len(zs))
     if len(zs) > 1 and gaps.min() < 1e-9:
-        log.debug("two branches met at U = %.4g", system.U)
+        i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+        system.failure = f"branches {i + 1} and {j + 1} converged to the same eigenvalue"
         return None
     return zs, np.array(xs), np.array(shapes), worst
 
@@ -531,7 +542,7 @@ class FlutterAnalysis:
             trial = _solve_branches(system, previous.z if guess is None else guess,
                                     previous.shapes)
             if trial is None:
-                raise _StepTooLarge
+                raise _StepTooLarge(system.failure)
             z, x, shapes, res = trial
         return SpeedPoint(U=float(U), z=z, vectors=x, shapes=shapes,
                           structure=system.s, residual=res, static=static, dt=system.dt)
@@ -540,14 +551,13 @@ class FlutterAnalysis:
         """The point at U from ``previous``, halving the speed step where a branch jumps."""
         try:
             return self.point(U, previous)
-        except _StepTooLarge:
+        except _StepTooLarge as why:
             if depth >= 5:
                 raise FlutterError(f"could not follow the eigenvalue branches from "
-                                   f"U = {previous.U} to {U} m/s (a branch jumps or two "
-                                   f"branches meet even in steps of "
-                                   f"{abs(U - previous.U):.3g} m/s)") from None
+                                   f"U = {previous.U} to {U} m/s: {why} even in a speed "
+                                   f"step of {abs(U - previous.U):.3g} m/s") from None
             mid = 0.5 * (previous.U + U)
-            log.info("halving the speed step: %.4g -> %.4g m/s", previous.U, mid)
+            log.info("halving the speed step %.4g -> %.4g m/s (%s)", previous.U, U, why)
             half = self._advance(previous, mid, depth + 1)
             return self._advance(half, U, depth + 1)
 
@@ -629,7 +639,9 @@ class FlutterAnalysis:
                     g_lo *= 0.5
                 side = 1
             U = lo.U + g_lo / (g_lo - g_hi) * (hi.U - lo.U)
-        return U, float(p.frequencies_hz[k])
+        log.info("flutter onset refined to U = %.4f m/s (branch %d growth rate %.2e 1/s)",
+                 p.U, k + 1, p.growth[k])
+        return p.U, float(p.frequencies_hz[k])
 
 
 def all_crossings(points: list[SpeedPoint]) -> list[dict]:
