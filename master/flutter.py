@@ -866,6 +866,8 @@ def write_outputs(result: FlutterResult, out: Path) -> list[Path]:
             ax.axvline(result.flutter_speed, color="r", lw=0.8, ls="--")
     ax1.set_ylabel("damping ratio")
     ax1.set_ylim(max(zeta.min(), -0.5), min(zeta.max(), 0.5) + 0.01)
+    low = freq[:, :min(6, freq.shape[1])]       # the aeroelastically relevant branches
+    ax2.set_ylim(0.0, 1.15 * np.nanmax(low))
     ax2.set_ylabel("frequency (Hz)")
     ax2.set_xlabel("U (m/s)")
     ax1.set_title(title)
@@ -878,6 +880,7 @@ def write_outputs(result: FlutterResult, out: Path) -> list[Path]:
         sc = ax.scatter(growth[:, k], freq[:, k], c=U, s=10, cmap="viridis")
         ax.plot(growth[:, k], freq[:, k], lw=0.5, color="0.6")
     ax.axvline(0.0, color="k", lw=0.5)
+    ax.set_ylim(0.0, 1.15 * np.nanmax(low))
     fig.colorbar(sc, label="U (m/s)")
     ax.set_xlabel("growth rate Re(s) (1/s)")
     ax.set_ylabel("frequency Im(s)/2pi (Hz)")

@@ -313,6 +313,23 @@ def test_speed_ranges():
         fl.check_speeds([20.0, 10.0])
 
 
+def test_no_crossing_gives_null(coarse):
+    r = fl.flutter(coarse, 0.0, speeds=[5.0, 6.0], n_modes=4)
+    assert r.flutter_speed is None and r.crossings == []
+    data = json.loads(json.dumps(r.summary()))
+    assert data["flutter_speed"] is None and data["flutter_frequency_hz"] is None
+
+
+def test_crossings_are_interpolated_growth_rate_zeros():
+    pts = [fl.SpeedPoint(U=U, z=np.exp(np.array([g, -1.0]) * 1e-3 + 1j * 0.1), vectors=None,
+                         shapes=None, structure=None, residual=0.0, dt=1e-3)
+           for U, g in ((10.0, -2.0), (12.0, 2.0), (14.0, -1.0))]
+    c = fl.all_crossings(pts)
+    assert [(x["branch"], x["direction"]) for x in c] == [(1, 1), (1, -1)]
+    np.testing.assert_allclose([x["U"] for x in c], [11.0, 12.0 + 2 * 2 / 3])
+    np.testing.assert_allclose(c[0]["frequency_hz"], 0.1 / (2 * np.pi * 1e-3))
+
+
 if __name__ == "__main__":     # diagnostics of the time-domain cross-check
     import sys
     import time
