@@ -35,6 +35,7 @@ SUBCOMMANDS = (
     "master.cli:add_modes_parser",
     "master.build:add_parser",
     "master.commands:add_parsers",
+    "master.flutter:add_parser",
     "master.study:add_parser",
 )
 

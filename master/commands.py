@@ -23,7 +23,7 @@ from .predictors import PREDICTORS
 from .ramp import Progress, Ramp, RampOptions, load_run_options, parse_speeds
 
 DEFAULTS = {"tol": 1e-6, "method": "iqn-ils", "alpha": 0.0, "bc": "fixed",
-            "theory": "corotational", "speeds": "20:28:2", "dwell": 2.0, "time": 1.0,
+            "theory": "corotational", "speeds": "20:24:2", "dwell": 1.0, "time": 1.0,
             "U": 25.0}
 
 
@@ -115,9 +115,9 @@ def add_parsers(subparsers, parents=()) -> None:
     ramp.add_argument("--speeds", type=_speeds, default=parse_speeds(DEFAULTS["speeds"]),
                       metavar="LIST|A:B:S",
                       help="speeds in m/s, increasing: 20,22,24 or start:stop:step "
-                           "(default 20:28:2)")
+                           "(default 20:24:2, around the wing's flutter onset at 0 deg)")
     ramp.add_argument("--dwell", type=_positive_float, default=DEFAULTS["dwell"],
-                      metavar="S", help="longest hold at one speed, s (default 2)")
+                      metavar="S", help="longest hold at one speed, s (default 1)")
     ramp.add_argument("--down", action="store_true",
                       help="after the highest speed, ramp back down the same speeds")
     ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",

@@ -640,7 +640,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None,
                    help="wing configuration TOML (default: the paper's wing)")
     p.add_argument("--n-speeds", type=_workers_arg, default=N_SPEEDS,
-                   help=f"ramp speeds per case, over +-{SPAN:.0%} of the onset "
+                   help=f"ramp speeds per case, over +-{SPAN * 100:.0f} %% of the onset "
                         f"(default {N_SPEEDS})")
     p.add_argument("--dwell", type=_positive_arg, default=2.0, metavar="S",
                    help="longest hold at one speed, s (default 2)")
