@@ -19,6 +19,7 @@ from fmus.shell_structure import ROOT_BCS, THEORIES
 from fmus.shell_structure import mesh as shell_mesh
 from fmus.shell_structure import parameters as shell_parameters
 from fmus.vlm_aero import parameters as aero_parameters
+from fmus.vlm_aero import vortex_lattice as _vortex_lattice
 
 from .errors import ConfigError
 
@@ -39,12 +40,10 @@ MAX_AERO_PANELS = 2500
 #: Start value of the aero FMU's U_inf input (m/s), written into its build file: a speed of
 #: the paper's range, so that the FMU's default experiment gives a result.
 START_U_INF = 25.0
-#: Most wake rows at the start speed. The paper's wing at dt = 5e-4 s carries 122 rows,
-#: the longest wake allowed (100 root chords) 3048. The wake influence matrix grows with
-#: n_panels * rows * n_span (5000 rows on the 30 x 30 lattice: about 1 GB), so a tiny dt
-#: that would make tens of thousands of rows (a hang, then an out-of-memory, at the first
-#: step) is refused.
-MAX_WAKE_ROWS = 5000
+#: Most wake rows at the start speed: the aero core's own bound (the paper's wing at
+#: dt = 5e-4 s carries 122 rows, the longest wake allowed, 100 root chords, 3048), so a
+#: tiny dt that would make tens of thousands of rows is refused when the config is read.
+MAX_WAKE_ROWS = _vortex_lattice.MAX_WAKE_ROWS
 
 
 def _parameter(section: str, name: str, value: Any, table) -> None:

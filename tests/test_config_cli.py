@@ -178,7 +178,7 @@ def test_oversized_config_is_refused_without_reading_it_all(tmp_path):
         load_config(path)
 
 
-@pytest.mark.parametrize("dt, rows", [(1e-6, 60960), (1.2e-5, 5080)])
+@pytest.mark.parametrize("dt, rows", [(1e-6, 60960), (6e-6, 10160)])
 def test_step_that_makes_a_huge_wake_is_refused(dt, rows):
     """dt in the parameter range but tiny for the wake: 4 root chords at U*dt per row."""
     from master.config import MAX_WAKE_ROWS, config_from_dict, wake_rows
