@@ -9,7 +9,9 @@ is held until the response is steady, then the speed steps to the next one:
   below flutter as well as above;
 * the hold ends when the tip velocity has **decayed** below ``decay_floor_vz`` (default
   1 mm/s), or has settled into an **LCO** whose amplitude changes by less than
-  ``lco_change`` (default 1 %) per cycle, or after ``dwell`` seconds (default 2 s);
+  ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles`` (default 8)
+  cycles, or after ``dwell`` seconds (default 2 s); a decay slower than 0.5 % per cycle
+  (damping ratio below about 0.0008) cannot be told from a limit cycle in that window;
   no verdict is taken before ``min_dwell`` (default 0.3 s);
 * with ``down`` the speeds are run again from the highest back to the lowest (the
   ``down`` branch), to find LCO hysteresis as wind-tunnel tests do.
@@ -97,7 +99,8 @@ class RampOptions:
     dwell: float = 2.0
     min_dwell: float = 0.3
     decay_floor_vz: float = 1e-3
-    lco_change: float = 0.01
+    lco_change: float = 0.005
+    lco_cycles: int = 8
     disturbance_pa: float = 2.0
     disturbance_s: float = 0.01
     check_interval: float = 0.1
@@ -111,6 +114,8 @@ class RampOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} = {value!r}: must be a finite number > 0")
+        if not (isinstance(self.lco_cycles, int) and self.lco_cycles >= 2):
+            raise ConfigError(f"lco_cycles = {self.lco_cycles!r}: must be an integer >= 2")
         if self.min_dwell > self.dwell:
             raise ConfigError(f"min_dwell = {self.min_dwell} s must not exceed dwell = "
                               f"{self.dwell} s")
@@ -177,7 +182,8 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         numbers = pp.speed_point(ta_u, channels["tip_uz"], channels["tip_vz"],
                                  channels["tip_ux"], channels["tip_uy"], thickness,
                                  vz_floor=options.decay_floor_vz,
-                                 lco_change=options.lco_change)
+                                 lco_change=options.lco_change,
+                                 min_cycles=options.lco_cycles)
     except pp.PostprocessError as err:
         point["steady_reason"] = str(err)
         return point
@@ -395,7 +401,7 @@ class Ramp:
         if after.sum() < 32:
             return "transient"
         result = _safe(pp.steady_state, t[after], vz[after], decay_floor=o.decay_floor_vz,
-                       lco_change=o.lco_change, min_cycles=4)
+                       lco_change=o.lco_change, min_cycles=o.lco_cycles)
         return "transient" if result is None else result.verdict
 
     def summary(self) -> dict:
