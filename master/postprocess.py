@@ -816,6 +816,22 @@ def _or_none(what: str, func, *args, **kwargs):
         return None
 
 
+def critical_pole(fit: "DampingFit", damping_limit: float = 0.2,
+                  min_energy: float = 0.02) -> "Pole | None":
+    """The pole that decides stability: of the oscillatory poles with |ζ| < damping_limit
+    and at least ``min_energy`` of the model's energy, the most energetic one.
+
+    The heavily damped responses a speed step or a pulse also excites (ζ ~ 0.3 here) can
+    hold more energy than the mode that goes unstable; and a fit on displacement weights
+    the low-frequency flutter mode over weak high-frequency ones. None if no pole
+    qualifies."""
+    candidates = [q for q in fit.poles if q.frequency_hz > 0.0
+                  and abs(q.damping_ratio) < damping_limit and q.energy_fraction >= min_energy]
+    if not candidates:
+        return None
+    return max(candidates, key=lambda q: q.energy_fraction)
+
+
 def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
                 vz_floor: float, lco_change: float, min_cycles: int = 3,
                 n_cycles: int = 3, spectrum_cycles: int = 10) -> dict:
@@ -834,9 +850,10 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
     - ``inplane_frequency_hz``: dominant frequency of the larger in-plane tip motion
       (u_x or u_y) over the same cycles, limit cycles only;
     - ``inplane_component``: "ux" or "uy", the one used;
-    - ``damping_ratio``: matrix-pencil fit of the tip velocity over the part of the dwell
-      before the amplitude reaches 0.2 of its maximum (:func:`growth_window`; the whole
-      dwell for a decay); None when no oscillatory mode is found.
+    - ``damping_ratio``: matrix-pencil fit of the tip deflection over the part of the
+      dwell before its amplitude reaches 0.2 of its maximum
+      (:func:`growth_window`; the whole dwell for a decay), the pole of
+      :func:`critical_pole`; None when no lightly damped oscillatory mode is found.
 
     A value that cannot be found is None, and the reason is logged at INFO level.
     """
@@ -853,14 +870,15 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
         mean_uz = float(np.mean(peaks_uz.mean[-n_cycles:]))
     else:
         mean_uz = float(np.mean(uz[t >= t[0] + 0.5 * (t[-1] - t[0])]))
-    window = growth_window(t, vz, max_fraction=0.2)
-    fit = _or_none("damping fit", fit_damping, t[window], vz[window])
+    window = growth_window(t, uz, max_fraction=0.2)
+    fit = _or_none("damping fit", fit_damping, t[window], uz[window])
+    mode = None if fit is None else critical_pole(fit)
     point = {"verdict": state.verdict, "steady_reason": state.reason,
              "mean_tip_uz": mean_uz, "tip_vz_amplitude": None,
              "tip_uz_amplitude_over_h": None,
-             "frequency_hz": fit.frequency_hz if fit else None,
+             "frequency_hz": mode.frequency_hz if mode else None,
              "inplane_frequency_hz": None, "inplane_component": None,
-             "damping_ratio": fit.damping_ratio if fit else None}
+             "damping_ratio": mode.damping_ratio if mode else None}
     if state.verdict != LCO:
         return point
     v_amp = _or_none("tip v_z amplitude", lco_amplitude, t, vz, n_cycles=n_cycles)

@@ -428,3 +428,18 @@ def test_speed_point_wants_a_uniform_grid():
     y = np.sin(2 * np.pi * 10 * t)
     with pytest.raises(PostprocessError, match="resample_uniform"):
         pp.speed_point(t, y, y, y, y, 1e-3, vz_floor=1e-3, lco_change=0.01)
+
+
+def test_critical_pole_is_the_lightly_damped_mode_not_the_most_energetic():
+    # a speed step excites a heavily damped 7 Hz response that holds most of the energy;
+    # the mode that decides stability is the lightly damped 16 Hz one
+    t = np.arange(0.0, 0.6, 5e-4)
+    heavy = 3.0 * np.exp(-0.3 * 2 * np.pi * 7.0 * t) * np.cos(2 * np.pi * 7.0 * np.sqrt(
+        1 - 0.09) * t)
+    light = 0.3 * np.exp(-0.01 * 2 * np.pi * 16.0 * t) * np.cos(2 * np.pi * 16.0 * np.sqrt(
+        1 - 1e-4) * t + 0.4)
+    fit = pp.fit_damping(t, heavy + light)
+    assert fit.poles[0].frequency_hz == pytest.approx(7.0 * np.sqrt(0.91), rel=1e-6)
+    mode = pp.critical_pole(fit)
+    assert mode.damping_ratio == pytest.approx(0.01, rel=1e-6)
+    assert mode.frequency_hz == pytest.approx(16.0 * np.sqrt(1 - 1e-4), rel=1e-8)
