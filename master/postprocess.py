@@ -851,8 +851,8 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
       (u_x or u_y) over the same cycles, limit cycles only;
     - ``inplane_component``: "ux" or "uy", the one used;
     - ``damping_ratio``: matrix-pencil fit of the tip deflection over the part of the
-      dwell before its amplitude reaches 0.2 of its maximum
-      (:func:`growth_window`; the whole dwell for a decay), the pole of
+      dwell before its amplitude reaches 0.2 of its maximum for a limit cycle
+      (:func:`growth_window`), over the whole dwell otherwise; the pole of
       :func:`critical_pole`; None when no lightly damped oscillatory mode is found.
 
     A value that cannot be found is None, and the reason is logged at INFO level.
@@ -870,7 +870,9 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
         mean_uz = float(np.mean(peaks_uz.mean[-n_cycles:]))
     else:
         mean_uz = float(np.mean(uz[t >= t[0] + 0.5 * (t[-1] - t[0])]))
-    window = growth_window(t, uz, max_fraction=0.2)
+    # for a response that has settled into a limit cycle, only its small-amplitude growth
+    # is linear; a decay, or a growth still on its way, is fitted whole
+    window = growth_window(t, uz, max_fraction=0.2) if state.verdict == LCO else slice(None)
     fit = _or_none("damping fit", fit_damping, t[window], uz[window])
     mode = None if fit is None else critical_pole(fit)
     point = {"verdict": state.verdict, "steady_reason": state.reason,

@@ -1,0 +1,35 @@
+"""The linearised flutter analysis against the time-domain onset of ``aefmu ramp``, on the
+coarse wing (8 shell elements along the root, an 8 x 8 lattice) at zero incidence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
+from master.case import Case
+from master.coupling import CouplingSettings
+from master.flutter import flutter
+from master.ramp import Ramp, RampOptions
+
+
+def test_ramp_onset_agrees_with_the_linearised_analysis(shell_fmu, aero_fmu, tmp_path):  # noqa: F811
+    linear = flutter(TEST_CONFIG, 0.0, speeds=[15.0, 17.5, 20.0, 22.5, 25.0], n_modes=8)
+    # the coarse wing's bending-torsion flutter (a weak 38 Hz branch follows at 21 m/s)
+    assert 5.0 < linear.flutter_frequency_hz < 30.0
+    speeds = (19.0, 21.0, 23.0)
+    ramp = Ramp(TEST_CONFIG, Case(alpha_deg=0.0), RampOptions(speeds=speeds, dwell=0.5,
+                                                              min_dwell=0.5),
+                CouplingSettings(tol=1e-6), tmp_path / "ramp",
+                fmus={"shell_structure": shell_fmu, "vlm_aero": aero_fmu}).run()
+    zeta = np.array([p["damping_ratio"] for p in ramp["points"]])
+    freq = np.array([p["frequency_hz"] for p in ramp["points"]])
+    print("linear", linear.flutter_speed, linear.flutter_frequency_hz, "ramp",
+          ramp["flutter_speed"], ramp["flutter_frequency_hz"], zeta, freq)
+    # below the onset the fitted mode decays, above it grows, at the analysis' frequency
+    assert zeta[0] > 0 > zeta[-1]
+    # within the resolution of a ramp of 2 m/s steps: interpolating zeta linearly between
+    # bracketing speeds, and fitting a few cycles per speed
+    assert ramp["flutter_speed"] == pytest.approx(linear.flutter_speed, abs=0.3)
+    assert ramp["flutter_frequency_hz"] == pytest.approx(linear.flutter_frequency_hz,
+                                                         rel=0.03)
