@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -20,57 +19,24 @@ from .config import ROOT_BCS, THEORIES, load_config
 from .coupling import CRITERIA, METHODS, CouplingSettings
 from .errors import ConfigError
 from .predictors import PREDICTORS
-from .ramp import Progress, Ramp, RampOptions, load_run_options, parse_speeds
+from . import arguments
+from .ramp import Progress, Ramp, RampOptions, load_run_options
 
 DEFAULTS = {"tol": 1e-6, "method": "iqn-ils", "alpha": 0.0, "bc": "fixed",
             "theory": "corotational", "speeds": "20:24:2", "dwell": 1.0, "time": 1.0,
             "U": 25.0}
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
-    return value
-
-
-def _alpha(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and abs(value) <= 15.0):
-        raise argparse.ArgumentTypeError(f"{text} deg is outside [-15, 15]")
-    return value
-
-
-def _tolerance(text: str) -> float:
-    value = _positive_float(text)
-    if value >= 1:
-        raise argparse.ArgumentTypeError(f"{text} must lie in (0, 1)")
-    return value
-
-
-def _speeds(text: str):
-    try:
-        return parse_speeds(text)
-    except ConfigError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
 def _common(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--config", type=Path, default=None,
                         help="wing configuration TOML (default: the paper's wing)")
-    parser.add_argument("--alpha", type=_alpha, default=DEFAULTS["alpha"], metavar="DEG",
+    parser.add_argument("--alpha", type=arguments.alpha, default=DEFAULTS["alpha"], metavar="DEG",
                         help="root angle of attack in degrees, within +-15 (default 0)")
     parser.add_argument("--bc", choices=ROOT_BCS, default=DEFAULTS["bc"],
                         help="root boundary condition (default fixed)")
     parser.add_argument("--theory", choices=THEORIES, default=DEFAULTS["theory"],
                         help="structural theory (default corotational)")
-    parser.add_argument("--tol", type=_tolerance, default=DEFAULTS["tol"],
+    parser.add_argument("--tol", type=arguments.tolerance, default=DEFAULTS["tol"],
                         help="relative coupling tolerance of every transferred field "
                              "(default 1e-6)")
     parser.add_argument("--method", choices=METHODS, default=DEFAULTS["method"],
@@ -103,20 +69,21 @@ def add_parsers(subparsers, parents=()) -> None:
     run = subparsers.add_parser("run", parents=list(parents),
                                 help="one coupled simulation at a fixed speed")
     _common(run, "run")
-    run.add_argument("--U", type=_positive_float, default=DEFAULTS["U"], metavar="M_S",
+    run.add_argument("--U", type=arguments.positive_float, default=DEFAULTS["U"], metavar="M_S",
                      help="free-stream speed in m/s (default 25)")
-    run.add_argument("--time", type=_positive_float, default=DEFAULTS["time"], metavar="S",
+    run.add_argument("--time", type=arguments.positive_float, default=DEFAULTS["time"], metavar="S",
                      help="simulated time in s (default 1)")
     run.set_defaults(func=cmd_run)
 
     ramp = subparsers.add_parser("ramp", parents=list(parents),
                                  help="speed-ramp experiment: flutter onset and LCO")
     _common(ramp, "ramp")
-    ramp.add_argument("--speeds", type=_speeds, default=parse_speeds(DEFAULTS["speeds"]),
+    ramp.add_argument("--speeds", type=arguments.speeds,
+                      default=arguments.parse_speeds(DEFAULTS["speeds"]),
                       metavar="LIST|A:B:S",
                       help="speeds in m/s, increasing: 20,22,24 or start:stop:step "
                            "(default 20:24:2, around the wing's flutter onset at 0 deg)")
-    ramp.add_argument("--dwell", type=_positive_float, default=DEFAULTS["dwell"],
+    ramp.add_argument("--dwell", type=arguments.positive_float, default=DEFAULTS["dwell"],
                       metavar="S", help="longest hold at one speed, s (default 1)")
     ramp.add_argument("--down", action="store_true",
                       help="after the highest speed, ramp back down the same speeds")

@@ -62,7 +62,8 @@ import scipy.sparse as sp
 
 from .config import ROOT_BCS, THEORIES, Config, load_config
 from .equilibrium import CorePieces, StaticSolution, static_aeroelastic
-from .errors import AefmuError
+from . import arguments
+from .errors import AefmuError, ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -696,76 +697,21 @@ DEFAULT_SPEEDS = "10:40:2.5"
 
 
 def _check_alpha(alpha_deg) -> None:
-    if not (isinstance(alpha_deg, (int, float)) and math.isfinite(alpha_deg)
-            and abs(alpha_deg) <= MAX_ALPHA_DEG):
-        raise FlutterError(f"alpha = {alpha_deg!r} deg: must lie in [-{MAX_ALPHA_DEG}, "
-                           f"{MAX_ALPHA_DEG}]")
-
-
-def parse_speeds(text: str) -> list[float]:
-    """'20,22.5,25' or 'A:B:S' (A to B inclusive in steps of S) -> increasing speeds."""
-    text = str(text).strip()
     try:
-        if ":" in text:
-            parts = [float(v) for v in text.split(":")]
-            if len(parts) != 3:
-                raise ValueError
-            a, b, step = parts
-            if not (step > 0 and math.isfinite(step)):
-                raise FlutterError(f"speeds {text!r}: the step S = {step} must be > 0")
-            if b < a:
-                raise FlutterError(f"speeds {text!r}: B = {b} must not be below A = {a}")
-            n = int(math.floor((b - a) / step + 1e-9))
-            values = [a + i * step for i in range(n + 1)]
-        else:
-            values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise FlutterError(f"speeds {text!r}: expected a comma-separated list of speeds "
-                           f"(m/s) or A:B:S") from None
-    return check_speeds(values)
+        arguments.check_alpha(alpha_deg)
+    except ConfigError as err:
+        raise FlutterError(str(err)) from None
 
 
 def check_speeds(speeds) -> list[float]:
-    if isinstance(speeds, str):
-        return parse_speeds(speeds)
-    values = [float(v) for v in speeds]
-    if not values:
-        raise FlutterError("speeds: give at least one speed")
-    bad = [v for v in values if not (math.isfinite(v) and v > 0)]
-    if bad:
-        raise FlutterError(f"speeds: {bad[0]!r} m/s is not a positive speed; every speed "
-                           f"must be finite and > 0")
-    if any(b <= a for a, b in zip(values[:-1], values[1:])):
-        raise FlutterError(f"speeds {values}: must increase strictly")
-    return values
-
-
-def _speeds_arg(text: str) -> list[float]:
+    """The speeds (m/s), positive and strictly increasing (see :mod:`master.arguments`)."""
     try:
-        return parse_speeds(text)
-    except FlutterError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
+        return list(arguments.check_speeds(speeds))
+    except ConfigError as err:
+        raise FlutterError(str(err)) from None
 
 
-def _alpha_arg(text: str) -> float:
-    try:
-        value = float(text)
-        _check_alpha(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"alpha {text!r} is not a number") from None
-    except FlutterError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-    return value
-
-
-def _modes_arg(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"modes {text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"modes = {value}: must be >= 1")
-    return value
+parse_speeds = check_speeds
 
 
 def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
@@ -773,13 +719,13 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p = subparsers.add_parser("flutter", parents=list(parents),
                               help="linearised flutter about the static aeroelastic "
                                    "equilibrium")
-    p.add_argument("--alpha", type=_alpha_arg, default=None,
+    p.add_argument("--alpha", type=arguments.alpha, default=None,
                    help="root angle of attack, deg (default: the config's)")
     p.add_argument("--bc", choices=ROOT_BCS, default=None, help="root boundary condition")
     p.add_argument("--theory", choices=THEORIES, default=None, help="structural theory")
-    p.add_argument("--speeds", type=_speeds_arg, default=None,
+    p.add_argument("--speeds", type=arguments.speeds, default=None,
                    help=f"speeds, m/s: LIST or A:B:S (default {DEFAULT_SPEEDS})")
-    p.add_argument("--modes", type=_modes_arg, default=16,
+    p.add_argument("--modes", type=arguments.positive_int, default=16,
                    help="deformed-state modes kept (default 16)")
     p.add_argument("--config", type=Path, default=None,
                    help="wing configuration TOML (default: the paper's wing)")

@@ -44,50 +44,13 @@ from .case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from .config import Config
 from .coupling import Coupling, CoupledRun, CouplingSettings, reference_scales
 from .errors import ConfigError, CouplingError
+from .arguments import check_speeds, parse_speeds  # noqa: F401 (parse_speeds re-exported)
 from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
                        write_json)
 
 log = logging.getLogger(__name__)
 
 BRANCHES = ("up", "down")
-
-
-def parse_speeds(text: str) -> tuple[float, ...]:
-    """``"20,22,24"`` or ``"start:stop:step"`` (stop included when on the grid), m/s."""
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3:
-                raise ValueError
-            start, stop, step = parts
-            if not (math.isfinite(step) and step > 0):
-                raise ConfigError(f"speeds {text!r}: the step {step!r} must be > 0")
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
-            if n < 1:
-                raise ConfigError(f"speeds {text!r}: stop must not be below start")
-            if n > 10000:
-                raise ConfigError(f"speeds {text!r}: {n} speeds, at most 10000")
-            speeds = tuple(round(start + i * step, 12) for i in range(n))
-        else:
-            speeds = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        raise ConfigError(f"speeds {text!r}: expected a list like 20,22,24 or a range "
-                          f"start:stop:step (m/s)") from None
-    return check_speeds(speeds)
-
-
-def check_speeds(speeds) -> tuple[float, ...]:
-    speeds = tuple(float(u) for u in speeds)
-    if not speeds:
-        raise ConfigError("speeds: give at least one speed")
-    bad = [u for u in speeds if not (math.isfinite(u) and u > 0)]
-    if bad:
-        raise ConfigError(f"speeds: {bad[0]!r} m/s is not a positive finite speed")
-    if any(b <= a for a, b in zip(speeds, speeds[1:])):
-        raise ConfigError(f"speeds {', '.join(f'{u:g}' for u in speeds)}: a ramp's speeds "
-                          f"must increase strictly")
-    return speeds
 
 
 @dataclass(frozen=True)

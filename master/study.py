@@ -67,6 +67,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from . import arguments
 from .errors import AefmuError
 
 log = logging.getLogger(__name__)
@@ -582,44 +583,10 @@ def _onset_text(summary: dict) -> str:
 
 
 # -- the command line -----------------------------------------------------------------------
-def _workers_arg(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value}: must be >= 1")
-    return value
-
-
 def _speed_grid_arg(text: str) -> str:
     """A flutter-analysis speed grid, "A:B:S" or "U1,U2,...", m/s, checked; kept as text."""
-    try:
-        if ":" in text:
-            a, b, step = (float(v) for v in text.split(":"))
-            values = [a, b] if b > a else [a, b, b]
-            ok = step > 0 and a > 0
-        else:
-            values = [float(v) for v in text.split(",")]
-            ok = all(v > 0 for v in values)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected A:B:S or a list U1,U2,... "
-                                         f"(m/s)") from None
-    if not (ok and all(math.isfinite(v) for v in values)
-            and all(y > x for x, y in zip(values, values[1:]))):
-        raise argparse.ArgumentTypeError(f"{text!r}: speeds must be positive and "
-                                         f"increase, the step > 0")
+    arguments.speeds(text)
     return text
-
-
-def _positive_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text}: must be a finite number > 0")
-    return value
 
 
 def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
@@ -631,7 +598,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="case names or shell globs, e.g. 'corotational-*' (default: all; "
                         "--list shows them)")
     p.add_argument("--list", action="store_true", help="list the case names and exit")
-    p.add_argument("--workers", type=_workers_arg, default=None,
+    p.add_argument("--workers", type=arguments.positive_int, default=None,
                    help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on a Dask distributed cluster, e.g. tcp://host:8786")
@@ -639,20 +606,20 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="output folder (default docs/study)")
     p.add_argument("--config", type=Path, default=None,
                    help="wing configuration TOML (default: the paper's wing)")
-    p.add_argument("--n-speeds", type=_workers_arg, default=N_SPEEDS,
+    p.add_argument("--n-speeds", type=arguments.positive_int, default=N_SPEEDS,
                    help=f"ramp speeds per case, over +-{SPAN * 100:.0f} %% of the onset "
                         f"(default {N_SPEEDS})")
-    p.add_argument("--dwell", type=_positive_arg, default=2.0, metavar="S",
+    p.add_argument("--dwell", type=arguments.positive_float, default=2.0, metavar="S",
                    help="longest hold at one speed, s (default 2)")
     p.add_argument("--down", action="store_true",
                    help="ramp every case back down too (LCO hysteresis)")
-    p.add_argument("--tol", type=_positive_arg, default=1e-6,
+    p.add_argument("--tol", type=arguments.tolerance, default=1e-6,
                    help="coupling tolerance (default 1e-6)")
     p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
                    help=f"speed grid of every linearised flutter analysis, m/s (default "
                         f"{FLUTTER_SPEEDS}; {FLUTTER_SPEEDS_VK_FIXED} for von Kármán fixed; "
                         f"{FLUTTER_SPEEDS_ABOVE_100} for the flutter-only cases)")
-    p.add_argument("--modes", type=_workers_arg, default=16,
+    p.add_argument("--modes", type=arguments.positive_int, default=16,
                    help="deformed-state modes of the flutter analysis (default 16)")
     p.add_argument("--report-only", action="store_true",
                    help="only regenerate the report from what --out holds")

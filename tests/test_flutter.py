@@ -294,10 +294,10 @@ def test_json_output_has_exactly_the_contract_keys(tmp_path, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["--speeds", "10,-5"], "positive"),
     (["--speeds", "0:10:1"], "positive"),
-    (["--speeds", "20:10:1"], "below"),
+    (["--speeds", "20:10:1"], "not below start"),
     (["--speeds", "10:20:0"], "step"),
-    (["--speeds", "fast"], "comma-separated"),
-    (["--alpha", "20"], "[-15.0, 15.0]"),
+    (["--speeds", "fast"], "expected a list like 20,22,24"),
+    (["--alpha", "20"], "[-15, 15]"),
     (["--modes", "0"], ">= 1"),
 ])
 def test_bad_input_gives_a_clear_error(argv, message, capsys):

@@ -464,7 +464,7 @@ def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
     parser = _parser()
     with pytest.raises(SystemExit):
         parser.parse_args(["study", "--workers", "0"])
-    assert "must be >= 1" in capsys.readouterr().err
+    assert "must be an integer >= 1" in capsys.readouterr().err
     args = parser.parse_args(["study", "--cases", "nope", "--out", str(tmp_path / "o")])
     with pytest.raises(StudyError, match="no such case"):
         args.func(args)
