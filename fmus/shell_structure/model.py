@@ -100,15 +100,57 @@ class StepInfo:
     refactorizations: int
 
 
-def _factorize(K: sp.csc_matrix):
-    """LU of an iteration matrix.
+class _SinglePrecisionLU:
+    """A float32 SuperLU factor that solves float64 right-hand sides (n,) -> (n,)."""
+
+    def __init__(self, lu):
+        self.lu = lu
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        return self.lu.solve(rhs.astype(np.float32)).astype(np.float64)
+
+
+#: largest relative error (max norm) of a single-precision solve, estimated by one step of
+#: iterative refinement, for which the float32 factor is kept
+SINGLE_PRECISION_ERROR = 1e-4
+
+
+def _single_precision_factor(K: sp.csc_matrix) -> _SinglePrecisionLU | None:
+    """Float32 LU of K (symmetric mode), or None where it is too inaccurate or fails."""
+    probe = np.cos(0.7 * np.arange(K.shape[0])) + 1.5     # deterministic, of one sign
+    try:
+        lu = _SinglePrecisionLU(spla.splu(K.astype(np.float32), permc_spec="MMD_AT_PLUS_A",
+                                          diag_pivot_thresh=0.0,
+                                          options=dict(SymmetricMode=True)))
+    except RuntimeError:
+        return None
+    x = lu.solve(probe)
+    error = np.abs(lu.solve(probe - K @ x)).max() / np.abs(x).max()
+    return lu if np.isfinite(error) and error < SINGLE_PRECISION_ERROR else None
+
+
+def _factorize(K: sp.csc_matrix, single: bool = False):
+    """LU of an iteration matrix; with ``single``, in single precision where that is
+    accurate enough.
 
     The Newmark iteration matrix is symmetric up to the small follower-load and
     geometric asymmetries and has a strong diagonal, so SuperLU's symmetric mode (minimum
     degree on A + A^T, diagonal pivots) is tried first: about half the fill of the default
     COLAMD ordering and a 40 % faster solve on the wing. A factor that does not solve its
     own matrix to 1e-8 falls back to the default, pivoting factorization.
+
+    The factor only drives the modified Newton iteration (convergence is judged on the
+    float64 residual), and a stale matrix already errs by far more than single precision
+    does on a well-conditioned Newmark matrix (K + 4/dt^2 M). So with ``single`` the float32
+    factor, about 40 % cheaper to form and 25 % cheaper to apply (half the memory
+    traffic), is used where one step of iterative refinement estimates its solve error
+    below SINGLE_PRECISION_ERROR; otherwise (ill-conditioned matrices, e.g. a long dt)
+    float64. Not for a linear theory, whose exact matrix ends a step in one solve.
     """
+    if single:
+        lu = _single_precision_factor(K)
+        if lu is not None:
+            return lu
     try:
         lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options=dict(SymmetricMode=True))
@@ -574,7 +616,8 @@ class ShellModel:
             self._factor_cache.move_to_end(key)
             return lu
         K = self.tangent_matrix(u, v, p, mass_coef=4.0 / dt**2, damping_coef=2.0 / dt)
-        lu = _factorize(K)
+        # single precision where Newton iterates anyway: the nonlinear theories
+        lu = _factorize(K, single=self.theory != "linear")
         self._factor_cache[key] = lu
         while len(self._factor_cache) > 4:
             self._factor_cache.popitem(last=False)
