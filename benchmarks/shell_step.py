@@ -10,7 +10,13 @@ factored iteration matrix, one tangent assembly and one factorization.
 ``repeated``: the co-simulation pattern, each step attempted again from the same start
 state with a pressure converging to a fixed point (changes of 1 % of p, then tenfold
 smaller), about a static preload, tip near 17 h; milliseconds per repeated attempt, Newton
-iterations and refactorizations, cold and warm-started from the previous attempt.
+iterations and refactorizations, cold and warm-started from the previous attempt, at the
+default Newton tolerance 1e-6; ``repeated_tol_1e-08`` the same at the tolerance the
+coupling master asks of the shell FMU (1e-8).
+
+``pieces``: ``solve_ms`` and ``factorization_ms`` in double precision,
+``solve_single_ms`` and ``factorization_single_ms`` with the single-precision factor the
+time steps of the nonlinear theories use (``_factorize(K, single=True)``).
 """
 
 from __future__ import annotations
@@ -60,14 +66,12 @@ def run_case(model, mesh, amplitude: float, steps: int, dt: float) -> dict:
             "refactorizations": refactorizations}
 
 
-def run_repeated(model, mesh, dt: float, start_states: int = 10, repeats: int = 4) -> dict:
-    """Repeated attempts of a step, cold (as a fresh call) and warm (``guess`` = the
-    previous attempt), from start states along a large-amplitude vibration about the static
-    deflection under a lift-like pressure (15 Pa mean, highest at the leading edge)."""
+def preloaded_vibration(model, mesh, dt: float):
+    """(state, p): a large-amplitude vibration about the static deflection under a
+    lift-like pressure p (15 Pa mean, highest at the leading edge), 40 steps in."""
     tip = mesh.node_sets["tip"][0]
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
     p = 15.0 * (1.5 - (x - y) / 0.381)                       # Pa
-    change = np.cos(3 * x / 0.381) * np.sin(2 + 4 * y / 0.381)  # shape of p_k - p
     preload = model.static(pressure=p, steps=10)
     f_hz, shapes = model.modes(1, u=preload, pressure=p)
     shape = shapes[0] / shapes[0][tip, 2]
@@ -75,6 +79,18 @@ def run_repeated(model, mesh, dt: float, start_states: int = 10, repeats: int = 
                                 v0=6.0 * model.thickness * 2 * np.pi * f_hz[0] * shape)
     for _ in range(40):
         state, _ = model.step(state, p, dt)
+    return state, p
+
+
+def run_repeated(model, mesh, dt: float, start, tol: float = 1e-6, start_states: int = 10,
+                 repeats: int = 4) -> dict:
+    """Repeated attempts of a step at Newton tolerance tol, cold (as a fresh call) and warm
+    (``guess`` = the previous attempt), from start states along the vibration ``start``
+    (:func:`preloaded_vibration`)."""
+    tip = mesh.node_sets["tip"][0]
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    change = np.cos(3 * x / 0.381) * np.sin(2 + 4 * y / 0.381)  # shape of p_k - p
+    state, p = start
     pressures = [p * (1.0 + 1e-2 * 10.0 ** -k * change) for k in range(repeats + 1)]
     stats = {mode: {"wall_s": 0.0, "cpu_s": 0.0, "iterations": [], "refactorizations": 0}
              for mode in ("cold", "warm")}
@@ -82,12 +98,12 @@ def run_repeated(model, mesh, dt: float, start_states: int = 10, repeats: int = 
     for _ in range(start_states):
         for mode, record in stats.items():
             t0 = time.perf_counter()
-            attempt, _ = model.step(state, pressures[0], dt)
+            attempt, _ = model.step(state, pressures[0], dt, tol=tol)
             first_ms.append(1e3 * (time.perf_counter() - t0))
             for pk in pressures[1:]:
                 guess = attempt if mode == "warm" else None
                 t0, c0 = time.perf_counter(), time.process_time()
-                attempt, info = model.step(state, pk, dt, guess=guess)
+                attempt, info = model.step(state, pk, dt, tol=tol, guess=guess)
                 record["wall_s"] += time.perf_counter() - t0
                 record["cpu_s"] += time.process_time() - c0
                 record["iterations"].append(info.newton_iterations)
@@ -95,7 +111,7 @@ def run_repeated(model, mesh, dt: float, start_states: int = 10, repeats: int = 
         state = attempt                                       # the accepted attempt
         tips.append(abs(state.u[tip, 2]) / model.thickness)
     n = start_states * repeats
-    result = {"start_states": start_states, "repeats_per_step": repeats,
+    result = {"newton_tol": tol, "start_states": start_states, "repeats_per_step": repeats,
               "tip_uz_over_h": [float(min(tips)), float(max(tips))],
               "first_attempt_ms": float(np.mean(first_ms))}
     for mode, record in stats.items():
@@ -123,6 +139,7 @@ def main() -> None:
     p = np.full(model.n_nodes, 50.0)
     K = model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2)
     lu = _factorize(K)
+    lu_single = _factorize(K, single=True)
     rhs = np.ones(K.shape[0])
     pieces = {
         "residual_ms": _best_ms(lambda: (model.internal_forces(u, None, R=R),
@@ -133,10 +150,13 @@ def main() -> None:
         "tangent_assembly_ms": _best_ms(
             lambda: model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2), 10),
         "factorization_ms": _best_ms(lambda: _factorize(K), 5),
+        "solve_single_ms": _best_ms(lambda: lu_single.solve(rhs), 50),
+        "factorization_single_ms": _best_ms(lambda: _factorize(K, single=True), 5),
     }
     cases = {name: run_case(model, mesh, amplitude, args.steps, args.dt)
              for name, amplitude in (("small", 0.1 * model.thickness),
                                      ("large", 10.0 * model.thickness))}
+    start = preloaded_vibration(model, mesh, args.dt)
     print(json.dumps({
         "benchmark": "shell_step",
         "machine": machine_info(),
@@ -144,7 +164,9 @@ def main() -> None:
                   "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
         "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
         "pieces": pieces, "cases": cases,
-        "repeated": run_repeated(model, mesh, args.dt)}, indent=1))
+        "repeated": run_repeated(model, mesh, args.dt, start),
+        "repeated_tol_1e-08": run_repeated(model, mesh, args.dt, start, tol=1e-8)},
+        indent=1))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ShellError
 from .rotations import cross, dot, spin, vee
+
+try:                                   # optional: a compiled residual (see linear_residual)
+    import numba
+except ImportError:                    # pragma: no cover - depends on the environment
+    numba = None
 
 _SIGN_G = np.array([-1.0, 1.0, 1.0, -1.0])        # g = x2 + x3 - x1 - x4
 _C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
@@ -352,3 +358,120 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
         else:
             K5[:, a, :, b, :] -= s_alpha
     return K
+
+
+# ----------------------------------------------------------------------------- compiled
+# The residual of the linear local element is what a time step evaluates most (about nine
+# times per coupled step). In numpy it is some 150 array operations on (n_el, 4, 3) arrays,
+# about 1.2 ms on the 561-element wing; one compiled loop over the elements does the same
+# arithmetic in about 0.3 ms. numba is optional: without it (or with a damping rate to add,
+# or the von Karman local element) the numpy functions above are used, which the loop is
+# tested against.
+
+def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_loc, out):
+    """The residual path of :func:`kinematics`, K_loc d_loc and :func:`apply_JT` in one
+    loop over the elements, for :func:`linear_residual` (same arguments, same formulas and
+    names; ``out`` (n_el, 24) receives the global element forces)."""
+    n_el = x.shape[0]
+    d = np.empty(24); f = np.empty(24)
+    R = np.empty((3, 3)); T = np.empty((3, 3)); Rd = np.empty((3, 3))
+    Hs = np.empty((4, 3, 3))
+    r_loc = np.empty((4, 3)); m_loc = np.empty((4, 3)); loc_x = np.empty((4, 3))
+    for e in range(n_el):
+        c0 = c1 = c2 = 0.0
+        for a in range(4):
+            c0 += weights[e, a] * x[e, a, 0]; c1 += weights[e, a] * x[e, a, 1]; c2 += weights[e, a] * x[e, a, 2]
+        d13 = x[e, 2] - x[e, 0]; d24 = x[e, 3] - x[e, 1]
+        n0 = d13[1] * d24[2] - d13[2] * d24[1]
+        n1 = d13[2] * d24[0] - d13[0] * d24[2]
+        n2 = d13[0] * d24[1] - d13[1] * d24[0]
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        e30 = n0 / nn; e31 = n1 / nn; e32 = n2 / nn
+        g0 = x[e, 1, 0] + x[e, 2, 0] - x[e, 0, 0] - x[e, 3, 0]
+        g1 = x[e, 1, 1] + x[e, 2, 1] - x[e, 0, 1] - x[e, 3, 1]
+        g2 = x[e, 1, 2] + x[e, 2, 2] - x[e, 0, 2] - x[e, 3, 2]
+        e3g = e30 * g0 + e31 * g1 + e32 * g2
+        p0 = g0 - e3g * e30; p1 = g1 - e3g * e31; p2 = g2 - e3g * e32
+        pgn = np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+        e10 = p0 / pgn; e11 = p1 / pgn; e12 = p2 / pgn
+        e20 = e31 * e12 - e32 * e11; e21 = e32 * e10 - e30 * e12; e22 = e30 * e11 - e31 * e10
+        R[0, 0] = e10; R[1, 0] = e11; R[2, 0] = e12
+        R[0, 1] = e20; R[1, 1] = e21; R[2, 1] = e22
+        R[0, 2] = e30; R[1, 2] = e31; R[2, 2] = e32
+        for a in range(4):
+            r0 = x[e, a, 0] - c0; r1 = x[e, a, 1] - c1; r2 = x[e, a, 2] - c2
+            for k in range(3):
+                r_loc[a, k] = R[0, k] * r0 + R[1, k] * r1 + R[2, k] * r2
+            # Rd = R^T Rn_a R0 through T = R^T Rn_a
+            for i in range(3):
+                for j in range(3):
+                    T[i, j] = R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j] + R[2, i] * Rn[e, a, 2, j]
+            for i in range(3):
+                for j in range(3):
+                    Rd[i, j] = T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j] + T[i, 2] * R0[e, 2, j]
+            for k in range(3):
+                d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
+            d[6 * a + 3] = 0.5 * (Rd[2, 1] - Rd[1, 2])
+            d[6 * a + 4] = 0.5 * (Rd[0, 2] - Rd[2, 0])
+            d[6 * a + 5] = 0.5 * (Rd[1, 0] - Rd[0, 1])
+            for i in range(3):
+                for j in range(3):
+                    Hs[a, i, j] = Rd[i, j]
+        for i in range(24):
+            s = 0.0
+            for j in range(24):
+                s += K_loc[e, i, j] * d[j]
+            f[i] = s
+        q0 = q1 = q2 = 0.0
+        fs0 = fs1 = fs2 = 0.0
+        for a in range(4):
+            fx0 = f[6 * a]; fx1 = f[6 * a + 1]; fx2 = f[6 * a + 2]
+            fr0 = f[6 * a + 3]; fr1 = f[6 * a + 4]; fr2 = f[6 * a + 5]
+            ht = 0.5 * (Hs[a, 0, 0] + Hs[a, 1, 1] + Hs[a, 2, 2])
+            for j in range(3):
+                m_loc[a, j] = -0.5 * (fr0 * Hs[a, 0, j] + fr1 * Hs[a, 1, j] + fr2 * Hs[a, 2, j])
+            m_loc[a, 0] += ht * fr0; m_loc[a, 1] += ht * fr1; m_loc[a, 2] += ht * fr2
+            q0 += fx1 * r_loc[a, 2] - fx2 * r_loc[a, 1] - m_loc[a, 0]
+            q1 += fx2 * r_loc[a, 0] - fx0 * r_loc[a, 2] - m_loc[a, 1]
+            q2 += fx0 * r_loc[a, 1] - fx1 * r_loc[a, 0] - m_loc[a, 2]
+            fs0 += fx0; fs1 += fx1; fs2 += fx2
+        inv_nn = 1.0 / nn
+        gamma = e3g * inv_nn / pgn
+        al1 = q1 * inv_nn; al2 = -(q0 * inv_nn + gamma * q2); b2 = q2 / pgn
+        # d24 (local) for a13_b, d13 for a24_b
+        D0 = r_loc[3, 0] - r_loc[1, 0]; D1 = r_loc[3, 1] - r_loc[1, 1]; D2 = r_loc[3, 2] - r_loc[1, 2]
+        A0 = -D2 * al2; A1 = D2 * al1 + b2; A2 = D0 * al2 - D1 * al1
+        E0 = r_loc[2, 0] - r_loc[0, 0]; E1 = r_loc[2, 1] - r_loc[0, 1]; E2 = r_loc[2, 2] - r_loc[0, 2]
+        B0 = -E2 * al2; B1 = E2 * al1 + b2; B2 = E0 * al2 - E1 * al1
+        for a in range(4):
+            w = weights[e, a]
+            loc_x[a, 0] = f[6 * a] - w * fs0; loc_x[a, 1] = f[6 * a + 1] - w * fs1; loc_x[a, 2] = f[6 * a + 2] - w * fs2
+        loc_x[0, 0] -= A0; loc_x[0, 1] -= A1; loc_x[0, 2] -= A2
+        loc_x[1, 0] += B0; loc_x[1, 1] += B1; loc_x[1, 2] += B2
+        loc_x[2, 0] += A0; loc_x[2, 1] += A1; loc_x[2, 2] += A2
+        loc_x[3, 0] -= B0; loc_x[3, 1] -= B1; loc_x[3, 2] -= B2
+        for a in range(4):
+            for i in range(3):
+                out[e, 6 * a + i] = R[i, 0] * loc_x[a, 0] + R[i, 1] * loc_x[a, 1] + R[i, 2] * loc_x[a, 2]
+                out[e, 6 * a + 3 + i] = R[i, 0] * m_loc[a, 0] + R[i, 1] * m_loc[a, 1] + R[i, 2] * m_loc[a, 2]
+
+
+_compiled_loop = None if numba is None else numba.njit(cache=True)(_linear_residual_loop)
+
+
+def compiled_residual_available() -> bool:
+    """Whether :func:`linear_residual` runs compiled (numba is installed)."""
+    return _compiled_loop is not None
+
+
+def linear_residual(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
+                    weights: np.ndarray, K_loc: np.ndarray) -> np.ndarray:
+    """Global element forces J^T K_loc d_loc (n_el, 24) of the linear local element, as
+    :func:`kinematics` (no Jacobian), K_loc @ d_loc and :func:`apply_JT` give them, in one
+    compiled loop; arguments as :func:`kinematics`, K_loc (n_el, 24, 24). Requires numba
+    (:func:`compiled_residual_available`); agrees with the numpy path to round-off."""
+    if _compiled_loop is None:
+        raise ShellError("linear_residual needs numba, which is not installed")
+    out = np.empty((x.shape[0], 24))
+    _compiled_loop(x, Rn, weights, X_loc, R0, K_loc, out)
+    return out

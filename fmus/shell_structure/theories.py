@@ -72,7 +72,7 @@ def linear_transformation(R0: np.ndarray) -> np.ndarray:
 
 
 def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.ndarray,
-                        beta: float, tangent: bool, local=None):
+                        beta: float, tangent: bool, local=None, compiled: bool = True):
     """Corotational element forces and tangents.
 
     x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn
@@ -82,7 +82,14 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     displacements in the element frame: the second, stress-stiffening integral of the
     paper's eq. 27 (its initial-stress matrix), with the frame rotation (third integral)
     in :func:`corotational.geometric_stiffness` either way.
+
+    ``compiled``: a residual (no tangent) of the undamped linear local element runs through
+    :func:`corotational.linear_residual` where numba is installed (the same arithmetic,
+    about four times faster); False forces the numpy path.
     """
+    if (compiled and not tangent and local is None and not beta
+            and cr.compiled_residual_available()):
+        return cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_loc), None, None
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     if local is None:
         d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc

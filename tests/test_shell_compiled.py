@@ -1,0 +1,78 @@
+"""The optional compiled corotational residual (numba) against the numpy path it replaces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fmus.shell_structure import corotational as cr
+from fmus.shell_structure import delta_wing_model, rectangle_mesh, ShellModel, theories
+from fmus.shell_structure.rotations import rotation_matrix
+
+pytest.importorskip("numba")
+
+PLEXIGLAS = dict(thickness=1.6e-3, E=3.3e9, nu=0.35, rho=1299.0)
+
+
+def _element_inputs(model, u):
+    R = rotation_matrix(u[:, 3:])
+    x = model._x_rel + u[model.elements, :3]
+    return x, cr.gather_rotations(R, model._rotation_index)
+
+
+def _both_paths(model, u):
+    x, Rn = _element_inputs(model, u)
+    v = np.zeros((len(model.elements), 24))
+    compiled = theories.corotational_forces(model.ed, x, Rn, v, 0.0, False)[0]
+    reference = theories.corotational_forces(model.ed, x, Rn, v, 0.0, False, compiled=False)[0]
+    return compiled, reference
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_residual_equals_numpy_on_large_deformations(seed):
+    """Quads and the wing's triangles, finite nodal rotations (0.3 rad) and translations
+    of a tenth of an element: the same forces to round-off."""
+    assert cr.compiled_residual_available()
+    _, model = delta_wing_model(n_chord_elements=12)
+    assert (model.elements[:, 3] == model.elements[:, 2]).any()        # has triangles
+    rng = np.random.default_rng(seed)
+    u = np.zeros((model.n_nodes, 6))
+    u[:, :3] = 2e-3 * rng.standard_normal((model.n_nodes, 3))
+    u[:, 2] += 0.05 * (model.nodes[:, 1] / 0.381) ** 2                 # a large bending
+    u[:, 3:] = 0.3 * rng.standard_normal((model.n_nodes, 3))
+    compiled, reference = _both_paths(model, u)
+    assert np.abs(reference).max() > 1.0                               # not a trivial state
+    np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-11 * np.abs(reference).max())
+
+
+def test_compiled_residual_vanishes_under_a_rigid_motion():
+    """A finite rigid rotation (1 rad) plus a translation leaves no deformation: zero force
+    relative to the force of a small strain of the same plate."""
+    mesh = rectangle_mesh(0.3, 0.2, 6, 4)
+    model = ShellModel(mesh.nodes, mesh.elements, **PLEXIGLAS)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    Q = rotation_matrix(1.0 * axis)
+    u = np.zeros((model.n_nodes, 6))
+    u[:, :3] = model.nodes @ Q.T - model.nodes + [0.1, -0.2, 0.05]
+    u[:, 3:] = 1.0 * axis
+    rigid, _ = _both_paths(model, u)
+    stretched = np.zeros((model.n_nodes, 6))
+    stretched[:, 0] = 1e-6 * model.nodes[:, 0]                         # strain 1e-6
+    strained, _ = _both_paths(model, stretched)
+    assert np.abs(rigid).max() < 1e-6 * np.abs(strained).max()
+
+
+def test_numpy_path_is_used_with_damping():
+    """The compiled loop has no damping rate: with beta the numpy path runs, and its
+    forces differ from the undamped ones by the rate term."""
+    _, model = delta_wing_model(n_chord_elements=8)
+    u = np.zeros((model.n_nodes, 6))
+    u[:, 2] = 0.02 * (model.nodes[:, 1] / 0.381) ** 2
+    x, Rn = _element_inputs(model, u)
+    v = np.zeros((len(model.elements), 24))
+    v[:, 2::6] = np.random.default_rng(3).standard_normal((len(model.elements), 4))  # m/s
+    damped = theories.corotational_forces(model.ed, x, Rn, v, 1e-3, False)[0]
+    undamped = theories.corotational_forces(model.ed, x, Rn, v, 0.0, False)[0]
+    rate = theories.corotational_forces(model.ed, x, Rn, v, 1e-3, False, compiled=False)[0]
+    np.testing.assert_array_equal(damped, rate)
+    assert np.abs(damped - undamped).max() > 1e-6 * np.abs(undamped).max()
