@@ -464,6 +464,18 @@ def compiled_residual_available() -> bool:
     return _compiled_loop is not None
 
 
+def prepare_compiled_residual() -> None:
+    """Compile (or load from numba's cache) the loop of :func:`linear_residual` now, with a
+    one-element call, so that the first time step does not pay for it (seconds)."""
+    if _compiled_loop is None or _compiled_loop.signatures:
+        return
+    X_loc = np.array([[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]])
+    # the argument types of a model's calls: Rn as gather_rotations lays it out
+    Rn = gather_rotations(np.eye(3)[None], rotation_gather_index(np.zeros((1, 4), np.int64)))
+    linear_residual(X_loc.copy(), Rn, X_loc, np.eye(3)[None], np.full((1, 4), 0.25),
+                    np.zeros((1, 24, 24)))
+
+
 def linear_residual(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
                     weights: np.ndarray, K_loc: np.ndarray) -> np.ndarray:
     """Global element forces J^T K_loc d_loc (n_el, 24) of the linear local element, as

@@ -309,6 +309,8 @@ class ShellModel:
         if theory == "linear":
             T = theories.linear_transformation(fr0.R)
             self._k_linear = (T.transpose(0, 2, 1) @ K_loc @ T)
+        if theory == "corotational" and local_strains == "linear" and not self.beta:
+            cr.prepare_compiled_residual()        # where numba is installed
         self._vk = None
         if theory == "von_karman" or local_strains == "von_karman":
             self._vk = VonKarmanElements(self.ed, thickness, E, nu, drill_factor)
