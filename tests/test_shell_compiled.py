@@ -76,3 +76,24 @@ def test_numpy_path_is_used_with_damping():
     rate = theories.corotational_forces(model.ed, x, Rn, v, 1e-3, False, compiled=False)[0]
     np.testing.assert_array_equal(damped, rate)
     assert np.abs(damped - undamped).max() > 1e-6 * np.abs(undamped).max()
+
+
+def test_compiled_pressure_forces_equal_numpy_and_sum_to_p_times_area():
+    """On a warped, stretched wing under a varying pressure: the compiled quadrature equals
+    the numpy one to round-off; a uniform pressure on the flat wing gives p times its area
+    along +z."""
+    from fmus.shell_structure import loads
+    mesh, model = delta_wing_model(n_chord_elements=10)
+    rng = np.random.default_rng(4)
+    u = np.zeros((model.n_nodes, 6))
+    u[:, :3] = 1e-3 * rng.standard_normal((model.n_nodes, 3))
+    u[:, 2] += 0.05 * (model.nodes[:, 1] / 0.381) ** 2
+    x = model._x_rel + u[model.elements, :3]
+    p = (100.0 + 50.0 * rng.standard_normal(model.n_nodes))[model.elements]
+    compiled = loads.pressure_forces(x, p)[0]
+    reference = loads._numpy_pressure_forces(x, p, False)[0]
+    np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-14 * np.abs(reference).max())
+    flat = loads.pressure_forces(model._x_rel, np.full(p.shape, 10.0))[0]
+    area = 0.5 * 0.381 * 0.381                                         # the delta wing
+    np.testing.assert_allclose(flat.sum(axis=(0, 1)), [0.0, 0.0, 10.0 * area],
+                               atol=1e-12 * 10.0 * area)

@@ -14,6 +14,11 @@ import numpy as np
 
 from .rotations import cross, spin
 
+try:                                   # optional: a compiled load (see pressure_forces)
+    import numba
+except ImportError:                    # pragma: no cover - depends on the environment
+    numba = None
+
 _GP = np.array([-1.0, 1.0]) / np.sqrt(3.0)
 _S, _T = np.meshgrid(_GP, _GP, indexing="ij")
 _S, _T = _S.ravel(), _T.ravel()                           # (4,) Gauss points, weights 1
@@ -29,7 +34,19 @@ def pressure_forces(x: np.ndarray, p: np.ndarray, stiffness: bool = False):
 
     x (n_el, 4, 3) m, p (n_el, 4) Pa -> forces (n_el, 4, 3) N and, if ``stiffness``, the
     load stiffness -d f / d x (n_el, 12, 12) (non-symmetric), else None.
+
+    Without ``stiffness`` (a residual) one compiled loop over the elements does the work
+    where numba is installed (same quadrature, about a fifth of the numpy path's time).
     """
+    if not stiffness and _compiled_forces is not None:
+        forces = np.empty(x.shape)
+        _compiled_forces(np.ascontiguousarray(x), np.ascontiguousarray(p), N, N_S, N_T, forces)
+        return forces, None
+    return _numpy_pressure_forces(x, p, stiffness)
+
+
+def _numpy_pressure_forces(x: np.ndarray, p: np.ndarray, stiffness: bool):
+    """:func:`pressure_forces` in numpy (always with ``stiffness``)."""
     x_s = N_S @ x                                                 # (e, g, 3)
     x_t = N_T @ x
     area_vec = cross(x_s, x_t)
@@ -45,6 +62,45 @@ def pressure_forces(x: np.ndarray, p: np.ndarray, stiffness: bool = False):
     weights = -(N[None] * p_g[:, :, None]).transpose(0, 2, 1)                 # (e, a, g)
     k = weights @ d_area.reshape(n_el, 4, 36)
     return forces, k.reshape(n_el, 4, 3, 4, 3).reshape(n_el, 12, 12)
+
+
+def _pressure_forces_loop(x, p, N, N_S, N_T, out):
+    """The 2 x 2 Gauss quadrature of :func:`pressure_forces` (no stiffness), element by
+    element: x (n_el, 4, 3), p (n_el, 4), shape functions and derivatives (gp, a);
+    out (n_el, 4, 3) receives the nodal forces."""
+    for e in range(x.shape[0]):
+        for a in range(4):
+            out[e, a, 0] = 0.0
+            out[e, a, 1] = 0.0
+            out[e, a, 2] = 0.0
+        for g in range(4):
+            s0 = s1 = s2 = t0 = t1 = t2 = p_g = 0.0
+            for a in range(4):
+                s0 += N_S[g, a] * x[e, a, 0]
+                s1 += N_S[g, a] * x[e, a, 1]
+                s2 += N_S[g, a] * x[e, a, 2]
+                t0 += N_T[g, a] * x[e, a, 0]
+                t1 += N_T[g, a] * x[e, a, 1]
+                t2 += N_T[g, a] * x[e, a, 2]
+                p_g += N[g, a] * p[e, a]
+            n0 = (s1 * t2 - s2 * t1) * p_g
+            n1 = (s2 * t0 - s0 * t2) * p_g
+            n2 = (s0 * t1 - s1 * t0) * p_g
+            for a in range(4):
+                out[e, a, 0] += N[g, a] * n0
+                out[e, a, 1] += N[g, a] * n1
+                out[e, a, 2] += N[g, a] * n2
+
+
+_compiled_forces = None if numba is None else numba.njit(cache=True)(_pressure_forces_loop)
+
+
+def prepare_compiled_pressure() -> None:
+    """Compile (or load from numba's cache) the loop of :func:`pressure_forces` now, with
+    a one-element call, so that the first time step does not pay for it."""
+    if _compiled_forces is not None and not _compiled_forces.signatures:
+        square = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]])
+        pressure_forces(square, np.ones((1, 4)))
 
 
 def reference_pressure_forces(x0: np.ndarray, p: np.ndarray, normal: np.ndarray) -> np.ndarray:

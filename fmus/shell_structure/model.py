@@ -25,7 +25,7 @@ from . import theories
 from .assembly import DOF_NAMES, ReducedAssembler
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
-from .loads import pressure_forces, reference_pressure_forces
+from .loads import prepare_compiled_pressure, pressure_forces, reference_pressure_forces
 from .parameters import parameter_error
 from .rotations import rotation_matrix, rotation_vector
 from .von_karman import VonKarmanElements
@@ -309,8 +309,10 @@ class ShellModel:
         if theory == "linear":
             T = theories.linear_transformation(fr0.R)
             self._k_linear = (T.transpose(0, 2, 1) @ K_loc @ T)
-        if theory == "corotational" and local_strains == "linear" and not self.beta:
-            cr.prepare_compiled_residual()        # where numba is installed
+        if theory == "corotational":              # compiled loops, where numba is installed
+            prepare_compiled_pressure()
+            if local_strains == "linear" and not self.beta:
+                cr.prepare_compiled_residual()
         self._vk = None
         if theory == "von_karman" or local_strains == "von_karman":
             self._vk = VonKarmanElements(self.ed, thickness, E, nu, drill_factor)
