@@ -368,10 +368,11 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
 # or the von Karman local element) the numpy functions above are used, which the loop is
 # tested against.
 
-def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_loc, out):
+def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     """The residual path of :func:`kinematics`, K_loc d_loc and :func:`apply_JT` in one
     loop over the elements, for :func:`linear_residual` (same arguments, same formulas and
-    names; ``out`` (n_el, 24) receives the global element forces)."""
+    names; K_loc as its blocks on the dof groups, :func:`local_stiffness_blocks`; ``out``
+    (n_el, 24) receives the global element forces)."""
     n_el = x.shape[0]
     d = np.empty(24); f = np.empty(24)
     R = np.empty((3, 3)); T = np.empty((3, 3)); Rd = np.empty((3, 3))
@@ -417,11 +418,14 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_loc, out):
             for i in range(3):
                 for j in range(3):
                     Hs[a, i, j] = Rd[i, j]
-        for i in range(24):
-            s = 0.0
-            for j in range(24):
-                s += K_loc[e, i, j] * d[j]
-            f[i] = s
+        # f = K_loc d on the two uncoupled dof groups of the flat local element (half of
+        # K_loc's entries, and reading K_loc is what bounds this loop)
+        for b in range(2):
+            for i in range(12):
+                acc = 0.0
+                for j in range(12):
+                    acc += K_blocks[e, b, i, j] * d[groups[b, j]]
+                f[groups[b, i]] = acc
         q0 = q1 = q2 = 0.0
         fs0 = fs1 = fs2 = 0.0
         for a in range(4):
@@ -473,17 +477,35 @@ def prepare_compiled_residual() -> None:
     # the argument types of a model's calls: Rn as gather_rotations lays it out
     Rn = gather_rotations(np.eye(3)[None], rotation_gather_index(np.zeros((1, 4), np.int64)))
     linear_residual(X_loc.copy(), Rn, X_loc, np.eye(3)[None], np.full((1, 4), 0.25),
-                    np.zeros((1, 24, 24)))
+                    np.zeros((1, 2, 12, 12)))
 
 
 def linear_residual(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
-                    weights: np.ndarray, K_loc: np.ndarray) -> np.ndarray:
+                    weights: np.ndarray, K_blocks: np.ndarray) -> np.ndarray:
     """Global element forces J^T K_loc d_loc (n_el, 24) of the linear local element, as
     :func:`kinematics` (no Jacobian), K_loc @ d_loc and :func:`apply_JT` give them, in one
-    compiled loop; arguments as :func:`kinematics`, K_loc (n_el, 24, 24). Requires numba
-    (:func:`compiled_residual_available`); agrees with the numpy path to round-off."""
+    compiled loop; arguments as :func:`kinematics`, K_blocks (n_el, 2, 12, 12) from
+    :func:`local_stiffness_blocks`. Requires numba (:func:`compiled_residual_available`);
+    agrees with the numpy path to round-off."""
     if _compiled_loop is None:
         raise ShellError("linear_residual needs numba, which is not installed")
     out = np.empty((x.shape[0], 24))
-    _compiled_loop(x, Rn, weights, X_loc, R0, K_loc, out)
+    _compiled_loop(x, Rn, weights, X_loc, R0, K_blocks, DOF_GROUPS, out)
     return out
+
+
+#: element dofs (node-major, 6 per node) of the membrane group (u, v, drill) and of the
+#: bending group (w, rx, ry) of a flat local element, which K_loc does not couple
+DOF_GROUPS = np.array([[6 * a + k for a in range(4) for k in (0, 1, 5)],
+                       [6 * a + k for a in range(4) for k in (2, 3, 4)]], dtype=np.int64)
+
+
+def local_stiffness_blocks(K_loc: np.ndarray) -> np.ndarray | None:
+    """K_loc (n_el, 24, 24) -> its blocks (n_el, 2, 12, 12) on :data:`DOF_GROUPS`, or None
+    where K_loc couples the groups (not a flat-element stiffness)."""
+    membrane, bending = DOF_GROUPS
+    if np.any(K_loc[:, membrane][:, :, bending] != 0.0):
+        return None
+    blocks = np.stack([K_loc[:, membrane][:, :, membrane], K_loc[:, bending][:, :, bending]],
+                      axis=1)
+    return np.ascontiguousarray(blocks)

@@ -18,6 +18,7 @@ never damped. Its configuration dependence is left out of the tangent (it multip
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -45,6 +46,12 @@ class ElementData:
         origin (absolute positions would cost a factor |x| / element size in round-off).
         """
         return np.einsum("eij,eaj->eai", self.R0, self.X_loc)
+
+    @cached_property
+    def K_blocks(self) -> np.ndarray | None:
+        """(n_el, 2, 12, 12) K_loc on the membrane and bending dof groups, or None where
+        they are coupled (:func:`corotational.local_stiffness_blocks`)."""
+        return cr.local_stiffness_blocks(self.K_loc)
 
     @property
     def normal0(self) -> np.ndarray:
@@ -88,8 +95,8 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     about four times faster); False forces the numpy path.
     """
     if (compiled and not tangent and local is None and not beta
-            and cr.compiled_residual_available()):
-        return cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_loc), None, None
+            and cr.compiled_residual_available() and ed.K_blocks is not None):
+        return cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_blocks), None, None
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     if local is None:
         d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
