@@ -369,98 +369,133 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
 # tested against.
 
 def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
-    """The residual path of :func:`kinematics`, K_loc d_loc and :func:`apply_JT` in one
-    loop over the elements, for :func:`linear_residual` (same arguments, same formulas and
-    names; K_loc as its blocks on the dof groups, :func:`local_stiffness_blocks`; ``out``
-    (n_el, 24) receives the global element forces)."""
-    n_el = x.shape[0]
-    d = np.empty(24); f = np.empty(24)
-    R = np.empty((3, 3)); T = np.empty((3, 3)); Rd = np.empty((3, 3))
-    Hs = np.empty((4, 3, 3))
-    r_loc = np.empty((4, 3)); m_loc = np.empty((4, 3)); loc_x = np.empty((4, 3))
-    for e in range(n_el):
-        c0 = c1 = c2 = 0.0
+    """The residual path of :func:`frames`, :func:`kinematics` (no Jacobian), K_loc d_loc
+    and :func:`apply_JT` (no resultants) in one loop over the elements, the same formulas
+    and names; for :func:`linear_residual`, whose arguments it takes, with K_loc as its
+    blocks on the dof groups (:func:`local_stiffness_blocks`); ``out`` (n_el, 24) receives
+    the global element forces."""
+    R = np.empty((3, 3))            # current frame, columns e1, e2, e3
+    c = np.empty(3)
+    n = np.empty(3)
+    pg = np.empty(3)
+    r_loc = np.empty((4, 3))        # R^T (x_a - c)
+    Rd = np.empty((4, 3, 3))        # R^T Rn_a R0
+    T = np.empty((3, 3))
+    d = np.empty(24)                # d_loc, node-major [u (3), theta (3)]
+    f = np.empty(24)                # f_loc
+    m_loc = np.empty((4, 3))
+    loc_x = np.empty((4, 3))
+    q = np.empty(3)
+    f_sum = np.empty(3)
+    for e in range(x.shape[0]):
+        # frame: e3 along d13 x d24, e1 along the in-plane part of g
+        for i in range(3):
+            c[i] = (weights[e, 0] * x[e, 0, i] + weights[e, 1] * x[e, 1, i]
+                    + weights[e, 2] * x[e, 2, i] + weights[e, 3] * x[e, 3, i])
+        d13_0 = x[e, 2, 0] - x[e, 0, 0]
+        d13_1 = x[e, 2, 1] - x[e, 0, 1]
+        d13_2 = x[e, 2, 2] - x[e, 0, 2]
+        d24_0 = x[e, 3, 0] - x[e, 1, 0]
+        d24_1 = x[e, 3, 1] - x[e, 1, 1]
+        d24_2 = x[e, 3, 2] - x[e, 1, 2]
+        n[0] = d13_1 * d24_2 - d13_2 * d24_1
+        n[1] = d13_2 * d24_0 - d13_0 * d24_2
+        n[2] = d13_0 * d24_1 - d13_1 * d24_0
+        n_norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        e3g = 0.0
+        for i in range(3):
+            R[i, 2] = n[i] / n_norm
+            pg[i] = x[e, 1, i] + x[e, 2, i] - x[e, 0, i] - x[e, 3, i]      # g
+            e3g += R[i, 2] * pg[i]
+        for i in range(3):
+            pg[i] -= e3g * R[i, 2]
+        pg_norm = np.sqrt(pg[0] * pg[0] + pg[1] * pg[1] + pg[2] * pg[2])
+        for i in range(3):
+            R[i, 0] = pg[i] / pg_norm
+        R[0, 1] = R[1, 2] * R[2, 0] - R[2, 2] * R[1, 0]                  # e2 = e3 x e1
+        R[1, 1] = R[2, 2] * R[0, 0] - R[0, 2] * R[2, 0]
+        R[2, 1] = R[0, 2] * R[1, 0] - R[1, 2] * R[0, 0]
+        # deformational displacements and rotations
         for a in range(4):
-            c0 += weights[e, a] * x[e, a, 0]; c1 += weights[e, a] * x[e, a, 1]; c2 += weights[e, a] * x[e, a, 2]
-        d13 = x[e, 2] - x[e, 0]; d24 = x[e, 3] - x[e, 1]
-        n0 = d13[1] * d24[2] - d13[2] * d24[1]
-        n1 = d13[2] * d24[0] - d13[0] * d24[2]
-        n2 = d13[0] * d24[1] - d13[1] * d24[0]
-        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-        e30 = n0 / nn; e31 = n1 / nn; e32 = n2 / nn
-        g0 = x[e, 1, 0] + x[e, 2, 0] - x[e, 0, 0] - x[e, 3, 0]
-        g1 = x[e, 1, 1] + x[e, 2, 1] - x[e, 0, 1] - x[e, 3, 1]
-        g2 = x[e, 1, 2] + x[e, 2, 2] - x[e, 0, 2] - x[e, 3, 2]
-        e3g = e30 * g0 + e31 * g1 + e32 * g2
-        p0 = g0 - e3g * e30; p1 = g1 - e3g * e31; p2 = g2 - e3g * e32
-        pgn = np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-        e10 = p0 / pgn; e11 = p1 / pgn; e12 = p2 / pgn
-        e20 = e31 * e12 - e32 * e11; e21 = e32 * e10 - e30 * e12; e22 = e30 * e11 - e31 * e10
-        R[0, 0] = e10; R[1, 0] = e11; R[2, 0] = e12
-        R[0, 1] = e20; R[1, 1] = e21; R[2, 1] = e22
-        R[0, 2] = e30; R[1, 2] = e31; R[2, 2] = e32
-        for a in range(4):
-            r0 = x[e, a, 0] - c0; r1 = x[e, a, 1] - c1; r2 = x[e, a, 2] - c2
             for k in range(3):
-                r_loc[a, k] = R[0, k] * r0 + R[1, k] * r1 + R[2, k] * r2
-            # Rd = R^T Rn_a R0 through T = R^T Rn_a
-            for i in range(3):
-                for j in range(3):
-                    T[i, j] = R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j] + R[2, i] * Rn[e, a, 2, j]
-            for i in range(3):
-                for j in range(3):
-                    Rd[i, j] = T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j] + T[i, 2] * R0[e, 2, j]
-            for k in range(3):
+                r_loc[a, k] = (R[0, k] * (x[e, a, 0] - c[0]) + R[1, k] * (x[e, a, 1] - c[1])
+                               + R[2, k] * (x[e, a, 2] - c[2]))
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
-            d[6 * a + 3] = 0.5 * (Rd[2, 1] - Rd[1, 2])
-            d[6 * a + 4] = 0.5 * (Rd[0, 2] - Rd[2, 0])
-            d[6 * a + 5] = 0.5 * (Rd[1, 0] - Rd[0, 1])
             for i in range(3):
                 for j in range(3):
-                    Hs[a, i, j] = Rd[i, j]
-        # f = K_loc d on the two uncoupled dof groups of the flat local element (half of
-        # K_loc's entries, and reading K_loc is what bounds this loop)
+                    T[i, j] = (R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j]
+                               + R[2, i] * Rn[e, a, 2, j])
+            for i in range(3):
+                for j in range(3):
+                    Rd[a, i, j] = (T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j]
+                                   + T[i, 2] * R0[e, 2, j])
+            d[6 * a + 3] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
+            d[6 * a + 4] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
+            d[6 * a + 5] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
+        # f_loc = K_loc d on the two uncoupled dof groups of the flat local element (half
+        # of K_loc's entries; reading K_loc bounds this loop)
         for b in range(2):
             for i in range(12):
                 acc = 0.0
                 for j in range(12):
                     acc += K_blocks[e, b, i, j] * d[groups[b, j]]
                 f[groups[b, i]] = acc
-        q0 = q1 = q2 = 0.0
-        fs0 = fs1 = fs2 = 0.0
+        # pull-back J^T f_loc: moments m = H^T f_theta with H = half_trace I - Rd / 2, the
+        # frame moment q = R^T Q = sum(f_x x r_loc - m) and its nodal forces
+        for k in range(3):
+            q[k] = 0.0
+            f_sum[k] = 0.0
         for a in range(4):
-            fx0 = f[6 * a]; fx1 = f[6 * a + 1]; fx2 = f[6 * a + 2]
-            fr0 = f[6 * a + 3]; fr1 = f[6 * a + 4]; fr2 = f[6 * a + 5]
-            ht = 0.5 * (Hs[a, 0, 0] + Hs[a, 1, 1] + Hs[a, 2, 2])
+            half_trace = 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2])
             for j in range(3):
-                m_loc[a, j] = -0.5 * (fr0 * Hs[a, 0, j] + fr1 * Hs[a, 1, j] + fr2 * Hs[a, 2, j])
-            m_loc[a, 0] += ht * fr0; m_loc[a, 1] += ht * fr1; m_loc[a, 2] += ht * fr2
-            q0 += fx1 * r_loc[a, 2] - fx2 * r_loc[a, 1] - m_loc[a, 0]
-            q1 += fx2 * r_loc[a, 0] - fx0 * r_loc[a, 2] - m_loc[a, 1]
-            q2 += fx0 * r_loc[a, 1] - fx1 * r_loc[a, 0] - m_loc[a, 2]
-            fs0 += fx0; fs1 += fx1; fs2 += fx2
-        inv_nn = 1.0 / nn
-        gamma = e3g * inv_nn / pgn
-        al1 = q1 * inv_nn; al2 = -(q0 * inv_nn + gamma * q2); b2 = q2 / pgn
-        # d24 (local) for a13_b, d13 for a24_b
-        D0 = r_loc[3, 0] - r_loc[1, 0]; D1 = r_loc[3, 1] - r_loc[1, 1]; D2 = r_loc[3, 2] - r_loc[1, 2]
-        A0 = -D2 * al2; A1 = D2 * al1 + b2; A2 = D0 * al2 - D1 * al1
-        E0 = r_loc[2, 0] - r_loc[0, 0]; E1 = r_loc[2, 1] - r_loc[0, 1]; E2 = r_loc[2, 2] - r_loc[0, 2]
-        B0 = -E2 * al2; B1 = E2 * al1 + b2; B2 = E0 * al2 - E1 * al1
+                m_loc[a, j] = half_trace * f[6 * a + 3 + j] - 0.5 * (
+                    f[6 * a + 3] * Rd[a, 0, j] + f[6 * a + 4] * Rd[a, 1, j]
+                    + f[6 * a + 5] * Rd[a, 2, j])
+            q[0] += f[6 * a + 1] * r_loc[a, 2] - f[6 * a + 2] * r_loc[a, 1] - m_loc[a, 0]
+            q[1] += f[6 * a + 2] * r_loc[a, 0] - f[6 * a] * r_loc[a, 2] - m_loc[a, 1]
+            q[2] += f[6 * a] * r_loc[a, 1] - f[6 * a + 1] * r_loc[a, 0] - m_loc[a, 2]
+            for k in range(3):
+                f_sum[k] += f[6 * a + k]
+        inv_nn = 1.0 / n_norm
+        gamma = e3g * inv_nn / pg_norm
+        alpha_1 = q[1] * inv_nn
+        alpha_2 = -(q[0] * inv_nn + gamma * q[2])
+        b_2 = q[2] / pg_norm
         for a in range(4):
-            w = weights[e, a]
-            loc_x[a, 0] = f[6 * a] - w * fs0; loc_x[a, 1] = f[6 * a + 1] - w * fs1; loc_x[a, 2] = f[6 * a + 2] - w * fs2
-        loc_x[0, 0] -= A0; loc_x[0, 1] -= A1; loc_x[0, 2] -= A2
-        loc_x[1, 0] += B0; loc_x[1, 1] += B1; loc_x[1, 2] += B2
-        loc_x[2, 0] += A0; loc_x[2, 1] += A1; loc_x[2, 2] += A2
-        loc_x[3, 0] -= B0; loc_x[3, 1] -= B1; loc_x[3, 2] -= B2
+            for k in range(3):
+                loc_x[a, k] = f[6 * a + k] - weights[e, a] * f_sum[k]
+        # v = d x alpha + b, taken from one node and given to another: for d = d24
+        # from node 1 to node 3, for d = d13 from node 4 to node 2 (slots 0..3)
+        for i_from, i_to, minus, plus in ((1, 3, 0, 2), (0, 2, 3, 1)):
+            d0 = r_loc[i_to, 0] - r_loc[i_from, 0]
+            d1 = r_loc[i_to, 1] - r_loc[i_from, 1]
+            d2 = r_loc[i_to, 2] - r_loc[i_from, 2]
+            v0 = -d2 * alpha_2
+            v1 = d2 * alpha_1 + b_2
+            v2 = d0 * alpha_2 - d1 * alpha_1
+            loc_x[minus, 0] -= v0
+            loc_x[minus, 1] -= v1
+            loc_x[minus, 2] -= v2
+            loc_x[plus, 0] += v0
+            loc_x[plus, 1] += v1
+            loc_x[plus, 2] += v2
         for a in range(4):
             for i in range(3):
-                out[e, 6 * a + i] = R[i, 0] * loc_x[a, 0] + R[i, 1] * loc_x[a, 1] + R[i, 2] * loc_x[a, 2]
-                out[e, 6 * a + 3 + i] = R[i, 0] * m_loc[a, 0] + R[i, 1] * m_loc[a, 1] + R[i, 2] * m_loc[a, 2]
+                out[e, 6 * a + i] = (R[i, 0] * loc_x[a, 0] + R[i, 1] * loc_x[a, 1]
+                                     + R[i, 2] * loc_x[a, 2])
+                out[e, 6 * a + 3 + i] = (R[i, 0] * m_loc[a, 0] + R[i, 1] * m_loc[a, 1]
+                                         + R[i, 2] * m_loc[a, 2])
 
 
-_compiled_loop = None if numba is None else numba.njit(cache=True)(_linear_residual_loop)
+def compile_loop(function):
+    """numba's njit of ``function``, cached on disk where numba finds a place for it."""
+    try:
+        return numba.njit(cache=True)(function)
+    except RuntimeError:             # no cache location (e.g. a read-only install)
+        return numba.njit(function)
+
+
+_compiled_loop = None if numba is None else compile_loop(_linear_residual_loop)
 
 
 def compiled_residual_available() -> bool:

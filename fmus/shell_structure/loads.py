@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .corotational import compile_loop
 from .rotations import cross, spin
 
 try:                                   # optional: a compiled load (see pressure_forces)
@@ -92,7 +93,7 @@ def _pressure_forces_loop(x, p, N, N_S, N_T, out):
                 out[e, a, 2] += N[g, a] * n2
 
 
-_compiled_forces = None if numba is None else numba.njit(cache=True)(_pressure_forces_loop)
+_compiled_forces = None if numba is None else compile_loop(_pressure_forces_loop)
 
 
 def prepare_compiled_pressure() -> None:
