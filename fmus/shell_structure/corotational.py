@@ -364,7 +364,7 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
 # The residual of the linear local element is what a time step evaluates most (about nine
 # times per coupled step). In numpy it is some 150 array operations on (n_el, 4, 3) arrays,
 # about 1.2 ms on the 561-element wing; one compiled loop over the elements does the same
-# arithmetic in about 0.3 ms. numba is optional: without it (or with a damping rate to add,
+# arithmetic in about 0.2 ms. numba is optional: without it (or with a damping rate to add,
 # or the von Karman local element) the numpy functions above are used, which the loop is
 # tested against.
 
