@@ -29,7 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ShellError
 from .rotations import cross, dot, spin, vee
+
+try:                                   # optional: a compiled residual (see linear_residual)
+    import numba
+except ImportError:                    # pragma: no cover - depends on the environment
+    numba = None
 
 _SIGN_G = np.array([-1.0, 1.0, 1.0, -1.0])        # g = x2 + x3 - x1 - x4
 _C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
@@ -352,3 +358,189 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
         else:
             K5[:, a, :, b, :] -= s_alpha
     return K
+
+
+# ----------------------------------------------------------------------------- compiled
+# The residual of the linear local element is what a time step evaluates most (about nine
+# times per coupled step). In numpy it is some 150 array operations on (n_el, 4, 3) arrays,
+# about 1.2 ms on the 561-element wing; one compiled loop over the elements does the same
+# arithmetic in about 0.2 ms. numba is optional: without it (or with a damping rate to add,
+# or the von Karman local element) the numpy functions above are used, which the loop is
+# tested against.
+
+def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
+    """The residual path of :func:`frames`, :func:`kinematics` (no Jacobian), K_loc d_loc
+    and :func:`apply_JT` (no resultants) in one loop over the elements, the same formulas
+    and names; for :func:`linear_residual`, whose arguments it takes, with K_loc as its
+    blocks on the dof groups (:func:`local_stiffness_blocks`); ``out`` (n_el, 24) receives
+    the global element forces."""
+    R = np.empty((3, 3))            # current frame, columns e1, e2, e3
+    c = np.empty(3)
+    n = np.empty(3)
+    pg = np.empty(3)
+    r_loc = np.empty((4, 3))        # R^T (x_a - c)
+    Rd = np.empty((4, 3, 3))        # R^T Rn_a R0
+    T = np.empty((3, 3))
+    d = np.empty(24)                # d_loc, node-major [u (3), theta (3)]
+    f = np.empty(24)                # f_loc
+    m_loc = np.empty((4, 3))
+    loc_x = np.empty((4, 3))
+    q = np.empty(3)
+    f_sum = np.empty(3)
+    for e in range(x.shape[0]):
+        # frame: e3 along d13 x d24, e1 along the in-plane part of g
+        for i in range(3):
+            c[i] = (weights[e, 0] * x[e, 0, i] + weights[e, 1] * x[e, 1, i]
+                    + weights[e, 2] * x[e, 2, i] + weights[e, 3] * x[e, 3, i])
+        d13_0 = x[e, 2, 0] - x[e, 0, 0]
+        d13_1 = x[e, 2, 1] - x[e, 0, 1]
+        d13_2 = x[e, 2, 2] - x[e, 0, 2]
+        d24_0 = x[e, 3, 0] - x[e, 1, 0]
+        d24_1 = x[e, 3, 1] - x[e, 1, 1]
+        d24_2 = x[e, 3, 2] - x[e, 1, 2]
+        n[0] = d13_1 * d24_2 - d13_2 * d24_1
+        n[1] = d13_2 * d24_0 - d13_0 * d24_2
+        n[2] = d13_0 * d24_1 - d13_1 * d24_0
+        n_norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        e3g = 0.0
+        for i in range(3):
+            R[i, 2] = n[i] / n_norm
+            pg[i] = x[e, 1, i] + x[e, 2, i] - x[e, 0, i] - x[e, 3, i]      # g
+            e3g += R[i, 2] * pg[i]
+        for i in range(3):
+            pg[i] -= e3g * R[i, 2]
+        pg_norm = np.sqrt(pg[0] * pg[0] + pg[1] * pg[1] + pg[2] * pg[2])
+        for i in range(3):
+            R[i, 0] = pg[i] / pg_norm
+        R[0, 1] = R[1, 2] * R[2, 0] - R[2, 2] * R[1, 0]                  # e2 = e3 x e1
+        R[1, 1] = R[2, 2] * R[0, 0] - R[0, 2] * R[2, 0]
+        R[2, 1] = R[0, 2] * R[1, 0] - R[1, 2] * R[0, 0]
+        # deformational displacements and rotations
+        for a in range(4):
+            for k in range(3):
+                r_loc[a, k] = (R[0, k] * (x[e, a, 0] - c[0]) + R[1, k] * (x[e, a, 1] - c[1])
+                               + R[2, k] * (x[e, a, 2] - c[2]))
+                d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
+            for i in range(3):
+                for j in range(3):
+                    T[i, j] = (R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j]
+                               + R[2, i] * Rn[e, a, 2, j])
+            for i in range(3):
+                for j in range(3):
+                    Rd[a, i, j] = (T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j]
+                                   + T[i, 2] * R0[e, 2, j])
+            d[6 * a + 3] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
+            d[6 * a + 4] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
+            d[6 * a + 5] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
+        # f_loc = K_loc d on the two uncoupled dof groups of the flat local element (half
+        # of K_loc's entries; reading K_loc bounds this loop)
+        for b in range(2):
+            for i in range(12):
+                acc = 0.0
+                for j in range(12):
+                    acc += K_blocks[e, b, i, j] * d[groups[b, j]]
+                f[groups[b, i]] = acc
+        # pull-back J^T f_loc: moments m = H^T f_theta with H = half_trace I - Rd / 2, the
+        # frame moment q = R^T Q = sum(f_x x r_loc - m) and its nodal forces
+        for k in range(3):
+            q[k] = 0.0
+            f_sum[k] = 0.0
+        for a in range(4):
+            half_trace = 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2])
+            for j in range(3):
+                m_loc[a, j] = half_trace * f[6 * a + 3 + j] - 0.5 * (
+                    f[6 * a + 3] * Rd[a, 0, j] + f[6 * a + 4] * Rd[a, 1, j]
+                    + f[6 * a + 5] * Rd[a, 2, j])
+            q[0] += f[6 * a + 1] * r_loc[a, 2] - f[6 * a + 2] * r_loc[a, 1] - m_loc[a, 0]
+            q[1] += f[6 * a + 2] * r_loc[a, 0] - f[6 * a] * r_loc[a, 2] - m_loc[a, 1]
+            q[2] += f[6 * a] * r_loc[a, 1] - f[6 * a + 1] * r_loc[a, 0] - m_loc[a, 2]
+            for k in range(3):
+                f_sum[k] += f[6 * a + k]
+        inv_nn = 1.0 / n_norm
+        gamma = e3g * inv_nn / pg_norm
+        alpha_1 = q[1] * inv_nn
+        alpha_2 = -(q[0] * inv_nn + gamma * q[2])
+        b_2 = q[2] / pg_norm
+        for a in range(4):
+            for k in range(3):
+                loc_x[a, k] = f[6 * a + k] - weights[e, a] * f_sum[k]
+        # v = d x alpha + b, taken from one node and given to another: for d = d24
+        # from node 1 to node 3, for d = d13 from node 4 to node 2 (slots 0..3)
+        for i_from, i_to, minus, plus in ((1, 3, 0, 2), (0, 2, 3, 1)):
+            d0 = r_loc[i_to, 0] - r_loc[i_from, 0]
+            d1 = r_loc[i_to, 1] - r_loc[i_from, 1]
+            d2 = r_loc[i_to, 2] - r_loc[i_from, 2]
+            v0 = -d2 * alpha_2
+            v1 = d2 * alpha_1 + b_2
+            v2 = d0 * alpha_2 - d1 * alpha_1
+            loc_x[minus, 0] -= v0
+            loc_x[minus, 1] -= v1
+            loc_x[minus, 2] -= v2
+            loc_x[plus, 0] += v0
+            loc_x[plus, 1] += v1
+            loc_x[plus, 2] += v2
+        for a in range(4):
+            for i in range(3):
+                out[e, 6 * a + i] = (R[i, 0] * loc_x[a, 0] + R[i, 1] * loc_x[a, 1]
+                                     + R[i, 2] * loc_x[a, 2])
+                out[e, 6 * a + 3 + i] = (R[i, 0] * m_loc[a, 0] + R[i, 1] * m_loc[a, 1]
+                                         + R[i, 2] * m_loc[a, 2])
+
+
+def compile_loop(function):
+    """numba's njit of ``function``, cached on disk where numba finds a place for it."""
+    try:
+        return numba.njit(cache=True)(function)
+    except RuntimeError:             # no cache location (e.g. a read-only install)
+        return numba.njit(function)
+
+
+_compiled_loop = None if numba is None else compile_loop(_linear_residual_loop)
+
+
+def compiled_residual_available() -> bool:
+    """Whether :func:`linear_residual` runs compiled (numba is installed)."""
+    return _compiled_loop is not None
+
+
+def prepare_compiled_residual() -> None:
+    """Compile (or load from numba's cache) the loop of :func:`linear_residual` now, with a
+    one-element call, so that the first time step does not pay for it (seconds)."""
+    if _compiled_loop is None or _compiled_loop.signatures:
+        return
+    X_loc = np.array([[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]])
+    # the argument types of a model's calls: Rn as gather_rotations lays it out
+    Rn = gather_rotations(np.eye(3)[None], rotation_gather_index(np.zeros((1, 4), np.int64)))
+    linear_residual(X_loc.copy(), Rn, X_loc, np.eye(3)[None], np.full((1, 4), 0.25),
+                    np.zeros((1, 2, 12, 12)))
+
+
+def linear_residual(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
+                    weights: np.ndarray, K_blocks: np.ndarray) -> np.ndarray:
+    """Global element forces J^T K_loc d_loc (n_el, 24) of the linear local element, as
+    :func:`kinematics` (no Jacobian), K_loc @ d_loc and :func:`apply_JT` give them, in one
+    compiled loop; arguments as :func:`kinematics`, K_blocks (n_el, 2, 12, 12) from
+    :func:`local_stiffness_blocks`. Requires numba (:func:`compiled_residual_available`);
+    agrees with the numpy path to round-off."""
+    if _compiled_loop is None:
+        raise ShellError("linear_residual needs numba, which is not installed")
+    out = np.empty((x.shape[0], 24))
+    _compiled_loop(x, Rn, weights, X_loc, R0, K_blocks, DOF_GROUPS, out)
+    return out
+
+
+#: element dofs (node-major, 6 per node) of the membrane group (u, v, drill) and of the
+#: bending group (w, rx, ry) of a flat local element, which K_loc does not couple
+DOF_GROUPS = np.array([[6 * a + k for a in range(4) for k in (0, 1, 5)],
+                       [6 * a + k for a in range(4) for k in (2, 3, 4)]], dtype=np.int64)
+
+
+def local_stiffness_blocks(K_loc: np.ndarray) -> np.ndarray | None:
+    """K_loc (n_el, 24, 24) -> its blocks (n_el, 2, 12, 12) on :data:`DOF_GROUPS`, or None
+    where K_loc couples the groups (not a flat-element stiffness)."""
+    membrane, bending = DOF_GROUPS
+    if np.any(K_loc[:, membrane][:, :, bending] != 0.0):
+        return None
+    blocks = np.stack([K_loc[:, membrane][:, :, membrane], K_loc[:, bending][:, :, bending]],
+                      axis=1)
+    return np.ascontiguousarray(blocks)

@@ -18,6 +18,7 @@ never damped. Its configuration dependence is left out of the tangent (it multip
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -46,6 +47,12 @@ class ElementData:
         """
         return np.einsum("eij,eaj->eai", self.R0, self.X_loc)
 
+    @cached_property
+    def K_blocks(self) -> np.ndarray | None:
+        """(n_el, 2, 12, 12) K_loc on the membrane and bending dof groups, or None where
+        they are coupled (:func:`corotational.local_stiffness_blocks`)."""
+        return cr.local_stiffness_blocks(self.K_loc)
+
     @property
     def normal0(self) -> np.ndarray:
         return self.R0[:, :, 2]
@@ -72,7 +79,7 @@ def linear_transformation(R0: np.ndarray) -> np.ndarray:
 
 
 def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.ndarray,
-                        beta: float, tangent: bool, local=None):
+                        beta: float, tangent: bool, local=None, compiled: bool = True):
     """Corotational element forces and tangents.
 
     x (n_el, 4, 3) positions (best relative to the initial centroid, ElementData.X_rel), Rn
@@ -82,7 +89,14 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     displacements in the element frame: the second, stress-stiffening integral of the
     paper's eq. 27 (its initial-stress matrix), with the frame rotation (third integral)
     in :func:`corotational.geometric_stiffness` either way.
+
+    ``compiled``: a residual (no tangent) of the undamped linear local element runs through
+    :func:`corotational.linear_residual` where numba is installed (the same arithmetic,
+    about four times faster); False forces the numpy path.
     """
+    if (compiled and not tangent and local is None and not beta
+            and cr.compiled_residual_available() and ed.K_blocks is not None):
+        return cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_blocks), None, None
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     if local is None:
         d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
