@@ -436,3 +436,26 @@ def test_local_green_strains_do_not_change_the_corotational_answer():
         differences.append(np.abs(tips[1] - tips[0]).max() / np.abs(tips[0]).max())
     assert differences[1] < 1e-4
     assert differences[1] < 0.2 * differences[0]
+
+
+def test_root_springs_act_on_the_rotation_of_the_end_of_the_step():
+    """A converged corotational step satisfies the equation of motion evaluated at the
+    new state, root springs included (the rz spring on the new rotation, not the start
+    of step's)."""
+    mesh, model = delta_wing_model(n_chord_elements=8, root_bc="springs",
+                                   k_translation=1e6, k_rotation=1e3)
+    rng = np.random.default_rng(3)
+    pressure = 40.0 + 20.0 * rng.random(mesh.n_nodes)
+    state = model.initial_state()
+    dt = 5e-4
+    for _ in range(6):
+        state, info = model.step(state, pressure, dt, tol=1e-10)
+        assert info.converged
+    free = model.assembler.free_ids
+    f_int, _, _ = model.internal_forces(state.u, state.v)   # rotations from state.u
+    f_p, _ = model.pressure_forces(state.u, pressure)
+    r = (model.mass * state.a.ravel() + f_int - f_p)[free]
+    scale = np.abs(f_p[free]).max()
+    assert np.abs(r).max() < 1e-7 * scale
+    clamp = mesh.node_sets["root_clamp"]
+    assert np.abs(state.u[clamp, 5]).max() > 0              # the rz springs are loaded

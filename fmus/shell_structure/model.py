@@ -319,6 +319,7 @@ class ShellModel:
 
         self.fixed = np.zeros(self.n_dof, bool)
         self.springs = np.zeros(self.n_dof)
+        self._rotational_springs = False
         self._assembler: ReducedAssembler | None = None
         self._factor_cache: OrderedDict = OrderedDict()
 
@@ -343,6 +344,7 @@ class ShellModel:
         if not (np.isfinite(k) and k > 0):
             raise ShellInputError(f"spring stiffness k = {k!r}: must be finite and > 0")
         np.add.at(self.springs, self._node_dofs(node_ids, dofs), float(k))
+        self._rotational_springs = bool(np.any(self.springs.reshape(-1, 6)[:, 3:] != 0.0))
         self._invalidate()
         return self
 
@@ -400,7 +402,13 @@ class ShellModel:
                                                 tangent, self._k_linear)
         else:
             fe, km, kg = self._vk.forces(self._gather(u), v_el, self.beta, tangent)
-        f = self.assembler.vector(fe) + self.springs * u.ravel()
+        u_springs = u
+        if R is not None and self._rotational_springs:
+            # the rotations of u may be stale where R carries the current iterate (the
+            # corotational Newton loop updates R only): the springs see R's rotations
+            u_springs = u.copy()
+            u_springs[:, 3:] = rotation_vector(R)
+        f = self.assembler.vector(fe) + self.springs * u_springs.ravel()
         return f, km, kg
 
     def pressure_forces(self, u: np.ndarray, pressure: np.ndarray, tangent: bool = False):
