@@ -176,3 +176,35 @@ def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
     meshio = pytest.importorskip("meshio")
     snapshot = sorted((out / "structure").glob("*.vtu"))[-1]
     assert len(meshio.read(snapshot).points) == 45
+
+
+def test_wrong_or_missing_fmus_are_named(fmus, tmp_path):
+    from master.errors import FmuError
+    swapped = {"shell_structure": fmus["vlm_aero"], "vlm_aero": fmus["shell_structure"]}
+    with pytest.raises(FmuError, match=r"vlm_aero\.fmu: model identifier 'vlm_aero', "
+                                       r"expected 'shell_structure'"):
+        open_case(TEST_CONFIG, Case(), 20.0, fmus=swapped)
+    missing = dict(fmus, vlm_aero=tmp_path / "nope.fmu")
+    with pytest.raises(FmuError, match=r"nope\.fmu: no such file"):
+        open_case(TEST_CONFIG, Case(), 20.0, fmus=missing)
+    junk = tmp_path / "junk.fmu"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(FmuError, match=r"junk\.fmu: cannot read modelDescription\.xml"):
+        open_case(TEST_CONFIG, Case(), 20.0, fmus=dict(fmus, shell_structure=junk))
+
+
+def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
+    from master.cli import main
+    for argv, message in ((["ramp", "--tol", "0"], "--tol: 0 must be a finite number > 0"),
+                          (["ramp", "--speeds", "22,20"], "must increase strictly"),
+                          (["ramp", "--speeds=-5,20"], "not a positive finite speed"),
+                          (["ramp", "--alpha", "16"], "must lie in [-15, 15]"),
+                          (["ramp", "--dwell", "0"], "--dwell: 0 must be a finite number"),
+                          (["run", "--time", "-1"], "--time: -1 must be a finite number"),
+                          (["ramp", "--method", "newton"], "invalid choice: 'newton'"),
+                          (["ramp", "--frobnicate"], "unrecognized arguments")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv + ["--out", str(tmp_path / "never")])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err, argv
+    assert not (tmp_path / "never").exists()
