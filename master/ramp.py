@@ -312,6 +312,16 @@ class Ramp:
                 self._checkpoint(self.out / "checkpoint")
                 write_json(self.out / "summary.json", self.summary())
                 write_json(self.out / "points.json", self.points)
+        except BaseException:
+            # a failed or interrupted hold: keep every accepted step in the histories
+            # (the checkpoint stays at the last completed speed, for --resume)
+            if self._run is not None and self._run.records:
+                branch = BRANCHES.index(schedule[self.index][1])
+                for record in self._run.records:
+                    self.history.append(record, branch)
+                self._run.records.clear()
+            write_history(self.out, self.history)
+            raise
         finally:
             self._open.close()
         summary = self.summary()

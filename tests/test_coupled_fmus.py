@@ -208,3 +208,29 @@ def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
         assert exit_info.value.code == 2
         assert message in capsys.readouterr().err, argv
     assert not (tmp_path / "never").exists()
+
+
+def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus, tmp_path):
+    """A step the structure cannot take even at the smallest size (here: a Newton
+    iteration limited to one iteration at an impossible tolerance) stops the run with
+    the time, the residual of each field and the saved last accepted state; the
+    histories written so far stay readable and hold no NaN."""
+    from master.errors import CouplingError
+
+    class StrictRamp(Ramp):
+        def _open_case(self, start):
+            super()._open_case(start)
+            self._open.structure.handle.set_real("newton_tol", 1e-15)
+
+    settings = CouplingSettings(max_halvings=1, max_iterations=3)
+    ramp = StrictRamp(TEST_CONFIG, Case(alpha_deg=2.0), RampOptions(
+        speeds=(20.0,), dwell=0.02, min_dwell=0.02), settings, tmp_path / "fail", fmus=fmus,
+        start_equilibrium=False)
+    with pytest.raises(CouplingError) as info:
+        ramp.run()
+    message = str(info.value)
+    assert "t = 0 s" in message and "halved 1 times" in message
+    assert "failure_state" in message
+    assert (tmp_path / "fail" / "failure_state" / "structure.state").is_file()
+    history = np.load(tmp_path / "fail" / "history.npz")
+    assert all(np.isfinite(history[k]).all() for k in history.files)
