@@ -885,7 +885,9 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
         return point
     v_amp = _or_none("tip v_z amplitude", lco_amplitude, t, vz, n_cycles=n_cycles)
     u_amp = _or_none("tip u_z amplitude", lco_amplitude, t, uz, n_cycles=n_cycles)
-    tail = _tail(t, cycle_peaks(t, vz), spectrum_cycles)
+    # cycles counted on u_z: at large amplitude v_z carries harmonics whose extra peaks
+    # would make the spectrum's window too short for the fundamental
+    tail = _tail(t, cycle_peaks(t, uz), spectrum_cycles)
     inplane = max((("ux", ux), ("uy", uy)), key=lambda c: float(np.std(c[1][tail])))
     point.update(
         tip_vz_amplitude=v_amp.amplitude if v_amp else None,

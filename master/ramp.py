@@ -8,7 +8,8 @@ is held until the response is steady, then the speed steps to the next one:
   (default 10 ms) on the structure — so that the damping can be fitted at every speed,
   below flutter as well as above;
 * the hold ends when the tip velocity has **decayed** below ``decay_floor_vz`` (default
-  1 mm/s), or has settled into an **LCO** whose amplitude changes by less than
+  5 mm/s; the pulse's response starts at a few cm/s, an LCO of this wing has tenths of
+  m/s), or has settled into an **LCO** whose amplitude changes by less than
   ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles`` (default 8)
   cycles, or after ``dwell`` seconds (default 2 s); a decay slower than 0.5 % per cycle
   (damping ratio below about 0.0008) cannot be told from a limit cycle in that window;
@@ -61,7 +62,7 @@ class RampOptions:
     down: bool = False
     dwell: float = 2.0
     min_dwell: float = 0.3
-    decay_floor_vz: float = 1e-3
+    decay_floor_vz: float = 5e-3
     lco_change: float = 0.005
     lco_cycles: int = 8
     disturbance_pa: float = 2.0
