@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import arguments
 from .errors import AefmuError
 
 log = logging.getLogger(__name__)
@@ -92,7 +93,7 @@ def add_modes_parser(subparsers, parents) -> None:
                        help="wing configuration TOML (default: the paper's wing)")
     modes.add_argument("--bc", choices=ROOT_BCS, default=None,
                        help="root boundary condition (default: the config's)")
-    modes.add_argument("--n", type=_positive_int, default=6,
+    modes.add_argument("--n", type=arguments.positive_int, default=6,
                        help="number of modes (default: 6)")
     modes.add_argument("--json", action="store_true", help="print one JSON object")
     modes.set_defaults(func=_cmd_modes)
@@ -131,16 +132,6 @@ def _cmd_modes(args) -> int:
     for k, (f, word) in enumerate(zip(f_hz, words), start=1):
         print(f"{k:>4}  {f:>14.3f}  {word}")
     return 0
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
 
 
 # ----------------------------------------------------------------------------- parser
