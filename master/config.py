@@ -135,7 +135,7 @@ class AeroConfig:
     n_span: int = 30
     wake_chords: float = 4.0
     dt: float = 5.0e-4
-    alpha_deg: float = 0.0
+    alpha_deg: float = 2.0      # the aero FMU's default (experiments set their own)
 
     def __post_init__(self) -> None:
         for name in ("rho_air", "wake_chords", "dt", "alpha_deg"):

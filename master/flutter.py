@@ -720,7 +720,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                               help="linearised flutter about the static aeroelastic "
                                    "equilibrium")
     p.add_argument("--alpha", type=arguments.alpha, default=None,
-                   help="root angle of attack, deg (default: the config's)")
+                   help="root angle of attack, deg (default 0)")
     p.add_argument("--bc", choices=ROOT_BCS, default=None, help="root boundary condition")
     p.add_argument("--theory", choices=THEORIES, default=None, help="structural theory")
     p.add_argument("--speeds", type=arguments.speeds, default=None,
@@ -739,7 +739,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
 def run(args) -> int:
     """Run ``aefmu flutter`` from parsed arguments; returns the exit status."""
     config = load_config(getattr(args, "config", None))
-    alpha = config.aero.alpha_deg if args.alpha is None else args.alpha
+    alpha = 0.0 if args.alpha is None else args.alpha
     speeds = DEFAULT_SPEEDS if args.speeds is None else args.speeds
     result = flutter(config, alpha, args.bc, args.theory, speeds, args.modes)
     summary = summary_json(result)
