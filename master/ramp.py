@@ -11,8 +11,9 @@ is held until the response is steady, then the speed steps to the next one:
   5 mm/s; the pulse's response starts at a few cm/s, an LCO of this wing has tenths of
   m/s), or has settled into an **LCO** whose amplitude changes by less than
   ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles`` (default 8)
-  cycles, or after ``dwell`` seconds (default 2 s); a decay slower than 0.5 % per cycle
-  (damping ratio below about 0.0008) cannot be told from a limit cycle in that window;
+  cycles with a tip velocity amplitude of at least ``lco_floor_vz`` (default 5 cm/s), or
+  after ``dwell`` seconds (default 2 s); near the onset, where a response changes by
+  less than 0.5 % per cycle and stays small, the hold runs to ``dwell``;
   no verdict is taken before ``min_dwell`` (default 0.3 s);
 * with ``down`` the speeds are run again from the highest back to the lowest (the
   ``down`` branch), to find LCO hysteresis as wind-tunnel tests do.
@@ -63,6 +64,7 @@ class RampOptions:
     dwell: float = 2.0
     min_dwell: float = 0.3
     decay_floor_vz: float = 5e-3
+    lco_floor_vz: float = 5e-2
     lco_change: float = 0.005
     lco_cycles: int = 8
     disturbance_pa: float = 2.0
@@ -73,7 +75,7 @@ class RampOptions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speeds", check_speeds(self.speeds))
-        for name in ("dwell", "min_dwell", "decay_floor_vz", "lco_change", "disturbance_s",
+        for name in ("dwell", "min_dwell", "decay_floor_vz", "lco_floor_vz", "lco_change", "disturbance_s",
                      "check_interval", "vtu_interval"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -153,7 +155,20 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         return point
     point["state"] = numbers.pop("verdict")
     point.update(numbers)
+    if point["state"] == "decayed" and (point["damping_ratio"] or 0.0) < 0.0:
+        point["state"] = "transient"            # below the floor, but growing
+        point["steady_reason"] += "; but the fitted mode grows"
     return point
+
+
+def _growing(t: np.ndarray, y: np.ndarray, cycles: int = 4) -> bool:
+    """Whether the per-cycle amplitude of the last ``cycles`` cycles grows."""
+    peaks = _safe(pp.cycle_peaks, t, y)
+    if peaks is None or peaks.amplitude.size < 3:
+        return False
+    a = peaks.amplitude[-cycles:]
+    slope = np.polyfit(np.arange(a.size, dtype=float), np.log(np.maximum(a, 1e-300)), 1)[0]
+    return bool(slope > 0.0)
 
 
 def _safe(fn, *args, **kwargs):
@@ -376,7 +391,13 @@ class Ramp:
             return "transient"
         result = _safe(pp.steady_state, t[after], vz[after], decay_floor=o.decay_floor_vz,
                        lco_change=o.lco_change, min_cycles=o.lco_cycles)
-        return "transient" if result is None else result.verdict
+        if result is None:
+            return "transient"
+        if result.verdict == "decayed" and _growing(t[after], vz[after]):
+            return "transient"              # small, but growing: not decayed
+        if result.verdict == "lco" and result.amplitude < o.lco_floor_vz:
+            return "transient"              # near-neutral and small: hold on
+        return result.verdict
 
     def summary(self) -> dict:
         onset = flutter_onsets(self.points)
