@@ -55,7 +55,7 @@ def _common(parser: argparse.ArgumentParser, what: str) -> None:
                              "speed, or from the undeformed wing at rest (default static)")
     parser.add_argument("--disturbance", type=float, default=2.0, metavar="PA",
                         help="amplitude of the half-sine pressure pulse (10 ms) applied at "
-                             f"the start of every speed, Pa (default 2; 0 for none)")
+                             "the start of every speed, Pa (default 2; 0 for none)")
     parser.add_argument("--vtu", action="store_true",
                         help="also write VTU snapshots of the structure for ParaView")
     parser.add_argument("--out", type=Path, default=None,

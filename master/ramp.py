@@ -45,7 +45,7 @@ from . import postprocess as pp
 from .case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from .config import Config
 from .coupling import Coupling, CoupledRun, CouplingSettings, reference_scales
-from .errors import ConfigError, CouplingError
+from .errors import ConfigError
 from .arguments import check_speeds, parse_speeds  # noqa: F401 (parse_speeds re-exported)
 from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
                        write_json)

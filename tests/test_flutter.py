@@ -3,10 +3,8 @@ full state matrix, a typical section against Theodorsen, invariance at alpha = 0
 truncation, the real cores stepped in time, and the command line."""
 
 import argparse
-import io
 import json
 import math
-from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ from scipy.special import hankel2
 
 from fmus.shell_structure import ShellState
 from fmus.shell_structure.rotations import rotation_matrix, rotation_vector
-from fmus.vlm_aero import AeroState, StepInputs, VortexLattice
+from fmus.vlm_aero import AeroState, VortexLattice
 from master import flutter as fl
 from master.config import config_from_dict
 

@@ -7,7 +7,6 @@ import pytest
 from fmpy import simulate_fmu
 
 from fmu_fixtures import TEST_CONFIG, shell_fmu, standin_shell  # noqa: F401
-from master.errors import FmuError
 from master.fmu_handle import FmuHandle
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ShellError
-from .rotations import cross, dot, spin, vee
+from .rotations import cross, dot, spin
 
 try:                                   # optional: a compiled residual (see linear_residual)
     import numba
