@@ -42,6 +42,7 @@ import hashlib
 import io
 import struct
 import sys
+import traceback
 import zipfile
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping
@@ -416,6 +417,29 @@ class ReportingMixin:
     def _accept(self, name: str) -> None:
         if not self.ports.initialized:
             self._invalid.pop(name, None)
+
+    #: exceptions of the adapter's set-up whose message says it all (others are
+    #: reported with a traceback); the adapter adds its core's error class
+    SETUP_ERRORS: tuple = (PortError,)
+
+    def exit_initialization_mode(self):
+        """Refuse to set up with invalid parameters; else the adapter's ``_set_up()``
+        under its BLAS thread limit, any exception turned into a failed set-up (never
+        into pythonfmu: that is fmi2Fatal), with ``_clear_core()`` undoing a partial one."""
+        self.ports.initialized = True        # from now on fixed parameters are refused
+        if self._invalid:
+            self._fail_setup("invalid parameter(s): " + "; ".join(self._invalid.values()))
+            return
+        self._blas = BlasThreads(self.blas_threads)
+        if self._blas.warning:
+            self.report(self._blas.warning, Fmi2Status.warning)
+        try:
+            with self._blas:
+                self._set_up()
+        except Exception as err:  # noqa: BLE001 - the FMI boundary
+            self._clear_core()
+            self._fail_setup(str(err) if isinstance(err, self.SETUP_ERRORS) else (
+                f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=6)}"))
 
     def _fail_setup(self, reason: str) -> None:
         """Set-up failed: the instance stays uninitialized and every step is discarded."""

@@ -184,22 +184,10 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         self.ports.set_real(vrs, values)
 
     # initialization ---------------------------------------------------------------------
-    def exit_initialization_mode(self):
-        self.ports.initialized = True        # from now on fixed parameters are refused
-        if self._invalid:
-            self._fail_setup("invalid parameter(s): " + "; ".join(self._invalid.values()))
-            return
-        self._blas = fmi_common.BlasThreads(self.blas_threads)
-        if self._blas.warning:
-            self.report(self._blas.warning, Fmi2Status.warning)
-        try:
-            with self._blas:
-                self._set_up()
-        # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
-        except Exception as err:  # noqa: BLE001
-            self._model = self._state = None
-            self._fail_setup(str(err) if isinstance(err, ShellError) else (
-                f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=6)}"))
+    SETUP_ERRORS = (ShellError, fmi_common.PortError)
+
+    def _clear_core(self) -> None:
+        self._model = self._state = None
 
     def _set_up(self) -> None:
         get = self.ports.get

@@ -197,32 +197,19 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
         self.ports.set_real(vrs, values)
 
     # initialization ---------------------------------------------------------------------
-    def exit_initialization_mode(self):
-        self.ports.initialized = True        # from now on fixed parameters are refused
-        if self._invalid:
-            self._fail_setup("invalid parameter(s): " + "; ".join(self._invalid.values()))
-            return
-        self._blas = fmi_common.BlasThreads(self.blas_threads)
-        if self._blas.warning:
-            self.report(self._blas.warning, Fmi2Status.warning)
-        try:
-            message = parameter_error("dt", self.ports.get("aero_dt"))
-            if message:                  # fixed at build time: the build file is wrong
-                raise fmi_common.PortError(f"aero_dt: {message} (rebuild the FMU with a "
-                                           f"valid [aero] dt)")
-            U = self.ports.get("U_inf")
-            if math.isfinite(U) and U > 0.0:
-                self._check_wake_size(U, self.ports.get("aero_dt"))
-            with self._blas:
-                self._set_up(U)
-        # The FMI boundary: nothing may escape into pythonfmu (that is fmi2Fatal).
-        except Exception as err:  # noqa: BLE001
-            self._vl = self._interface = self._state = None
-            ours = isinstance(err, (VlmError, fmi_common.PortError))
-            self._fail_setup(str(err) if ours else f"{type(err).__name__}: {err}\n"
-                                                   f"{traceback.format_exc(limit=6)}")
+    SETUP_ERRORS = (VlmError, fmi_common.PortError)
 
-    def _set_up(self, U: float) -> None:
+    def _clear_core(self) -> None:
+        self._vl = self._interface = self._state = None
+
+    def _set_up(self) -> None:
+        message = parameter_error("dt", self.ports.get("aero_dt"))
+        if message:                          # fixed at build time: the build file is wrong
+            raise fmi_common.PortError(f"aero_dt: {message} (rebuild the FMU with a valid "
+                                       f"[aero] dt)")
+        U = self.ports.get("U_inf")
+        if math.isfinite(U) and U > 0.0:
+            self._check_wake_size(U, self.ports.get("aero_dt"))
         vl = VortexLattice.delta_wing(
             root_chord=self._wing["root_chord"], span=self._wing["span"],
             n_chord=self._lattice["n_chord"], n_span=self._lattice["n_span"],
