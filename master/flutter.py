@@ -489,6 +489,15 @@ class FlutterResult:
     labels: tuple[str, ...] = ()
     base_frequencies_hz: list[float] = field(default_factory=list)
     crossings: list[dict] = field(default_factory=list)
+    primary: dict | None = None
+
+    def details(self) -> dict:
+        """Beyond the contract: every crossing (with its branch's lowest damping ratio over
+        the grid) and the primary instability (see :func:`primary_branch`)."""
+        zeta = np.array([p.damping_ratios for p in self.points])
+        crossings = [dict(c, min_damping_ratio=float(zeta[:, c["branch"] - 1].min()))
+                     for c in self.crossings]
+        return {"crossings": crossings, "primary": self.primary}
 
     def summary(self) -> dict:
         """The ``--json`` object (exactly the contract's keys)."""
@@ -586,31 +595,59 @@ class FlutterAnalysis:
         return result
 
     def _onset(self, result: FlutterResult, refine: bool) -> None:
+        """The first crossing (the contract's flutter speed) and the primary one (the
+        branch that becomes the most unstable over the grid), each refined."""
         pts = result.points
         result.crossings = all_crossings(pts)
-        for a, b in zip(pts[:-1], pts[1:]):
+        first = self._first_crossing(pts)
+        if first is None:
+            if pts[0].growth.max() >= 0:
+                log.warning("already unstable at the lowest speed %.4g m/s", pts[0].U)
+            return
+        result.flutter_speed, result.flutter_frequency_hz, result.flutter_branch, \
+            result.coalescing_modes = self._crossing(pts, *first, refine)
+        k = primary_branch(pts, result.crossings)
+        if k == result.flutter_branch:
+            U, f = result.flutter_speed, result.flutter_frequency_hz
+            modes = result.coalescing_modes
+        else:
+            i = next((i for i, (a, b) in enumerate(zip(pts[:-1], pts[1:]))
+                      if a.growth[k] < 0 <= b.growth[k]), None)
+            if i is None:                  # only a crossing from exactly zero: keep the first
+                k, U, f = result.flutter_branch, result.flutter_speed, \
+                    result.flutter_frequency_hz
+                modes = result.coalescing_modes
+            else:
+                U, f, _, modes = self._crossing(pts, i, k, refine)
+        zeta = min(float(p.damping_ratios[k]) for p in pts)
+        result.primary = {"branch": k + 1, "flutter_speed": U, "flutter_frequency_hz": f,
+                          "min_damping_ratio": zeta, "coalescing_modes": modes}
+
+    @staticmethod
+    def _first_crossing(pts: list[SpeedPoint]) -> tuple[int, int] | None:
+        """(interval, branch) of the lowest-speed destabilising crossing, or None."""
+        for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
             ga, gb = a.growth, b.growth
             crossing = np.flatnonzero((ga < 0) & (gb >= 0))
-            if not len(crossing):
-                continue
-            k = int(crossing[np.argmax(gb[crossing])])
-            w = ga[k] / (ga[k] - gb[k])
-            U = a.U + w * (b.U - a.U)
-            f = a.frequencies_hz[k] + w * (b.frequencies_hz[k] - a.frequencies_hz[k])
-            if refine:
-                U, f = self._refine(a, b, k, U)
-            result.flutter_speed, result.flutter_frequency_hz = float(U), float(f)
-            result.flutter_branch = k
-            at = min(pts, key=lambda p: abs(p.U - U))
-            share = at.participation(k)
-            order = np.argsort(share)[::-1][:3]
-            result.coalescing_modes = [
-                {"mode": int(i + 1), "frequency_hz": float(at.structure.frequencies_hz[i]),
-                 "shape": at.structure.labels[i] if at.structure.labels else "",
-                 "participation": float(share[i])} for i in order]
-            return
-        if pts[0].growth.max() >= 0:
-            log.warning("already unstable at the lowest speed %.4g m/s", pts[0].U)
+            if len(crossing):
+                return i, int(crossing[np.argmax(gb[crossing])])
+        return None
+
+    def _crossing(self, pts: list[SpeedPoint], i: int, k: int, refine: bool):
+        """Branch k's crossing between points i and i+1: (U, f, k, coalescing modes)."""
+        a, b = pts[i], pts[i + 1]
+        w = a.growth[k] / (a.growth[k] - b.growth[k])
+        U = a.U + w * (b.U - a.U)
+        f = a.frequencies_hz[k] + w * (b.frequencies_hz[k] - a.frequencies_hz[k])
+        if refine:
+            U, f = self._refine(a, b, k, U)
+        at = min(pts, key=lambda p: abs(p.U - U))
+        share = at.participation(k)
+        order = np.argsort(share)[::-1][:3]
+        modes = [{"mode": int(j + 1), "frequency_hz": float(at.structure.frequencies_hz[j]),
+                  "shape": at.structure.labels[j] if at.structure.labels else "",
+                  "participation": float(share[j])} for j in order]
+        return float(U), float(f), k, modes
 
     def _refine(self, a: SpeedPoint, b: SpeedPoint, k: int, U: float,
                 tol: float = 1e-3) -> tuple[float, float]:
@@ -643,6 +680,16 @@ class FlutterAnalysis:
         log.info("flutter onset refined to U = %.4f m/s (branch %d growth rate %.2e 1/s)",
                  p.U, k + 1, p.growth[k])
         return p.U, float(p.frequencies_hz[k])
+
+
+def primary_branch(points: list[SpeedPoint], crossings: list[dict]) -> int:
+    """The index of the branch, among those that become unstable in the grid, whose damping
+    ratio falls lowest over the grid: the dominant instability (bending-torsion flutter on
+    the delta wing, against the near-neutral high-frequency branches that wander across
+    the unit circle with |zeta| of order 1e-3)."""
+    unstable = sorted({c["branch"] - 1 for c in crossings if c["direction"] > 0})
+    zeta = np.array([p.damping_ratios for p in points])              # (n_U, n_branches)
+    return min(unstable, key=lambda k: float(zeta[:, k].min()))
 
 
 def all_crossings(points: list[SpeedPoint]) -> list[dict]:
@@ -774,6 +821,11 @@ def report_text(result: FlutterResult) -> str:
         for m in result.coalescing_modes:
             lines.append(f"  mode {m['mode']:2d} ({m['frequency_hz']:.2f} Hz, {m['shape']}): "
                          f"{100 * m['participation']:.1f} %")
+    if result.primary is not None and result.primary["branch"] != result.flutter_branch + 1:
+        q = result.primary
+        lines.append(f"primary instability (lowest damping ratio over the grid, "
+                     f"{q['min_damping_ratio']:+.4f}): {q['flutter_speed']:.3f} m/s, "
+                     f"{q['flutter_frequency_hz']:.2f} Hz (branch {q['branch']})")
     for c in result.crossings:
         word = "unstable" if c["direction"] > 0 else "stable again"
         lines.append(f"  branch {c['branch']:2d} {word} at {c['U']:.2f} m/s, "
@@ -795,7 +847,7 @@ def write_outputs(result: FlutterResult, out: Path) -> list[Path]:
 
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "flutter.json"]
-    paths[0].write_text(json.dumps(summary_json(result), indent=1))
+    paths[0].write_text(json.dumps(summary_json(result) | result.details(), indent=1))
     U = np.array([p.U for p in result.points])
     zeta = np.array([p.damping_ratios for p in result.points])
     freq = np.array([p.frequencies_hz for p in result.points])

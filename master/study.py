@@ -87,6 +87,9 @@ FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
 BLAS_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 SCHEDULER_TIMEOUT_S = 5.0
 KINDS = ("ramp", "time_history", "flutter")
+#: the stored flutter summary's layout (2: with "crossings" and "primary"); a cached
+#: summary of another layout is recomputed
+FLUTTER_SUMMARY_VERSION = 2
 
 
 class StudyError(AefmuError, ValueError):
@@ -180,13 +183,23 @@ def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> Case
     nominal onset when there is none)."""
     if spec.kind != "ramp":
         return spec
-    onset = None if flutter is None else flutter.get("flutter_speed")
+    onset = None if flutter is None else primary_onset(flutter)[0]
     if onset is not None and math.isfinite(onset) and onset > 0:
-        source = "linearised flutter analysis"
+        source = "linearised flutter analysis (primary instability)"
     else:
         onset = PAPER_ONSETS.get((spec.theory, spec.bc, spec.alpha_deg), NOMINAL_ONSET)
         source = f"nominal {onset:g} m/s (no onset from the flutter analysis)"
     return dataclasses.replace(spec, speeds=ramp_speeds(float(onset), n), onset_source=source)
+
+
+def primary_onset(flutter: dict) -> tuple[float | None, float | None]:
+    """(speed m/s, frequency Hz) of a flutter summary's primary instability (the branch
+    that becomes the most unstable, see :func:`master.flutter.primary_branch`); the first
+    crossing for a summary without one."""
+    primary = flutter.get("primary")
+    if isinstance(primary, dict) and primary.get("flutter_speed") is not None:
+        return primary["flutter_speed"], primary.get("flutter_frequency_hz")
+    return flutter.get("flutter_speed"), flutter.get("flutter_frequency_hz")
 
 
 # -- the default runners (imported lazily: the cores are heavy, the workers spawn) ---------
@@ -198,7 +211,7 @@ def run_flutter_analysis(spec: CaseSpec) -> dict:
     config = load_config(spec.config_path)
     result = flutter(config, spec.alpha_deg, spec.bc, spec.theory, spec.flutter_speeds,
                      spec.modes)
-    return result.summary()
+    return result.summary() | result.details()
 
 
 def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
@@ -531,7 +544,8 @@ def _flutter_inputs(spec: CaseSpec) -> dict:
         except OSError:
             config = spec.config_path
     return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
-            "flutter_speeds": spec.flutter_speeds, "modes": spec.modes, "config": config}
+            "flutter_speeds": spec.flutter_speeds, "modes": spec.modes, "config": config,
+            "summary": FLUTTER_SUMMARY_VERSION}
 
 
 def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> None:

@@ -286,7 +286,9 @@ def test_json_output_has_exactly_the_contract_keys(tmp_path, capsys):
     assert all(len(p["damping_ratios"]) == 4 for p in data["points"])
     for name in ("flutter.json", "damping_frequency.png", "root_locus.png"):
         assert (tmp_path / "out" / name).stat().st_size > 0
-    assert json.loads((tmp_path / "out" / "flutter.json").read_text()) == data
+    stored = json.loads((tmp_path / "out" / "flutter.json").read_text())
+    assert {k: stored[k] for k in data} == data      # plus every crossing and the primary one
+    assert set(stored) - set(data) == {"crossings", "primary"}
 
 
 @pytest.mark.parametrize("argv, message", [
