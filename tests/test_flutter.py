@@ -330,6 +330,22 @@ def test_crossings_are_interpolated_growth_rate_zeros():
     np.testing.assert_allclose(c[0]["frequency_hz"], 0.1 / (2 * np.pi * 1e-3))
 
 
+
+def test_primary_branch_is_the_one_that_becomes_most_unstable():
+    # branch 1: a near-neutral 90 Hz branch that crosses first (growth +-0.5 1/s); branch
+    # 2: a 15 Hz branch that crosses later and becomes strongly unstable (growth 30 1/s)
+    dt = 5e-4
+    rows = ((10.0, -0.5, -20.0), (12.0, 0.5, -10.0), (14.0, 0.4, 10.0), (16.0, 0.3, 30.0))
+    w = 2 * np.pi * np.array([90.0, 15.0])
+    pts = [fl.SpeedPoint(U=U, z=np.exp((np.array([g1, g2]) + 1j * w) * dt), vectors=None,
+                         shapes=None, structure=None, residual=0.0, dt=dt)
+           for U, g1, g2 in rows]
+    c = fl.all_crossings(pts)
+    assert [x["branch"] for x in c] == [1, 2]           # the weak branch crosses first
+    assert fl.primary_branch(pts, c) == 1                # index 1: the 15 Hz branch
+    np.testing.assert_allclose(c[1]["U"], 13.0)
+
+
 if __name__ == "__main__":     # diagnostics of the time-domain cross-check
     import sys
     import time

@@ -177,6 +177,9 @@ def test_ramp_speeds_span_twenty_percent_about_the_onset():
     assert np.allclose(np.diff(speeds), 1.5)
     spec = case_grid()[0]
     assert with_speeds(spec, {"flutter_speed": 30.0}).speeds == speeds
+    # a weak branch crossing first does not move the ramp off the primary instability
+    weak_first = {"flutter_speed": 18.4, "primary": {"flutter_speed": 30.0}}
+    assert with_speeds(spec, weak_first).speeds == speeds
     fallback = with_speeds(spec, {"flutter_speed": None})
     assert fallback.speeds == ramp_speeds(study.NOMINAL_ONSET)
     assert "nominal" in fallback.onset_source
