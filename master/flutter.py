@@ -106,6 +106,9 @@ class ModalStructure:
         return np.tensordot(q, self.shapes, axes=(0, 0)).reshape(-1)
 
 
+SLOPE_SOURCES = ("spline", "rotations")
+
+
 def pressure_force_matrix(model, u: np.ndarray) -> np.ndarray:
     """F (n_dof, n_nodes): nodal forces per unit nodal pressure at displacement u (the
     pressure load is linear in the pressure)."""
@@ -120,7 +123,8 @@ def pressure_force_matrix(model, u: np.ndarray) -> np.ndarray:
 
 
 def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
-                   reference: np.ndarray | None = None, extra: int = 4) -> ModalStructure:
+                   reference: np.ndarray | None = None, extra: int = 4,
+                   slope_source: str = "spline") -> ModalStructure:
     """The wing's :class:`ModalStructure` about the equilibrium ``static``.
 
     Without ``reference`` the basis is the n_modes lowest modes of the deformed state.
@@ -128,7 +132,14 @@ def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
     n_modes of the lowest n_modes + ``extra`` that match those best (MAC, one to one): the
     deformed modes near the top of the basis change order with the speed, and a basis
     that swapped one mode for another would break the branches' continuity.
+
+    ``slope_source``: the modes' collocation slope dz/dx from the spline through the nodal
+    u_z ("spline", what the FMUs do) or from the nodal rotations, -theta_y interpolated by
+    the same spline ("rotations"; a sensitivity variant of the load transfer).
     """
+    if slope_source not in SLOPE_SOURCES:
+        raise FlutterError(f"slope_source = {slope_source!r}: must be one of "
+                           f"{', '.join(SLOPE_SOURCES)}")
     from .cli import describe_mode
 
     model, iface = cores.model, cores.iface
@@ -163,7 +174,9 @@ def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
     P = sp.csr_matrix(iface.P)
     force = np.asarray((P.T @ (F.T @ phi)).T)                         # (n_m, n_p)
     uz = shapes[:, :, 2].T                                            # (n_nodes, n_m)
-    return ModalStructure(M=M, C=C, K=K, force=force, slope=iface.E_slope @ uz,
+    slope = (iface.E_slope @ uz if slope_source == "spline"
+             else -(iface.E_value @ shapes[:, :, 4].T))                # theta_y = -w,x
+    return ModalStructure(M=M, C=C, K=K, force=force, slope=slope,
                           upwash=iface.E_value @ uz, frequencies_hz=f_hz, shapes=shapes,
                           labels=tuple(describe_mode(s) for s in shapes))
 
@@ -522,6 +535,8 @@ class FlutterAnalysis:
         self.cores = CorePieces(config, root_bc, theory)
         self.ops = LatticeOperators(self.cores.vl)
         self.n_sub = max(1, math.ceil(config.aero.dt / config.structure.max_substep - 1e-9))
+        #: where the modes' collocation slope comes from (see :func:`wing_structure`)
+        self.slope_source = "spline"
         self._flat: ModalStructure | None = None
         # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
         self._solved: list[tuple[StaticSolution, ModalStructure]] = []
@@ -533,14 +548,16 @@ class FlutterAnalysis:
             # the flat plate at every speed: one structure serves the whole sweep
             static = static_aeroelastic(self.config, 0.0, U, cores=c, check_divergence=False)
             if self._flat is None:
-                self._flat = wing_structure(c, static, self.n_modes)
+                self._flat = wing_structure(c, static, self.n_modes,
+                                            slope_source=self.slope_source)
             structure = self._flat
         else:
             near = min(self._solved, key=lambda s: abs(s[0].U - U), default=None)
             static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
                                         u0=None if near is None else near[0].u)
             structure = wing_structure(c, static, self.n_modes,
-                                       reference=None if near is None else near[1].shapes)
+                                       reference=None if near is None else near[1].shapes,
+                                       slope_source=self.slope_source)
             self._solved.append((static, structure))
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 

@@ -637,6 +637,11 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="deformed-state modes of the flutter analysis (default 16)")
     p.add_argument("--report-only", action="store_true",
                    help="only regenerate the report from what --out holds")
+    p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
+                   help="run the convergence and sensitivity studies (default: all of "
+                        "structural_mesh vlm_mesh time_step time_step_lco wake_length "
+                        "spring_stiffness load_transfer study_resolution) into --out, "
+                        "then the report; cases are not run")
     p.set_defaults(func=run)
     return p
 
@@ -659,6 +664,21 @@ def run(args) -> int:
         return 0
     selected = select_cases(grid, args.cases)
     thickness = _thickness(config_path)
+    if args.convergence is not None:
+        from .report import write_report
+        from .sensitivity import run as run_convergence
+        from .sensitivity import studies
+        unknown = [n for n in args.convergence if n not in studies()]
+        if unknown:
+            raise StudyError(f"--convergence {', '.join(unknown)}: no such study; valid "
+                             f"names: {', '.join(studies())}")
+        t0 = time.perf_counter()
+        run_convergence(args.out, args.convergence)
+        print(f"convergence studies: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        written = write_report(args.out, grid_names=[c.name for c in grid],
+                               thickness=thickness)
+        print(f"wrote {written['readme']}")
+        return 0
     if args.report_only:
         from .report import write_report
         written = write_report(args.out, grid_names=[c.name for c in grid],

@@ -1,0 +1,310 @@
+"""Convergence and sensitivity studies of the report (``aefmu study --convergence``).
+
+Each study varies one thing about the paper's wing and records, per value, the primary
+flutter onset of the linearised analysis (:mod:`master.flutter`; the branch that becomes
+the most unstable, with the first crossing as well where a weaker branch crosses first)
+and, for some values, one LCO amplitude from a real coupled run of the FMUs (the tip
+velocity amplitude at ``LCO_SPEED`` = 26 m/s, alpha = 4 deg, ``fixed`` root, about 13 %
+above the onset, held up to ``LCO_DWELL`` s from the static equilibrium):
+
+``structural_mesh``   elements along the root chord, on the paper's 30 x 30 lattice
+``vlm_mesh``          lattice rings chordwise = spanwise, on the paper's 33-element mesh
+``time_step``         aero step and structural substep (down to the paper's 3.3e-5 s)
+``wake_length``       wake length in root chords
+``spring_stiffness``  the ``springs`` root's stiffness, scaled (alpha = 4 deg, where the
+                      in-plane condition matters; the paper does not give it)
+``load_transfer``     where each panel's load acts, the conservative scheme against the
+                      paper's interpolation, the spline's slope against nodal rotations
+``study_resolution``  the reduced mesh the committed study runs on against the paper's
+
+The flutter rows are at alpha = 0 (flat plate: the same for every theory and root
+condition) except where said. Results go to ``<out>/convergence.json`` in the shape
+:mod:`master.report` reads; each row is cached in ``<out>/convergence/rows/`` with its
+inputs, so a re-run computes only what changed. The variant configurations are written as
+TOML files beside them (``<out>/convergence/configs/``), readable by every command.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import AefmuError
+
+log = logging.getLogger(__name__)
+
+LCO_ALPHA, LCO_SPEED, LCO_DWELL = 4.0, 26.0, 2.0
+FLUTTER_SPEEDS = "12:32:1"
+MODES = 16
+#: the load-transfer variants: (label, pressure scheme, load point, slope source)
+LOAD_TRANSFER = (
+    ("conservative, over cells about the bound vortex (default)", "conservative", "cells",
+     "spline"),
+    ("conservative, point load at the bound vortex", "conservative", "bound_vortex", "spline"),
+    ("conservative, point load at the panel centre", "conservative", "panel_centre", "spline"),
+    ("conservative, point load at the collocation point", "conservative", "collocation",
+     "spline"),
+    ("interpolation of the pressure (the paper's)", "interpolate", "cells", "spline"),
+    ("default, slope from the nodal rotations", "conservative", "cells", "rotations"),
+)
+SPRING_FACTORS = (0.01, 0.1, 1.0, 10.0, 100.0)
+PAPER_MESH = {"structure": {"n_chord_elements": 33}, "aero": {"n_chord": 30, "n_span": 30}}
+REDUCED_MESH = {"structure": {"n_chord_elements": 16}, "aero": {"n_chord": 16, "n_span": 16}}
+
+
+class SensitivityError(AefmuError, ValueError):
+    """An unknown convergence study."""
+
+
+@dataclass(frozen=True)
+class Row:
+    """One value of one study: a configuration (TOML overrides of the paper's wing), the
+    linearised analysis's case, and whether to run the LCO ramp as well."""
+
+    study: str
+    value: str
+    overrides: dict
+    alpha_deg: float = 0.0
+    bc: str = "fixed"
+    theory: str = "corotational"
+    transfer: tuple[str, str, str] = ("conservative", "cells", "spline")
+    lco: bool = False
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        text = json.dumps([self.overrides, self.alpha_deg, self.bc, self.theory,
+                           self.transfer], sort_keys=True)
+        return f"{abs(hash_text(text)):016x}"
+
+
+def hash_text(text: str) -> int:
+    """A stable 64-bit hash of ``text`` (FNV-1a; Python's hash() is salted per process)."""
+    h = 0xcbf29ce484222325
+    for b in text.encode():
+        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def _merge(*parts: dict) -> dict:
+    out: dict = {}
+    for part in parts:
+        for section, values in part.items():
+            out.setdefault(section, {}).update(values)
+    return out
+
+
+def studies() -> dict[str, list[Row]]:
+    """Every study's rows, coarse to fine."""
+    s: dict[str, list[Row]] = {}
+    s["structural_mesh"] = [
+        Row("structural_mesh", str(n), _merge(PAPER_MESH, {"structure": {"n_chord_elements": n}}),
+            lco=n in (16, 33)) for n in (8, 12, 16, 24, 33, 40)]
+    s["vlm_mesh"] = [
+        Row("vlm_mesh", f"{n} x {n}", _merge(PAPER_MESH, {"aero": {"n_chord": n, "n_span": n}}),
+            lco=n in (16, 30)) for n in (8, 12, 16, 20, 30, 40)]
+    steps = ((1e-3, 5e-4), (5e-4, 5e-4), (5e-4, 1e-4), (5e-4, 3.3e-5), (2.5e-4, 2.5e-4),
+             (2.5e-4, 3.3e-5))
+    s["time_step"] = [
+        Row("time_step", f"aero {dt:g} s, structure {sub:g} s",
+            _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}))
+        for dt, sub in steps]
+    s["time_step_lco"] = [
+        Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s (reduced mesh)",
+            _merge(REDUCED_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
+            alpha_deg=LCO_ALPHA, lco=True)
+        for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4), (2.5e-4, 2.5e-4))]
+    s["wake_length"] = [
+        Row("wake_length", f"{w:g} root chords", _merge(PAPER_MESH, {"aero": {"wake_chords": w}}))
+        for w in (2.0, 3.0, 4.0, 6.0, 8.0)]
+    s["spring_stiffness"] = [
+        Row("spring_stiffness", f"{f:g} x (1e6 N/m, 1e3 N m/rad)",
+            _merge(PAPER_MESH, {"structure": {"k_translation": 1e6 * f, "k_rotation": 1e3 * f}}),
+            alpha_deg=4.0, bc="springs") for f in SPRING_FACTORS]
+    s["load_transfer"] = [
+        Row("load_transfer", label, PAPER_MESH, transfer=(scheme, point, slope))
+        for label, scheme, point, slope in LOAD_TRANSFER]
+    s["study_resolution"] = [
+        Row("study_resolution", f"{name}, alpha = {a:g} deg", mesh, alpha_deg=a, lco=a == 4.0)
+        for a in (0.0, 4.0)
+        for name, mesh in (("reduced: 16 elements, 16 x 16 lattice", REDUCED_MESH),
+                           ("paper: 33 elements, 30 x 30 lattice", PAPER_MESH))]
+    return s
+
+
+# -- the pieces ----------------------------------------------------------------------------
+def write_toml(overrides: dict, path: Path) -> Path:
+    """The overrides {section: {name: number}} as a TOML file (every field else default)."""
+    lines = ["# a variant of the paper's wing for the convergence studies (aefmu study "
+             "--convergence)"]
+    for section, values in overrides.items():
+        lines += ["", f"[{section}]"] + [f"{k} = {v!r}" for k, v in sorted(values.items())]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def point_load_matrix(iface, lattice, elements, where: str):
+    """(n_nodes, n_panels) sparse Δp → nodal pressure with each panel's force Δp·A
+    concentrated at one point (``where``: bound_vortex, panel_centre, collocation) and
+    shared among the nodes by the conservative scheme's shape functions (virtual work)."""
+    import scipy.sparse
+
+    from fmus.vlm_aero.transfer import locate_in_triangles, shape_function_triangles
+
+    points = {"bound_vortex": lattice.force_points, "panel_centre": lattice.centroids,
+              "collocation": lattice.collocation}[where]
+    xy, tri, fold = shape_function_triangles(iface.struct_xy, np.asarray(elements, int),
+                                             iface.outline)
+    which, bary = locate_in_triangles(np.asarray(points, float), xy, tri)
+    n_p = len(points)
+    to_points = scipy.sparse.csr_matrix(
+        ((bary * iface.panel_area[:, None]).reshape(-1),
+         (tri[which].reshape(-1), np.repeat(np.arange(n_p), 3))), shape=(len(xy), n_p))
+    return (scipy.sparse.diags(1.0 / iface.shape_area) @ (fold.T @ to_points)).tocsr()
+
+
+def linearised(row: Row, config_path: Path, speeds: str = FLUTTER_SPEEDS) -> dict:
+    """The row's linearised flutter analysis: primary and first crossings."""
+    from .config import load_config
+    from .flutter import FlutterAnalysis
+
+    analysis = FlutterAnalysis(load_config(config_path), row.alpha_deg, row.bc, row.theory,
+                               MODES)
+    scheme, point, slope = row.transfer
+    cores = analysis.cores
+    if scheme == "interpolate":
+        cores.iface.P = cores.iface.P_interpolate
+    elif point != "cells":
+        cores.iface.P = point_load_matrix(cores.iface, cores.vl.lattice, cores.mesh.elements,
+                                          point)
+    analysis.slope_source = slope
+    result = analysis.run(speeds)
+    details = result.details()
+    primary = details["primary"] or {}
+    return {"flutter_speed": primary.get("flutter_speed"),
+            "flutter_frequency_hz": primary.get("flutter_frequency_hz"),
+            "min_damping_ratio": primary.get("min_damping_ratio"),
+            "first_crossing_speed": result.flutter_speed,
+            "first_crossing_frequency_hz": result.flutter_frequency_hz,
+            "weak_crossings": [c for c in details["crossings"]
+                               if c["direction"] > 0 and c["branch"] != primary.get("branch")],
+            "flutter_wall_seconds": round(result.wall_seconds, 2)}
+
+
+def lco(row: Row, config_path: Path, folder: Path) -> dict:
+    """The row's LCO: a coupled run of the FMUs at LCO_SPEED held up to LCO_DWELL s."""
+    from .study import CaseSpec, run_ramp_case
+
+    spec = CaseSpec(f"lco-{row.key}", "time_history", LCO_ALPHA, "fixed", row.theory,
+                    speeds=(LCO_SPEED,), config_path=str(config_path), dwell=LCO_DWELL)
+    t0 = time.perf_counter()
+    summary = run_ramp_case(spec, folder)
+    point = summary["points"][0]
+    points = json.loads((folder / "points.json").read_text())
+    detail = points["points"][0] if isinstance(points, dict) else points[0]
+    return {"lco_amplitude": point.get("tip_vz_amplitude"),
+            "lco_frequency_hz": point.get("frequency_hz"),
+            "lco_tip_uz_amplitude_over_h": point.get("tip_uz_amplitude_over_h"),
+            "lco_state": detail.get("state"),
+            "lco_wall_seconds": round(time.perf_counter() - t0, 1),
+            "lco_simulated_seconds": summary.get("simulated_seconds")}
+
+
+def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
+    """The row's results; each part (linearised, LCO) comes from the row's cache in
+    ``work/rows`` when its inputs are the same."""
+    cache_path = work / "rows" / f"{row.key}.json"
+    cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+    config_path = write_toml(row.overrides, work / "configs" / f"{row.key}.toml")
+    wanted = {"flutter": {"overrides": row.overrides, "alpha_deg": row.alpha_deg,
+                          "bc": row.bc, "theory": row.theory, "transfer": list(row.transfer),
+                          "speeds": FLUTTER_SPEEDS, "modes": MODES}}
+    if row.lco:
+        wanted["lco"] = {"overrides": row.overrides, "theory": row.theory,
+                         "case": [LCO_ALPHA, LCO_SPEED, LCO_DWELL]}
+    result = {"value": row.value, "config": config_path.name}
+    for part, inputs in wanted.items():
+        if cache.get(part, {}).get("inputs") == inputs:
+            result.update(cache[part]["result"])
+            continue
+        print(f"convergence: {row.study} = {row.value}: {part} ...", file=progress, flush=True)
+        got = (linearised(row, config_path) if part == "flutter"
+               else lco(row, config_path, work / "lco" / row.key))
+        cache[part] = {"inputs": inputs, "result": got}
+        cache_path.parent.mkdir(parents=True, exist_ok=True)
+        cache_path.write_text(json.dumps(cache, indent=1) + "\n")
+        result.update(got)
+    print(f"convergence: {row.study} = {row.value}: flutter "
+          f"{_f(result.get('flutter_speed'))} m/s {_f(result.get('flutter_frequency_hz'))} Hz"
+          + (f", LCO {_f(result.get('lco_amplitude'))} m/s" if row.lco else ""),
+          file=progress, flush=True)
+    return result
+
+
+def _f(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+NOTES = {
+    "structural_mesh": "Linearised, alpha = 0, fixed; paper's 30 x 30 lattice. LCO: tip "
+                       "velocity amplitude at 26 m/s, alpha = 4 deg, fixed.",
+    "vlm_mesh": "Linearised, alpha = 0, fixed; paper's 33-element mesh. LCO as above.",
+    "time_step": "Linearised, alpha = 0, fixed, paper's meshes: the aero step and the largest "
+                 "structural substep (the analysis uses the FMUs' Newmark substepping).",
+    "time_step_lco": "LCO at 26 m/s, alpha = 4 deg, fixed, on the reduced mesh (16 elements, "
+                     "16 x 16 lattice); flutter: the linearised onset at alpha = 4 deg.",
+    "wake_length": "Linearised, alpha = 0, fixed, paper's meshes.",
+    "spring_stiffness": "Linearised, alpha = 4 deg, springs root (at alpha = 0 the in-plane "
+                        "springs cannot act), paper's meshes.",
+    "load_transfer": "Linearised, alpha = 0, fixed, paper's meshes. Point loads are shared "
+                     "among the nodes by the conservative scheme's shape functions; the "
+                     "rotation slope interpolates -theta_y with the spline.",
+    "study_resolution": "The committed study runs on the reduced mesh; this is what that "
+                        "costs against the paper's mesh. Linearised primary onset; LCO at "
+                        "26 m/s, alpha = 4 deg, fixed.",
+}
+
+
+def run(out: Path, names=None, progress=sys.stderr) -> dict:
+    """Run the studies ``names`` (all when empty) into ``out``/convergence.json, keeping
+    the rows of other studies already there; returns the whole convergence dict."""
+    table = studies()
+    names = list(names or table)
+    unknown = [n for n in names if n not in table]
+    if unknown:
+        raise SensitivityError(f"--convergence {', '.join(unknown)}: no such study; valid "
+                               f"names: {', '.join(table)}")
+    out = Path(out)
+    work = out / "convergence"
+    path = out / "convergence.json"
+    conv = json.loads(path.read_text()) if path.is_file() else {}
+    for name in names:
+        rows = []
+        for row in table[name]:
+            try:
+                rows.append(run_row(row, work, progress))
+            except Exception as err:   # one failed variant is a row of the table, not a stop
+                log.exception("%s = %s failed", name, row.value)
+                rows.append({"value": row.value, "error": f"{type(err).__name__}: {err}"})
+        conv[name] = {"parameter": PARAMETERS[name], "rows": rows, "note": NOTES[name]}
+        path.write_text(json.dumps(conv, indent=1) + "\n")
+    return conv
+
+
+PARAMETERS = {
+    "structural_mesh": "elements along the root chord",
+    "vlm_mesh": "lattice rings (chordwise x spanwise)",
+    "time_step": "time steps",
+    "time_step_lco": "time steps",
+    "wake_length": "wake length",
+    "spring_stiffness": "spring stiffness (translation, rotation)",
+    "load_transfer": "load transfer",
+    "study_resolution": "resolution",
+}
