@@ -11,7 +11,11 @@ with the criterion stated next to it; where the numbers are missing it says
 "wall_seconds": ...}``. Each entry of ``cases`` has every key of ``aefmu ramp --json``
 plus ``name`` (the case) and ``error`` (null, or why the case failed: then the results
 are null and ``points`` is empty); each entry of ``flutter_analysis`` has every key of
-``aefmu flutter --json`` plus ``name`` and ``error``. ``wall_seconds`` sums the wall
+``aefmu flutter --json`` (``flutter_speed``: the first crossing of the unit circle) plus
+``name``, ``error``, ``primary`` (the primary instability: the branch whose damping falls
+lowest over the speed grid, refined) and ``crossings`` (every crossing, with its branch's
+lowest damping ratio). The report compares the primary onset with the ramps and the paper;
+the weaker branches that cross first are reported on their own. ``wall_seconds`` sums the wall
 time of every study invocation that wrote into the folder.
 
 ``convergence.json`` (optional, from the convergence studies) maps a study name
@@ -51,8 +55,11 @@ INPLANE_RATIO_TOL = {"corotational": (1.0, 0.15), "von_karman": (2.0, 0.30)}
 PAPER_SUBITERATIONS = (3.0, 6.0)
 #: Fig. 18's caption: 21 m/s is ~20 % below the onset, 28.5 m/s ~5 % above
 FIG18_ONSET = (max(21.0 / 0.85, 28.5 / 1.10), min(21.0 / 0.75, 28.5 / 1.00))
-CONVERGENCE_STUDIES = (("structural_mesh", "Structural mesh"), ("vlm_mesh", "VLM mesh"),
+CONVERGENCE_STUDIES = (("study_resolution", "The study's reduced resolution against the "
+                                           "paper's"),
+                       ("structural_mesh", "Structural mesh"), ("vlm_mesh", "VLM mesh"),
                        ("time_step", "Time step (structural substep down to 3.3e-5 s)"),
+                       ("time_step_lco", "Time step, LCO amplitude"),
                        ("wake_length", "Wake length"),
                        ("spring_stiffness", "Spring stiffness (`springs` root)"),
                        ("load_transfer", "Aero-structure load transfer"))
@@ -153,7 +160,8 @@ def results_json(data: dict) -> dict:
         entry = {k: (summary or {}).get(k) for k in FLUTTER_KEYS}
         if summary is None:
             entry["points"] = []
-        entry.update(name=key, error=error)
+        entry.update(name=key, error=error, primary=(summary or {}).get("primary"),
+                     crossings=(summary or {}).get("crossings", []))
         flutter.append(entry)
     wall = sum(float(r.get("wall_seconds") or 0.0) for r in data["runs"])
     return _clean({"cases": cases, "flutter_analysis": flutter,
@@ -186,7 +194,9 @@ class Numbers:
         return self.cases.get(name)
 
     def linear(self, theory: str, bc: str, alpha: float) -> dict | None:
-        return self.flutter.get(f"{theory}-{bc}-a{alpha:g}")
+        """The linearised analysis with ``flutter_speed`` and ``flutter_frequency_hz`` of
+        its primary instability (the first crossing kept as ``first_crossing_*``)."""
+        return primary_view(self.flutter.get(f"{theory}-{bc}-a{alpha:g}"))
 
     def onset(self, theory: str, bc: str, alpha: float) -> tuple[float | None, float | None,
                                                                   str]:
@@ -218,6 +228,20 @@ class Numbers:
         pts = [p for p in case.get("points", []) if p.get("branch", "up") == "up"
                and p["U"] > onset and p.get("tip_vz_amplitude")]
         return sorted(pts, key=lambda p: p["U"])
+
+
+def primary_view(flutter: dict | None) -> dict | None:
+    """A flutter entry whose onset is its primary instability's (see the module
+    docstring); unchanged when it has none."""
+    if flutter is None:
+        return None
+    primary = flutter.get("primary")
+    view = dict(flutter, first_crossing_speed=flutter.get("flutter_speed"),
+                first_crossing_frequency_hz=flutter.get("flutter_frequency_hz"))
+    if isinstance(primary, dict) and primary.get("flutter_speed") is not None:
+        view.update(flutter_speed=primary["flutter_speed"],
+                    flutter_frequency_hz=primary.get("flutter_frequency_hz"))
+    return view
 
 
 def bc_difference_lco(a: dict, b: dict, numbers: Numbers,
@@ -522,10 +546,26 @@ def onset_comparison(results: dict) -> list[dict]:
 
 
 def second_instabilities(results: dict) -> list[str]:
-    """Branches of the linearised analyses that go unstable besides the first one."""
+    """Per linearised analysis, the branches that go unstable besides the primary one,
+    with the lowest damping ratio each reaches over the grid (analyses stored without
+    crossings: every branch whose damping ratio turns negative)."""
     lines = []
     for f in results["flutter_analysis"]:
         if f.get("error") is not None or not f.get("points"):
+            continue
+        primary = f.get("primary") or {}
+        crossings = f.get("crossings")
+        if crossings:
+            weak = [c for c in crossings if c["direction"] > 0
+                    and c["branch"] != primary.get("branch")]
+            if weak:
+                lines.append(
+                    f"{f['name']}: primary {_fmt(primary.get('flutter_speed'))} m/s at "
+                    f"{_fmt(primary.get('flutter_frequency_hz'))} Hz (lowest ζ "
+                    f"{_fmt(primary.get('min_damping_ratio'), digits=3)}); weaker: " +
+                    ", ".join(f"{c['U']:.1f} m/s at {c['frequency_hz']:.1f} Hz (lowest ζ "
+                              f"{c.get('min_damping_ratio', float('nan')):.2g})"
+                              for c in weak))
             continue
         first: dict[int, tuple[float, float]] = {}
         for p in f["points"]:
@@ -581,7 +621,7 @@ def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, li
             problems.append(f"{filename}: {type(err).__name__}: {err}")
 
     onsets = [dict(c, label=f"{c['theory']}, {c['bc']} (ramp)") for c in grid]
-    onsets += [dict(f, label=f"{f['theory']}, {f['bc']} (linearised)")
+    onsets += [dict(primary_view(f), label=f"{f['theory']}, {f['bc']} (linearised)")
                for f in results["flutter_analysis"] if f.get("error") is None]
     if onsets:
         draw("Flutter speed and frequency against α (Figs. 3–4)", "flutter_vs_alpha.png",
@@ -671,12 +711,20 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
                           _fmt(s.get("wall_seconds"), digits=3)))
     L += _table(("case", "status", "speeds (m/s)", "ramp centred on", "onset, damping (m/s)",
                  "frequency (Hz)", "onset, A² fit (m/s)", "wall (s)"), case_rows)
-    flutter_rows = [(k, "finished" if e is None else f"failed: {e}",
-                     _fmt((s or {}).get("flutter_speed")),
-                     _fmt((s or {}).get("flutter_frequency_hz")), _fmt((s or {}).get("modes")))
-                    for k, (s, e) in data["flutter"].items()]
-    L += ["", "Linearised flutter analyses:", ""]
-    L += _table(("analysis", "status", "flutter speed (m/s)", "frequency (Hz)", "modes"),
+    flutter_rows = []
+    for k, (s, e) in data["flutter"].items():
+        v = primary_view(s) or {}
+        q = (s or {}).get("primary") or {}
+        flutter_rows.append((k, "finished" if e is None else f"failed: {e}",
+                             _fmt(v.get("flutter_speed")), _fmt(v.get("flutter_frequency_hz")),
+                             _fmt(q.get("min_damping_ratio"), digits=3),
+                             _fmt(v.get("first_crossing_speed")),
+                             _fmt(v.get("first_crossing_frequency_hz")), _fmt(v.get("modes"))))
+    L += ["", "Linearised flutter analyses (primary instability: the branch whose damping "
+          "falls lowest over the speed grid; first crossing: the lowest speed at which any "
+          "branch leaves the unit circle, the `aefmu flutter --json` onset):", ""]
+    L += _table(("analysis", "status", "primary onset (m/s)", "frequency (Hz)",
+                 "lowest ζ", "first crossing (m/s)", "at (Hz)", "modes"),
                 flutter_rows) if flutter_rows else ["None run."]
     L += ["", "## Time-domain onset against the linearised analysis", "",
           "Criterion: the ramp's damping-crossing onset within one speed spacing of the "
@@ -717,20 +765,44 @@ def _convergence(conv: dict) -> list[str]:
         if not rows:
             L += [NOT_COMPUTED + ".", ""]
             continue
-        L += _table((study.get("parameter", "value"), "flutter speed (m/s)",
-                     "flutter frequency (Hz)", "LCO amplitude (m/s)"),
-                    [(r.get("value"), _fmt(r.get("flutter_speed")),
-                      _fmt(r.get("flutter_frequency_hz")), _fmt(r.get("lco_amplitude")))
-                     for r in rows])
-        if len(rows) >= 2:
+        has_lco = any(r.get("lco_amplitude") is not None or r.get("lco_state") for r in rows)
+        has_first = any(r.get("first_crossing_speed") is not None
+                        and r.get("first_crossing_speed") != r.get("flutter_speed")
+                        for r in rows)
+        header = [study.get("parameter", "value"), "primary onset (m/s)", "frequency (Hz)"]
+        header += ["first crossing"] if has_first else []
+        header += ["LCO v_z amplitude (m/s)", "LCO frequency (Hz)", "LCO u_z/h"] \
+            if has_lco else []
+        table = []
+        for r in rows:
+            if r.get("error"):
+                table.append([r.get("value"), f"failed: {r['error']}"] +
+                             [""] * (len(header) - 2))
+                continue
+            line = [r.get("value"), _fmt(r.get("flutter_speed")),
+                    _fmt(r.get("flutter_frequency_hz"))]
+            if has_first:
+                fc = r.get("first_crossing_speed")
+                line.append("same" if fc == r.get("flutter_speed") else
+                            f"{_fmt(fc)} m/s at {_fmt(r.get('first_crossing_frequency_hz'))} Hz")
+            if has_lco:
+                state = r.get("lco_state")
+                amp = _fmt(r.get("lco_amplitude"))
+                line += [amp if state in (None, "lco") else f"{amp} ({state})",
+                         _fmt(r.get("lco_frequency_hz")),
+                         _fmt(r.get("lco_tip_uz_amplitude_over_h"))]
+            table.append(line)
+        L += _table(header, table)
+        good = [r for r in rows if not r.get("error")]
+        if len(good) >= 2:
             changes = []
-            for k, what in (("flutter_speed", "flutter speed"),
+            for k, what in (("flutter_speed", "primary onset"),
                             ("lco_amplitude", "LCO amplitude")):
-                a, b = rows[-2].get(k), rows[-1].get(k)
-                if a is not None and b not in (None, 0):
-                    changes.append(f"{what} {100 * (b - a) / b:+.2f} %")
+                vals = [r.get(k) for r in good if r.get(k) is not None]
+                if len(vals) >= 2 and vals[-1]:
+                    changes.append(f"{what} {100 * (vals[-1] - vals[-2]) / vals[-1]:+.2f} %")
             if changes:
-                L += ["", "Last refinement: " + ", ".join(changes) + "."]
+                L += ["", "Last two rows with a value: " + ", ".join(changes) + "."]
         if study.get("note"):
             L += ["", str(study["note"])]
         L += [""]

@@ -353,7 +353,7 @@ def test_results_json_has_the_contract_shape(full_study):
                                        "inplane_frequency_hz", "damping_ratio",
                                        "subiterations_mean", "rejected_steps"}
     for f in results["flutter_analysis"]:
-        assert set(f) == set(FLUTTER_KEYS) | {"name", "error"}
+        assert set(f) == set(FLUTTER_KEYS) | {"name", "error", "primary", "crossings"}
     runs = json.loads((out / "study_runs.json").read_text())
     assert set(runs[0]["task_wall_seconds"]) == {c["name"] for c in results["cases"]} | {
         f"flutter {f['name']}" for f in results["flutter_analysis"]}
@@ -435,10 +435,10 @@ def test_convergence_data_fills_its_section(full_study, tmp_path):
     results = json.loads(written["results"].read_text())
     assert results["convergence"] == conv
     assert "structural substep (s)" in readme
-    assert f"flutter speed {100 * (27.1 - 27.4) / 27.1:+.2f} %" in readme
+    assert f"primary onset {100 * (27.1 - 27.4) / 27.1:+.2f} %" in readme
     assert f"LCO amplitude {100 * (0.98 - 1.0) / 0.98:+.2f} %" in readme
     assert "alpha 4, fixed" in readme
-    assert readme.count("not computed.") == 5   # the other five studies
+    assert readme.count("not computed.") == 7   # the other seven studies
 
 
 def test_figures_in_the_papers_layout(full_study):
