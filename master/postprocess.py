@@ -204,7 +204,8 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
     A quartic fitted by least squares to the 2·half_width+1 samples around each extremum
     (half_width >= 2; interpolating when half_width = 2), its vertex found by Newton's
     method from the vertex of the quadratic part. Falls back to the sample where the
-    vertex leaves the window.
+    vertex leaves the window, and where the window runs past either end of the record
+    (too few distinct samples for the quartic).
     """
     if idx.size == 0:
         return np.empty(0), np.empty(0)
@@ -218,6 +219,8 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
     basis = s[..., None] ** np.arange(5)                              # (k, 2w+1, 5)
     ata = np.einsum("kni,knj->kij", basis, basis)
     aty = np.einsum("kni,kn->ki", basis, y[win])
+    clipped = (idx < half_width) | (idx > t.size - 1 - half_width)
+    ata[clipped], aty[clipped] = np.eye(5), 0.0                       # c = 0: keep the sample
     c = np.linalg.solve(ata, aty[..., None])[..., 0]                  # (k, 5)
     t_out, y_out = t[idx].astype(float), y[idx].astype(float)
     ok = np.abs(c[:, 2]) > 0.0

@@ -70,6 +70,17 @@ def test_cycle_peaks_of_a_sinusoid_with_offset():
     np.testing.assert_allclose(c.t_max, np.arange(1, c.t_max.size + 1) / f, atol=1e-10)
 
 
+def test_cycle_peaks_with_an_extremum_next_to_the_record_end():
+    # the maximum on the second-to-last sample: its fitting window runs past the end (a
+    # study ramp failed on this with a singular fit); that peak keeps its sample value
+    dt = 5e-4
+    t = np.arange(0.0, 0.2 + 0.5 * dt, dt)
+    y = np.cos(2 * np.pi * 10.0 * (t - (t[-2] - 0.0)))
+    c = pp.cycle_peaks(t, y)
+    assert c.t_max[-1] == t[-2] and c.y_max[-1] == y[-2]
+    np.testing.assert_allclose(c.y_max[:-1], 1.0, rtol=1e-9)
+
+
 @pytest.mark.parametrize("samples_per_period,bound", [(10, 2e-4), (20, 5e-6), (50, 5e-8),
                                                       (177, 1e-10)])
 def test_cycle_peaks_accuracy_against_sampling(samples_per_period, bound):
