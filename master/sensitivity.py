@@ -5,7 +5,8 @@ flutter onset of the linearised analysis (:mod:`master.flutter`; the branch that
 the most unstable, with the first crossing as well where a weaker branch crosses first)
 and, for some values, one LCO amplitude from a real coupled run of the FMUs (the tip
 velocity amplitude at ``LCO_SPEED`` = 26 m/s, alpha = 4 deg, ``fixed`` root, about 13 %
-above the onset, held up to ``LCO_DWELL`` s from the static equilibrium):
+above the onset, held up to ``LCO_DWELL`` s from the static equilibrium after a 100 Pa,
+10 ms pressure pulse):
 
 ``structural_mesh``   elements along the root chord, on the paper's 30 x 30 lattice
 ``vlm_mesh``          lattice rings chordwise = spanwise, on the paper's 33-element mesh
@@ -39,7 +40,7 @@ from .errors import AefmuError
 
 log = logging.getLogger(__name__)
 
-LCO_ALPHA, LCO_SPEED, LCO_DWELL = 4.0, 26.0, 2.0
+LCO_ALPHA, LCO_SPEED, LCO_DWELL, LCO_KICK_PA = 4.0, 26.0, 2.0, 100.0
 FLUTTER_SPEEDS = "12:32:1"
 MODES = 16
 #: the load-transfer variants: (label, pressure scheme, load point, slope source)
@@ -199,13 +200,22 @@ def linearised(row: Row, config_path: Path, speeds: str = FLUTTER_SPEEDS) -> dic
 
 
 def lco(row: Row, config_path: Path, folder: Path) -> dict:
-    """The row's LCO: a coupled run of the FMUs at LCO_SPEED held up to LCO_DWELL s."""
-    from .study import CaseSpec, run_ramp_case
+    """The row's LCO: a coupled run of the FMUs at LCO_SPEED from the static equilibrium,
+    kicked by an LCO_KICK_PA pressure pulse (the ramp's 2 Pa would need many seconds to
+    grow into the LCO this close to the onset), held up to LCO_DWELL s."""
+    from .case import Case
+    from .config import load_config
+    from .coupling import CouplingSettings
+    from .ramp import Progress, Ramp, RampOptions
 
-    spec = CaseSpec(f"lco-{row.key}", "time_history", LCO_ALPHA, "fixed", row.theory,
-                    speeds=(LCO_SPEED,), config_path=str(config_path), dwell=LCO_DWELL)
+    folder.mkdir(parents=True, exist_ok=True)
+    options = RampOptions(speeds=(LCO_SPEED,), dwell=LCO_DWELL, disturbance_pa=LCO_KICK_PA)
     t0 = time.perf_counter()
-    summary = run_ramp_case(spec, folder)
+    with open(folder / "progress.log", "a") as stream:
+        ramp = Ramp(load_config(config_path), Case(LCO_ALPHA, "fixed", row.theory), options,
+                    CouplingSettings(), folder,
+                    progress=Progress(stream=stream, total_sim_s=LCO_DWELL))
+        summary = ramp.run()
     point = summary["points"][0]
     points = json.loads((folder / "points.json").read_text())
     detail = points["points"][0] if isinstance(points, dict) else points[0]
@@ -228,7 +238,7 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
                           "speeds": FLUTTER_SPEEDS, "modes": MODES}}
     if row.lco:
         wanted["lco"] = {"overrides": row.overrides, "theory": row.theory,
-                         "case": [LCO_ALPHA, LCO_SPEED, LCO_DWELL]}
+                         "case": [LCO_ALPHA, LCO_SPEED, LCO_DWELL, LCO_KICK_PA]}
     result = {"value": row.value, "config": config_path.name}
     for part, inputs in wanted.items():
         if cache.get(part, {}).get("inputs") == inputs:
