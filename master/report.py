@@ -124,7 +124,7 @@ def collect(out: Path, grid_names=None) -> dict:
             states[name] = [p.get("state") for p in points]
     convergence = _read(out / "convergence.json")
     runs = _read(out / "study_runs.json")
-    return {"cases": cases, "flutter": flutter, "states": states,
+    return {"cases": cases, "flutter": flutter, "states": states, "out": str(out),
             "grid_names": list(grid_names or []),
             "convergence": convergence if isinstance(convergence, dict) else {},
             "runs": runs if isinstance(runs, list) else []}
@@ -680,11 +680,17 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
           f"{statuses.count('incomplete')} incomplete; "
           f"{sum(1 for v in data['flutter'].values() if v[1] is None)} linearised flutter "
           f"analyses. Total wall time {results['wall_seconds']:.0f} s.", ""]
+    L += _resolution(data)
     L += ["## The paper's claims", "",
           "Each verdict is computed from the numbers with the criterion shown.", ""]
     L += _table(("claim", "paper", "ours", "criterion", "verdict"),
                 [(r["claim"], r["paper"], r["ours"], r["criterion"], r["verdict"])
                  for r in rows])
+    discussion = Path(data.get("out", ".")) / "discussion.md"
+    if discussion.is_file():
+        L += ["", "## Discussion", "", "(Written by the developers from the numbers in this "
+              "report: `discussion.md` in the study folder, kept when the report is "
+              "regenerated.)", "", discussion.read_text().strip()]
     L += ["", "## Figures", ""]
     for title, name in drawn:
         L += [f"### {title}", "", f"![{title}]({name})", ""]
@@ -753,6 +759,29 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += ["", "## Wall time", ""]
     L += _wall(data, results)
     return "\n".join(L) + "\n"
+
+
+def _resolution(data: dict) -> list[str]:
+    """Which wing configuration (and so which meshes and steps) the cases ran on."""
+    from .config import load_config
+
+    paths = sorted({spec.config_path or "" for _, _, _, spec in data["cases"].values()
+                    if spec is not None})
+    if not paths:
+        return []
+    L = ["## Resolution", ""]
+    for path in paths:
+        try:
+            c = load_config(path or None)
+        except Exception as err:  # noqa: BLE001 - the report must not fail on a moved file
+            L += [f"- `{path}`: not readable ({err})"]
+            continue
+        L += [f"- {'`' + path + '`' if path else 'the paper’s wing (default configuration)'}: "
+              f"{c.structure.n_chord_elements} shell elements along the root chord, "
+              f"{c.aero.n_chord} x {c.aero.n_span} vortex rings, wake "
+              f"{c.aero.wake_chords:g} root chords, aero step {c.aero.dt:g} s, structural "
+              f"substep ≤ {c.structure.max_substep:g} s."]
+    return L + [""]
 
 
 def _convergence(conv: dict) -> list[str]:
