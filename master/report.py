@@ -740,6 +740,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
                 [(r["name"], _fmt(r["ramp"]), _fmt(r["amplitude"]), _fmt(r["linear"]),
                   _fmt(r["spacing"], digits=3), r["verdict"])
                  for r in onset_comparison(results)]) or [NOT_COMPUTED]
+    L += _mechanism(_read(Path(data.get("out", ".")) / "mechanism.json"))
     L += ["", "## Convergence and sensitivities", ""]
     L += _convergence(results["convergence"])
     L += ["", "## A second, weaker instability", ""]
@@ -759,6 +760,34 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += ["", "## Wall time", ""]
     L += _wall(data, results)
     return "\n".join(L) + "\n"
+
+
+def first_bending_torsion(frequencies, shapes) -> tuple[float, float]:
+    """(f_bending, f_torsion) Hz: the lowest mode labelled bending and the lowest labelled
+    torsion (the two lowest modes where a label is missing)."""
+    fb = next((f for f, s in zip(frequencies, shapes) if s == "bending"), frequencies[0])
+    ft = next((f for f, s in zip(frequencies, shapes) if s == "torsion"), frequencies[1])
+    return float(fb), float(ft)
+
+
+def _mechanism(data) -> list[str]:
+    """The paper's mechanism: deformed-state bending and torsion frequencies against α."""
+    L = ["", "## The mechanism: deformed-state frequencies against α", ""]
+    if not isinstance(data, dict) or not data.get("rows"):
+        return L + [NOT_COMPUTED + " (`aefmu study --convergence deformed_modes`)."]
+    L += [f"Natural frequencies of the wing deformed by its static aeroelastic load at "
+          f"U = {data['U']:g} m/s (paper's meshes). The coalescence flutter speed grows with "
+          "the separation of the first bending and first torsion frequencies (the paper's "
+          "explanation of the flutter speed against α).", ""]
+    rows = []
+    for r in data["rows"]:
+        fb, ft = first_bending_torsion(r["frequencies_hz"], r.get("shapes", []))
+        rows.append((r["theory"], r["bc"], f"{r['alpha_deg']:g}", f"{r['tip_uz_over_h']:.2f}",
+                     f"{fb:.2f}", f"{ft:.2f}", f"{ft - fb:.2f}",
+                     ", ".join(f"{f:.1f} ({s})" for f, s in zip(r["frequencies_hz"],
+                                                                r.get("shapes", [])))))
+    return L + _table(("theory", "root", "α (°)", "tip u_z/h", "f bending (Hz)",
+                       "f torsion (Hz)", "separation (Hz)", "lowest modes (Hz)"), rows)
 
 
 def _resolution(data: dict) -> list[str]:

@@ -17,6 +17,8 @@ above the onset, held up to ``LCO_DWELL`` s from the static equilibrium after a 
 ``load_transfer``     where each panel's load acts, the conservative scheme against the
                       paper's interpolation, the spline's slope against nodal rotations
 ``study_resolution``  the reduced mesh the committed study runs on against the paper's
+``deformed_modes``    the paper's mechanism: natural frequencies of the deformed state
+                      against alpha for every theory and root condition (mechanism.json)
 
 The flutter rows are at alpha = 0 (flat plate: the same for every theory and root
 condition) except where said. Results go to ``<out>/convergence.json`` in the shape
@@ -282,12 +284,38 @@ NOTES = {
 }
 
 
+MECHANISM_SPEED = 22.0
+MECHANISM_ALPHAS = (0.0, 1.0, 2.0, 3.0, 4.0)
+
+
+def deformed_modes(out: Path, progress=sys.stderr) -> list[dict]:
+    """The paper's mechanism: the natural frequencies of the deformed state at the static
+    aeroelastic equilibrium (U = MECHANISM_SPEED, near the onset) against alpha, for every
+    theory and root condition, on the paper's meshes; into ``out``/mechanism.json."""
+    from .config import ROOT_BCS, THEORIES, load_config
+    from .flutter import deformed_frequencies
+
+    path = Path(out) / "mechanism.json"
+    config = load_config(None)
+    rows = []
+    for theory in THEORIES:
+        for bc in ROOT_BCS:
+            print(f"convergence: deformed-state modes, {theory}, {bc} ...", file=progress,
+                  flush=True)
+            for r in deformed_frequencies(config, MECHANISM_ALPHAS, MECHANISM_SPEED, bc,
+                                          theory, n=6):
+                rows.append({"theory": theory, "bc": bc} | r)
+    data = {"U": MECHANISM_SPEED, "rows": rows}
+    path.write_text(json.dumps(data, indent=1) + "\n")
+    return rows
+
+
 def run(out: Path, names=None, progress=sys.stderr) -> dict:
     """Run the studies ``names`` (all when empty) into ``out``/convergence.json, keeping
     the rows of other studies already there; returns the whole convergence dict."""
     table = studies()
-    names = list(names or table)
-    unknown = [n for n in names if n not in table]
+    names = list(names or [*table, "deformed_modes"])
+    unknown = [n for n in names if n not in table and n != "deformed_modes"]
     if unknown:
         raise SensitivityError(f"--convergence {', '.join(unknown)}: no such study; valid "
                                f"names: {', '.join(table)}")
@@ -296,6 +324,9 @@ def run(out: Path, names=None, progress=sys.stderr) -> dict:
     path = out / "convergence.json"
     conv = json.loads(path.read_text()) if path.is_file() else {}
     for name in names:
+        if name == "deformed_modes":
+            deformed_modes(out, progress)
+            continue
         rows = []
         for row in table[name]:
             try:

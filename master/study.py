@@ -640,7 +640,8 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
                    help="run the convergence and sensitivity studies (default: all of "
                         "structural_mesh vlm_mesh time_step time_step_lco wake_length "
-                        "spring_stiffness load_transfer study_resolution) into --out, "
+                        "spring_stiffness load_transfer study_resolution deformed_modes) "
+                        "into --out, "
                         "then the report; cases are not run")
     p.set_defaults(func=run)
     return p
@@ -668,10 +669,11 @@ def run(args) -> int:
         from .report import write_report
         from .sensitivity import run as run_convergence
         from .sensitivity import studies
-        unknown = [n for n in args.convergence if n not in studies()]
+        unknown = [n for n in args.convergence if n not in studies()
+                   and n != "deformed_modes"]
         if unknown:
             raise StudyError(f"--convergence {', '.join(unknown)}: no such study; valid "
-                             f"names: {', '.join(studies())}")
+                             f"names: {', '.join(studies())}, deformed_modes")
         t0 = time.perf_counter()
         run_convergence(args.out, args.convergence)
         print(f"convergence studies: {time.perf_counter() - t0:.0f} s", file=sys.stderr)

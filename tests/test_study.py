@@ -441,6 +441,22 @@ def test_convergence_data_fills_its_section(full_study, tmp_path):
     assert readme.count("not computed.") == 7   # the other seven studies
 
 
+def test_mechanism_section_from_the_deformed_state_frequencies(full_study, tmp_path):
+    from master.report import first_bending_torsion
+    assert first_bending_torsion([3.0, 5.0, 9.0], ["in-plane", "bending", "torsion"]) \
+        == (5.0, 9.0)
+    assert first_bending_torsion([3.0, 5.0], ["mixed", "mixed"]) == (3.0, 5.0)
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    mech = {"U": 22.0, "rows": [
+        {"theory": "corotational", "bc": "fixed", "alpha_deg": a, "U": 22.0,
+         "tip_uz_over_h": 10.0 * a, "frequencies_hz": [4.0, 15.0 + a, 30.0],
+         "shapes": ["bending", "torsion", "bending"]} for a in (0.0, 4.0)]}
+    (out / "mechanism.json").write_text(json.dumps(mech))
+    readme = write_report(out, thickness=THICKNESS, draw_figures=False)["readme"].read_text()
+    assert "| corotational | fixed | 4 | 40.00 | 4.00 | 19.00 | 15.00 |" in readme
+
+
 def test_figures_in_the_papers_layout(full_study):
     pytest.importorskip("master.plots")
     pytest.importorskip("matplotlib")
