@@ -477,7 +477,8 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
         if own_executor:
             executor.close()
         result.wall_seconds = time.perf_counter() - t0
-        _record_run(out, result, executor, scheduler, completed)
+        _record_run(out, result, executor, scheduler, completed,
+                    _settings(cases, n_speeds))
     if report:
         from . import report as report_module
         grid = case_grid()
@@ -486,10 +487,39 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
     return result
 
 
-def _record_run(out: Path, result: StudyResult, executor, scheduler, completed) -> None:
+def _settings(cases: list[CaseSpec], n_speeds: int) -> dict:
+    """The command-line settings the cases were run with (those common to all of them)."""
+    out = {"n_speeds": n_speeds}
+    for name in ("config_path", "dwell", "down", "tol", "method", "modes"):
+        values = {getattr(c, name) for c in cases}
+        if len(values) == 1:
+            out[name] = values.pop()
+    return out
+
+
+def command_line(settings: dict, out: str = "docs/study") -> str:
+    """The ``aefmu study`` command that reruns with ``settings`` (see :func:`_settings`)."""
+    words = ["aefmu study"]
+    if settings.get("config_path"):
+        words.append(f"--config {settings['config_path']}")
+    if settings.get("n_speeds", N_SPEEDS) != N_SPEEDS:
+        words.append(f"--n-speeds {settings['n_speeds']}")
+    if settings.get("dwell", 2.0) != 2.0:
+        words.append(f"--dwell {settings['dwell']:g}")
+    if settings.get("down"):
+        words.append("--down")
+    if settings.get("tol", 1e-6) != 1e-6:
+        words.append(f"--tol {settings['tol']:g}")
+    if settings.get("modes", 16) != 16:
+        words.append(f"--modes {settings['modes']}")
+    return " ".join(words + [f"--out {out}"])
+
+
+def _record_run(out: Path, result: StudyResult, executor, scheduler, completed,
+                settings: dict | None = None) -> None:
     """Append this invocation (also an interrupted one) to ``study_runs.json``."""
     runs = _read_json(out / "study_runs.json") or []
-    runs.append({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    runs.append({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "settings": settings,
                  "wall_seconds": round(result.wall_seconds, 3),
                  "workers": getattr(executor, "slots", None), "scheduler": scheduler,
                  "interrupted": not completed, "ran": result.ran,
