@@ -558,3 +558,15 @@ def test_lco_points_follow_the_ramps_verdicts_where_known(full_study, tmp_path):
     # without verdicts: the points above the onset (25 m/s)
     assert [p["U"] for p in numbers.lco_points(numbers.ramp("corotational-fixed-a0"))] == \
         [26.25, 27.5, 28.75, 30.0]
+
+
+def test_the_regenerate_command_has_the_settings_of_the_widest_run():
+    from master.report import _rerun
+    wide = {"ran": ["a", "b", "c"], "skipped": [], "settings": {
+        "config_path": "configs/study_reduced.toml", "n_speeds": 7, "dwell": 1.5,
+        "down": False, "tol": 1e-6, "modes": 16}}
+    narrow = {"ran": ["c"], "skipped": [], "settings": {"n_speeds": 7, "down": True}}
+    assert _rerun({"runs": [wide, narrow]}) == (
+        "aefmu study --config configs/study_reduced.toml --n-speeds 7 --dwell 1.5 "
+        "--out docs/study")
+    assert _rerun({"runs": [{"ran": ["a"]}]}) == "aefmu study --out docs/study"
