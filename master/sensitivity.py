@@ -5,8 +5,7 @@ flutter onset of the linearised analysis (:mod:`master.flutter`; the branch that
 the most unstable, with the first crossing as well where a weaker branch crosses first)
 and, for some values, one LCO amplitude from a real coupled run of the FMUs (the tip
 velocity amplitude at ``LCO_SPEED`` = 26 m/s, alpha = 4 deg, ``fixed`` root, about 13 %
-above the onset, held up to ``LCO_DWELL`` s from the static equilibrium after a 100 Pa,
-10 ms pressure pulse):
+above the onset, reached from a hold at 22 m/s, see :func:`lco`):
 
 ``structural_mesh``   elements along the root chord, on the paper's 30 x 30 lattice
 ``vlm_mesh``          lattice rings chordwise = spanwise, on the paper's 33-element mesh
@@ -42,7 +41,7 @@ from .errors import AefmuError
 
 log = logging.getLogger(__name__)
 
-LCO_ALPHA, LCO_SPEED, LCO_DWELL, LCO_KICK_PA = 4.0, 26.0, 2.0, 100.0
+LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL = 4.0, 22.0, 26.0, 2.0
 FLUTTER_SPEEDS = "12:32:1"
 MODES = 16
 #: the load-transfer variants: (label, pressure scheme, load point, slope source)
@@ -202,25 +201,29 @@ def linearised(row: Row, config_path: Path, speeds: str = FLUTTER_SPEEDS) -> dic
 
 
 def lco(row: Row, config_path: Path, folder: Path) -> dict:
-    """The row's LCO: a coupled run of the FMUs at LCO_SPEED from the static equilibrium,
-    kicked by an LCO_KICK_PA pressure pulse (the ramp's 2 Pa would need many seconds to
-    grow into the LCO this close to the onset), held up to LCO_DWELL s."""
+    """The row's LCO: a two-speed ramp of the FMUs, LCO_START m/s (below the onset) then
+    LCO_SPEED, each held up to LCO_DWELL s. The step in speed, which moves the static
+    equilibrium, is the disturbance that starts the flutter motion: from the equilibrium
+    at LCO_SPEED the ramp's 2 Pa pulse needs many seconds to grow into the LCO this close
+    to the onset, and a pulse strong enough to shorten that (100 Pa) also leaves the
+    undamped high-frequency modes ringing in the tip velocity (measured: 0.4 of the 16 Hz
+    line at 48 and 94 Hz)."""
     from .case import Case
     from .config import load_config
     from .coupling import CouplingSettings
     from .ramp import Progress, Ramp, RampOptions
 
     folder.mkdir(parents=True, exist_ok=True)
-    options = RampOptions(speeds=(LCO_SPEED,), dwell=LCO_DWELL, disturbance_pa=LCO_KICK_PA)
+    options = RampOptions(speeds=(LCO_START, LCO_SPEED), dwell=LCO_DWELL)
     t0 = time.perf_counter()
     with open(folder / "progress.log", "a") as stream:
         ramp = Ramp(load_config(config_path), Case(LCO_ALPHA, "fixed", row.theory), options,
                     CouplingSettings(), folder,
-                    progress=Progress(stream=stream, total_sim_s=LCO_DWELL))
+                    progress=Progress(stream=stream, total_sim_s=2 * LCO_DWELL))
         summary = ramp.run()
-    point = summary["points"][0]
+    point = summary["points"][-1]
     points = json.loads((folder / "points.json").read_text())
-    detail = points["points"][0] if isinstance(points, dict) else points[0]
+    detail = points["points"][-1] if isinstance(points, dict) else points[-1]
     return {"lco_amplitude": point.get("tip_vz_amplitude"),
             "lco_frequency_hz": point.get("frequency_hz"),
             "lco_tip_uz_amplitude_over_h": point.get("tip_uz_amplitude_over_h"),
@@ -240,7 +243,7 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
                           "speeds": FLUTTER_SPEEDS, "modes": MODES}}
     if row.lco:
         wanted["lco"] = {"overrides": row.overrides, "theory": row.theory,
-                         "case": [LCO_ALPHA, LCO_SPEED, LCO_DWELL, LCO_KICK_PA]}
+                         "case": [LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL]}
     result = {"value": row.value, "config": config_path.name}
     for part, inputs in wanted.items():
         if cache.get(part, {}).get("inputs") == inputs:
