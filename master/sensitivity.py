@@ -132,6 +132,11 @@ def studies() -> dict[str, list[Row]]:
     s["load_transfer"] = [
         Row("load_transfer", label, PAPER_MESH, transfer=(scheme, point, slope))
         for label, scheme, point, slope in LOAD_TRANSFER]
+    # at 4 deg the load transfer also sets the static deflection, and so the stiffening
+    s["load_transfer"] += [
+        Row("load_transfer", f"{label}, alpha = 4 deg", PAPER_MESH, alpha_deg=4.0,
+            transfer=(scheme, point, slope))
+        for label, scheme, point, slope in (LOAD_TRANSFER[0], LOAD_TRANSFER[4])]
     s["study_resolution"] = [
         Row("study_resolution", f"{name}, alpha = {a:g} deg", mesh, alpha_deg=a, lco=a == 4.0)
         for a in (0.0, 4.0)
@@ -278,7 +283,7 @@ NOTES = {
     "wake_length": "Linearised, alpha = 0, fixed, paper's meshes.",
     "spring_stiffness": "Linearised, alpha = 4 deg, springs root (at alpha = 0 the in-plane "
                         "springs cannot act), paper's meshes.",
-    "load_transfer": "Linearised, alpha = 0, fixed, paper's meshes. Point loads are shared "
+    "load_transfer": "Linearised, fixed, paper's meshes, alpha = 0 unless said. Point loads are shared "
                      "among the nodes by the conservative scheme's shape functions; the "
                      "rotation slope interpolates -theta_y with the spline.",
     "study_resolution": "The committed study runs on the reduced mesh; this is what that "
