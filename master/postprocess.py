@@ -167,8 +167,12 @@ class CyclePeaks:
         return int(self.amplitude.size)
 
 
-def _confirmed_extrema(v: np.ndarray, delta: float) -> tuple[list[int], list[int]]:
-    """Indices of maxima and minima of v (n,) confirmed by a reversal of more than delta.
+def _confirmed_extrema(v: np.ndarray, delta: float, relative: float = 0.0
+                       ) -> tuple[list[int], list[int]]:
+    """Indices of maxima and minima of v (n,) confirmed by a reversal of more than delta,
+    and, once a swing (a maximum and a minimum) is known, of more than ``relative`` times
+    the latest swing: ripple on a non-sinusoidal waveform (harmonics, a weak high-frequency
+    mode) makes small local extrema inside a swing, which this does not count as cycles.
 
     Extrema alternate. The last, unconfirmed extremum is not returned.
     """
@@ -180,18 +184,23 @@ def _confirmed_extrema(v: np.ndarray, delta: float) -> tuple[list[int], list[int
     hi_i = lo_i = cand[0]
     hi = lo = v[cand[0]]
     looking_for_max = None            # undecided until the first reversal
+    threshold = delta
     for i in cand[1:]:
         x = v[i]
         if x > hi:
             hi, hi_i = x, i
         if x < lo:
             lo, lo_i = x, i
-        if looking_for_max is not False and x < hi - delta:
+        if looking_for_max is not False and x < hi - threshold:
             maxima.append(hi_i)
+            if minima:
+                threshold = max(delta, relative * (v[hi_i] - v[minima[-1]]))
             lo, lo_i = x, i
             looking_for_max = False
-        elif looking_for_max is not True and x > lo + delta:
+        elif looking_for_max is not True and x > lo + threshold:
             minima.append(lo_i)
+            if maxima:
+                threshold = max(delta, relative * (v[maxima[-1]] - v[lo_i]))
             hi, hi_i = x, i
             looking_for_max = True
     return maxima, minima
@@ -237,15 +246,24 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
     return t_out, y_out
 
 
+#: a reversal confirms an extremum only beyond this fraction of the latest swing
+RIPPLE_FRACTION = 0.25
+
+
 def cycle_peaks(t, y, *, hysteresis: float | None = None,
-                half_width: int | None = None) -> CyclePeaks:
+                half_width: int | None = None,
+                ripple_fraction: float = RIPPLE_FRACTION) -> CyclePeaks:
     """Maxima, minima and per-cycle amplitude, period and mean of an oscillating signal.
 
     t (n,) s, strictly increasing (need not be uniform); y (n,). An extremum counts once the
     signal has turned back from it by more than ``hysteresis`` (unit of y; default 8× the
     noise level of :func:`noise_level`, at least 1e-9 of the range of y), so noise and a
-    nonzero or drifting mean do not make spurious peaks; extrema on the first or last
-    sample are dropped (they are the record's ends). Each extremum is refined by a quartic
+    nonzero or drifting mean do not make spurious peaks; after the first swing, also by
+    more than ``ripple_fraction`` of the latest swing (peak to peak), so the ripple of a
+    non-sinusoidal waveform (a large-amplitude LCO's harmonics, a weak high-frequency mode)
+    does not make spurious cycles, while a decay of up to ~75 % per half cycle is still
+    followed; extrema on the first or last sample are dropped (they are the record's
+    ends). Each extremum is refined by a quartic
     fitted to the 2·half_width+1 samples around it: by default through 5 samples on a
     smooth signal, and by least squares over 1/16 of a period each side where white noise
     dominates the signal's third differences. On a clean sinusoid the amplitude error is
@@ -262,7 +280,9 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
     empty = np.empty(0)
     if span == 0.0:
         return CyclePeaks(empty, empty, empty, empty, empty, empty, empty, empty, delta)
-    imax, imin = _confirmed_extrema(y, delta)
+    if not (isinstance(ripple_fraction, (int, float)) and 0.0 <= ripple_fraction < 1.0):
+        raise PostprocessError(f"ripple_fraction = {ripple_fraction!r}: must lie in [0, 1)")
+    imax, imin = _confirmed_extrema(y, delta, float(ripple_fraction))
     imax = np.array([i for i in imax if 0 < i < y.size - 1], dtype=int)
     imin = np.array([i for i in imin if 0 < i < y.size - 1], dtype=int)
     if half_width is None:

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import AefmuError
+from .postprocess import RIPPLE_FRACTION
 
 log = logging.getLogger(__name__)
 
@@ -248,7 +249,8 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
                           "speeds": FLUTTER_SPEEDS, "modes": MODES}}
     if row.lco:
         wanted["lco"] = {"overrides": row.overrides, "theory": row.theory,
-                         "case": [LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL]}
+                         "case": [LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL],
+                         "ripple_fraction": RIPPLE_FRACTION}
     result = {"value": row.value, "config": config_path.name}
     for part, inputs in wanted.items():
         if cache.get(part, {}).get("inputs") == inputs:

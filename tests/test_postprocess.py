@@ -70,15 +70,45 @@ def test_cycle_peaks_of_a_sinusoid_with_offset():
     np.testing.assert_allclose(c.t_max, np.arange(1, c.t_max.size + 1) / f, atol=1e-10)
 
 
-def test_cycle_peaks_with_an_extremum_next_to_the_record_end():
-    # the maximum on the second-to-last sample: its fitting window runs past the end (a
+def test_cycle_peaks_of_a_rippled_waveform_count_only_the_fundamental():
+    # a large-amplitude LCO's tip velocity: the 16 Hz fundamental with a 9th harmonic of
+    # 12 % amplitude, which puts local extrema inside every swing (measured on a study
+    # ramp, where those were counted as cycles and the amplitude came out at a fifth)
+    f, dt = 16.0, 5e-4
+    t = np.arange(0.0, 1.0, dt)
+    y = 2.0 * np.sin(2 * np.pi * f * t) + 0.24 * np.sin(2 * np.pi * 9 * f * t + 0.3)
+    c = pp.cycle_peaks(t, y)
+    late = c.t_max > 1.5 / f         # the rule needs one whole swing to know its size
+    assert np.count_nonzero(late) == 14            # every maximum after 1.5 periods
+    np.testing.assert_allclose(np.diff(c.t_max[late]), 1 / f, rtol=0.02)
+    top = np.max(y[(t > 0.1) & (t < 0.9)])
+    np.testing.assert_allclose(c.y_max[late], top, rtol=0.01)
+    naive = pp.cycle_peaks(t, y, ripple_fraction=0.0)
+    assert naive.n_cycles > 3 * c.n_cycles         # what the old rule counted
+
+
+def test_cycle_peaks_follow_a_fast_decay_through_the_ripple_rule():
+    f, dt, zeta = 16.0, 5e-4, 0.05                 # 27 % amplitude loss per cycle
+    t = np.arange(0.0, 0.8, dt)
+    w = 2 * np.pi * f
+    y = np.exp(-zeta * w * t) * np.cos(w * np.sqrt(1 - zeta ** 2) * t)
+    c = pp.cycle_peaks(t, y)
+    assert c.n_cycles == 11
+    ratio = c.amplitude[1:] / c.amplitude[:-1]
+    np.testing.assert_allclose(ratio, np.exp(-zeta * w / (f * np.sqrt(1 - zeta ** 2))),
+                               rtol=2e-3)
+
+
+def test_peak_refinement_next_to_the_record_end_keeps_the_sample():
+    # an extremum on the second-to-last sample: its fitting window runs past the end (a
     # study ramp failed on this with a singular fit); that peak keeps its sample value
     dt = 5e-4
     t = np.arange(0.0, 0.2 + 0.5 * dt, dt)
-    y = np.cos(2 * np.pi * 10.0 * (t - (t[-2] - 0.0)))
-    c = pp.cycle_peaks(t, y)
-    assert c.t_max[-1] == t[-2] and c.y_max[-1] == y[-2]
-    np.testing.assert_allclose(c.y_max[:-1], 1.0, rtol=1e-9)
+    y = np.cos(2 * np.pi * 10.0 * (t - t[-2]))
+    idx = np.array([t.size - 2 - 200, t.size - 2])             # one inside, one at the end
+    t_ref, y_ref = pp._refine(t, y, idx, 2)
+    assert t_ref[1] == t[-2] and y_ref[1] == y[-2]
+    np.testing.assert_allclose([t_ref[0], y_ref[0]], [t[-2] - 0.1, 1.0], atol=1e-9)
 
 
 @pytest.mark.parametrize("samples_per_period,bound", [(10, 2e-4), (20, 5e-6), (50, 5e-8),
