@@ -742,6 +742,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
                   _fmt(r["spacing"], digits=3), r["verdict"])
                  for r in onset_comparison(results)]) or [NOT_COMPUTED]
     L += _mechanism(_read(Path(data.get("out", ".")) / "mechanism.json"))
+    L += _companions(Path(data.get("out", ".")), results)
     L += ["", "## Convergence and sensitivities", ""]
     L += _convergence(results["convergence"])
     L += ["", "## A second, weaker instability", ""]
@@ -802,6 +803,46 @@ def _rerun(data: dict) -> str:
     best = max(range(len(runs)), key=lambda i: (len(runs[i].get("ran", [])) +
                                                len(runs[i].get("skipped", [])), i))
     return command_line(runs[best]["settings"])
+
+
+def _lco_summary(case: dict) -> str:
+    """'U: amplitude' of a case's up-branch LCO points with an amplitude."""
+    pts = [p for p in case.get("points", []) if p.get("branch", "up") == "up"
+           and p.get("tip_vz_amplitude")]
+    return ", ".join(f"{p['U']:g}: {p['tip_vz_amplitude']:.3g}" for p in pts) or "—"
+
+
+def _companions(out: Path, results: dict) -> list[str]:
+    """The same cases in companion studies (subfolders of ``out`` holding their own
+    ``results.json``, e.g. a subset run at another resolution), beside this study's."""
+    L = []
+    mine = {c["name"]: c for c in results["cases"] if c.get("error") is None}
+    lin_mine = {f["name"]: primary_view(f) for f in results["flutter_analysis"]
+                if f.get("error") is None}
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []:
+        other = _read(folder / "results.json")
+        if not isinstance(other, dict) or not other.get("cases"):
+            continue
+        lin_other = {f["name"]: primary_view(f) for f in other.get("flutter_analysis", [])
+                     if f.get("error") is None}
+        L += ["", f"## Companion study: `{folder.name}/`", "",
+              f"The same cases run by the same command into [`{folder.name}/`]"
+              f"({folder.name}/README.md), beside this study's. LCO: tip-velocity "
+              "amplitude (m/s) at each speed (m/s) where the ramp found one.", ""]
+        rows = []
+        for c in other["cases"]:
+            name = c.get("name")
+            key = f"{c.get('theory')}-{c.get('bc')}-a{c.get('alpha_deg', 0):g}"
+            here = mine.get(name, {})
+            lo, lh = lin_other.get(key) or {}, lin_mine.get(key) or {}
+            rows.append((name, _fmt(c.get("flutter_speed")), _fmt(here.get("flutter_speed")),
+                         _fmt(lo.get("flutter_speed")), _fmt(lh.get("flutter_speed")),
+                         _lco_summary(c) if c.get("error") is None else f"failed: {c['error']}",
+                         _lco_summary(here) if here else "—"))
+        L += _table(("case", f"onset, {folder.name} (m/s)", "onset, here (m/s)",
+                     f"linearised, {folder.name}", "linearised, here",
+                     f"LCO, {folder.name}", "LCO, here"), rows)
+    return L
 
 
 def _resolution(data: dict) -> list[str]:

@@ -457,6 +457,23 @@ def test_mechanism_section_from_the_deformed_state_frequencies(full_study, tmp_p
     assert "| corotational | fixed | 4 | 40.00 | 4.00 | 19.00 | 15.00 |" in readme
 
 
+def test_a_companion_study_is_set_beside_the_main_one(full_study, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    main = json.loads((out / "results.json").read_text())
+    case = next(c for c in main["cases"] if c["name"] == "corotational-fixed-a4")
+    other = dict(case, flutter_speed=23.02,
+                 points=[dict(case["points"][-1], U=28.0, branch="up", tip_vz_amplitude=0.777)])
+    (out / "finer").mkdir()
+    (out / "finer" / "results.json").write_text(json.dumps(
+        {"cases": [other], "flutter_analysis": [], "convergence": {}, "wall_seconds": 1.0}))
+    readme = write_report(out, thickness=THICKNESS, draw_figures=False)["readme"].read_text()
+    assert "## Companion study: `finer/`" in readme
+    row = next(line for line in readme.splitlines()
+               if line.startswith("| corotational-fixed-a4 | 23.02 |"))
+    assert f"| {case['flutter_speed']:.4g} |" in row and "28: 0.777" in row
+
+
 def test_figures_in_the_papers_layout(full_study):
     pytest.importorskip("master.plots")
     pytest.importorskip("matplotlib")
