@@ -89,6 +89,9 @@ def add_parsers(subparsers, parents=()) -> None:
                       help="after the highest speed, ramp back down the same speeds")
     ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",
                       help="continue an interrupted ramp from its output folder")
+    ramp.add_argument("--reanalyse", type=Path, default=None, metavar="DIR",
+                      help="recompute a ramp folder's summary from its recorded history "
+                           "with the current post-processing (nothing is simulated)")
     ramp.set_defaults(func=cmd_ramp)
 
 
@@ -133,6 +136,11 @@ def _fmt(value) -> str:
 
 
 def cmd_ramp(args) -> int:
+    if args.reanalyse is not None:
+        from .ramp import reanalyse
+        summary = reanalyse(args.reanalyse)
+        summary["out"] = str(args.reanalyse)
+        return _report(summary, args, "ramp (re-analysed)")
     if args.resume is not None:
         saved = load_run_options(args.resume)
         from .config import config_from_dict

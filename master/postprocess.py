@@ -248,6 +248,49 @@ def _refine(t: np.ndarray, y: np.ndarray, idx: np.ndarray, half_width: int
 
 #: a reversal confirms an extremum only beyond this fraction of the latest swing
 RIPPLE_FRACTION = 0.25
+#: cycles are found on the signal low-passed at this multiple of its dominant frequency
+SEGMENT_CUTOFF = 1.5
+
+
+def _fundamental_extrema(t: np.ndarray, y: np.ndarray, relative: float
+                         ) -> tuple[list[int], list[int]] | None:
+    """Maxima and minima of y (indices) found cycle by cycle on the dominant motion: the
+    extrema of y low-passed (zero-phase, 4th-order Butterworth) at SEGMENT_CUTOFF × its
+    dominant frequency f0 locate the cycles, and each is the extremum of y itself within a
+    quarter period of there. Ripple of any size (harmonics, a weaker mode at a higher
+    frequency) then cannot make cycles. None where it does not apply: non-uniform
+    sampling, a record too short for a dominant frequency, or f0 near the Nyquist limit."""
+    import scipy.signal
+
+    if t.size < 32:
+        return None
+    try:
+        dt = _uniform_step(t)
+        f0 = dominant_frequency(t, y)
+    except PostprocessError:
+        return None
+    fs = 1.0 / dt
+    if not (f0 > 0.0 and SEGMENT_CUTOFF * f0 < 0.4 * fs):
+        return None
+    sos = scipy.signal.butter(4, SEGMENT_CUTOFF * f0, fs=fs, output="sos")
+    # odd padding, anchored at the ends, over a few impulse-response lengths
+    pad = min(y.size - 1, int(4 * fs / (SEGMENT_CUTOFF * f0)))
+    smooth = scipy.signal.sosfiltfilt(sos, y, padlen=pad)
+    span = float(np.ptp(smooth))
+    if span == 0.0:
+        return None
+    delta = max(8.0 * noise_level(smooth), 1e-9 * span)
+    smax, smin = _confirmed_extrema(smooth, delta, relative)
+    q = max(1, int(round(0.25 * fs / f0)))
+
+    def nearest(indices, pick):
+        out = []
+        for i in indices:
+            lo, hi = max(0, i - q), min(y.size, i + q + 1)
+            out.append(lo + int(pick(y[lo:hi])))
+        return out
+
+    return nearest(smax, np.argmax), nearest(smin, np.argmin)
 
 
 def cycle_peaks(t, y, *, hysteresis: float | None = None,
@@ -262,8 +305,11 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
     more than ``ripple_fraction`` of the latest swing (peak to peak), so the ripple of a
     non-sinusoidal waveform (a large-amplitude LCO's harmonics, a weak high-frequency mode)
     does not make spurious cycles, while a decay of up to ~75 % per half cycle is still
-    followed; extrema on the first or last sample are dropped (they are the record's
-    ends). Each extremum is refined by a quartic
+    followed. On a uniformly sampled record the cycles are first located on the dominant
+    motion (:func:`_fundamental_extrema`: the signal low-passed at 1.5× its dominant
+    frequency), each extremum then being that of the signal itself within a quarter
+    period, so ripple of any size cannot make cycles. Extrema on the first or last sample
+    are dropped (they are the record's ends). Each extremum is refined by a quartic
     fitted to the 2·half_width+1 samples around it: by default through 5 samples on a
     smooth signal, and by least squares over 1/16 of a period each side where white noise
     dominates the signal's third differences. On a clean sinusoid the amplitude error is
@@ -282,7 +328,9 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
         return CyclePeaks(empty, empty, empty, empty, empty, empty, empty, empty, delta)
     if not (isinstance(ripple_fraction, (int, float)) and 0.0 <= ripple_fraction < 1.0):
         raise PostprocessError(f"ripple_fraction = {ripple_fraction!r}: must lie in [0, 1)")
-    imax, imin = _confirmed_extrema(y, delta, float(ripple_fraction))
+    found = _fundamental_extrema(t, y, float(ripple_fraction))
+    imax, imin = found if found is not None else _confirmed_extrema(
+        y, delta, float(ripple_fraction))
     imax = np.array([i for i in imax if 0 < i < y.size - 1], dtype=int)
     imin = np.array([i for i in imin if 0 < i < y.size - 1], dtype=int)
     if half_width is None:

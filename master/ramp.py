@@ -430,6 +430,43 @@ class Ramp:
             log.warning("plotting failed: %s: %s", type(err).__name__, err)
 
 
+def reanalyse(out: Path) -> dict:
+    """Recompute every speed point of a ramp folder from its recorded history with the
+    current post-processing, and rewrite ``points.json`` and ``summary.json`` (the
+    simulation is not rerun: each hold keeps the length it had). Each point of
+    ``points.json`` then says ``"reanalysed": true``. Returns the new summary."""
+    out = Path(out)
+    saved = load_run_options(out)
+    options = dict(saved["options"])
+    options["speeds"] = tuple(options["speeds"])
+    options = RampOptions(**options)
+    thickness = float(saved["config"]["material"]["thickness"])
+    try:
+        old_points = json.loads((out / "points.json").read_text())
+        summary = json.loads((out / "summary.json").read_text())
+        with np.load(out / "history.npz", allow_pickle=False) as npz:
+            h = {k: np.array(npz[k]) for k in npz.files}
+    except (OSError, ValueError, KeyError) as err:
+        raise ConfigError(f"{out}: cannot re-analyse ({type(err).__name__}: {err})") from None
+    t = h["t"]
+    points = []
+    for p in old_points:
+        m = (t > p["t_start"] + 1e-12) & (t <= p["t_end"] + 1e-12)
+        tips = {k: h[k][m] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
+        q = summarize_point(t[m], tips, p["U"], p["branch"], thickness, p["t_start"],
+                            options, h["iterations"][m], h["rejections"][m])
+        q["reanalysed"] = True
+        points.append(q)
+    keys = ("U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",
+            "frequency_hz", "inplane_frequency_hz", "damping_ratio", "subiterations_mean",
+            "rejected_steps")
+    summary.update(flutter_onsets(points))
+    summary["points"] = [{k: q.get(k) for k in keys} for q in points]
+    write_json(out / "points.json", points)
+    write_json(out / "summary.json", summary)
+    return summary
+
+
 def load_run_options(out: Path) -> dict:
     path = Path(out) / "run.json"
     if not path.is_file():

@@ -227,15 +227,43 @@ def lco(row: Row, config_path: Path, folder: Path) -> dict:
                     CouplingSettings(), folder,
                     progress=Progress(stream=stream, total_sim_s=2 * LCO_DWELL))
         summary = ramp.run()
+    result = lco_result(folder, summary)
+    result["lco_wall_seconds"] = round(time.perf_counter() - t0, 1)
+    return result
+
+
+def lco_result(folder: Path, summary: dict) -> dict:
+    """The LCO numbers of a row from its ramp folder (the last speed point)."""
     point = summary["points"][-1]
-    points = json.loads((folder / "points.json").read_text())
-    detail = points["points"][-1] if isinstance(points, dict) else points[-1]
+    points = json.loads((Path(folder) / "points.json").read_text())
+    detail = points[-1]
     return {"lco_amplitude": point.get("tip_vz_amplitude"),
             "lco_frequency_hz": point.get("frequency_hz"),
             "lco_tip_uz_amplitude_over_h": point.get("tip_uz_amplitude_over_h"),
             "lco_state": detail.get("state"),
-            "lco_wall_seconds": round(time.perf_counter() - t0, 1),
             "lco_simulated_seconds": summary.get("simulated_seconds")}
+
+
+def reanalyse(out: Path) -> int:
+    """Recompute the LCO part of every cached row from its ramp folder's history with the
+    current post-processing (:func:`master.ramp.reanalyse`); returns how many. Rerun
+    ``run`` afterwards to rebuild convergence.json from the rows."""
+    from .ramp import reanalyse as reanalyse_ramp
+
+    work = Path(out) / "convergence"
+    n = 0
+    for cache_path in sorted((work / "rows").glob("*.json")):
+        cache = json.loads(cache_path.read_text())
+        folder = work / "lco" / cache_path.stem
+        if "lco" not in cache or not (folder / "history.npz").is_file():
+            continue
+        wall = cache["lco"]["result"].get("lco_wall_seconds")
+        result = lco_result(folder, reanalyse_ramp(folder))
+        result["lco_wall_seconds"] = wall
+        cache["lco"]["result"] = result
+        cache_path.write_text(json.dumps(cache, indent=1) + "\n")
+        n += 1
+    return n
 
 
 def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:

@@ -667,6 +667,10 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="deformed-state modes of the flutter analysis (default 16)")
     p.add_argument("--report-only", action="store_true",
                    help="only regenerate the report from what --out holds")
+    p.add_argument("--reanalyse", action="store_true",
+                   help="recompute every finished case's and convergence run's summary "
+                        "from its recorded history with the current post-processing, then "
+                        "the report (nothing is simulated)")
     p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
                    help="run the convergence and sensitivity studies (default: all of "
                         "structural_mesh vlm_mesh time_step time_step_lco wake_length "
@@ -695,6 +699,8 @@ def run(args) -> int:
         return 0
     selected = select_cases(grid, args.cases)
     thickness = _thickness(config_path)
+    if args.reanalyse:
+        return reanalyse_study(args.out, grid, thickness)
     if args.convergence is not None:
         from .report import write_report
         from .sensitivity import run as run_convergence
@@ -723,6 +729,32 @@ def run(args) -> int:
           f"failed in {result.wall_seconds:.0f} s", file=sys.stderr)
     print(f"wrote {result.report['readme'] if result.report else args.out}")
     return 1 if result.errors else 0
+
+
+def reanalyse_study(out: Path, grid: list[CaseSpec], thickness: float | None) -> int:
+    """``aefmu study --reanalyse``: every case folder with a summary and a history, and
+    every convergence LCO run, re-analysed (:func:`master.ramp.reanalyse`); the
+    convergence table rebuilt from its cached rows; the report rewritten."""
+    from . import sensitivity
+    from .ramp import reanalyse
+    from .report import write_report
+
+    out = Path(out)
+    done = []
+    for folder in sorted((out / "cases").glob("*")) if (out / "cases").is_dir() else []:
+        if (folder / "summary.json").is_file() and (folder / "history.npz").is_file():
+            reanalyse(folder)
+            done.append(folder.name)
+            print(f"study: re-analysed {folder.name}", file=sys.stderr)
+    n = sensitivity.reanalyse(out)
+    if n:
+        conv = _read_json(out / "convergence.json") or {}
+        sensitivity.run(out, [k for k in conv if k in sensitivity.studies()])
+    print(f"study: {len(done)} case(s) and {n} convergence run(s) re-analysed",
+          file=sys.stderr)
+    written = write_report(out, grid_names=[c.name for c in grid], thickness=thickness)
+    print(f"wrote {written['readme']}")
+    return 0
 
 
 def _thickness(config_path: str | None) -> float | None:

@@ -3,6 +3,8 @@ coarse wing (8 shell elements along the root, an 8 x 8 lattice) at zero incidenc
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -33,3 +35,9 @@ def test_ramp_onset_agrees_with_the_linearised_analysis(shell_fmu, aero_fmu, tmp
     assert ramp["flutter_speed"] == pytest.approx(linear.flutter_speed, abs=0.3)
     assert ramp["flutter_frequency_hz"] == pytest.approx(linear.flutter_frequency_hz,
                                                          rel=0.03)
+    # re-analysing the recorded history with the same post-processing changes nothing
+    from master.ramp import reanalyse
+    again = reanalyse(tmp_path / "ramp")
+    assert again == ramp
+    points = json.loads((tmp_path / "ramp" / "points.json").read_text())
+    assert all(p["reanalysed"] for p in points)

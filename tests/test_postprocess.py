@@ -83,8 +83,25 @@ def test_cycle_peaks_of_a_rippled_waveform_count_only_the_fundamental():
     np.testing.assert_allclose(np.diff(c.t_max[late]), 1 / f, rtol=0.02)
     top = np.max(y[(t > 0.1) & (t < 0.9)])
     np.testing.assert_allclose(c.y_max[late], top, rtol=0.01)
-    naive = pp.cycle_peaks(t, y, ripple_fraction=0.0)
-    assert naive.n_cycles > 3 * c.n_cycles         # what the old rule counted
+    naive = pp._confirmed_extrema(y, c.hysteresis, 0.0)[0]
+    assert len(naive) > 3 * c.t_max.size           # what the first rule counted
+
+
+def test_cycle_peaks_of_an_lco_with_a_strong_weaker_mode():
+    # the reduced-mesh wing at 26 m/s: a 16 Hz LCO carrying 45 % of its amplitude at
+    # 48 Hz and 30 % at 94 Hz; each cycle's half range is the amplitude
+    f, dt = 16.0, 5e-4
+    t = np.arange(0.0, 1.0, dt)
+    y = (2.0 * np.sin(2 * np.pi * f * t) + 0.9 * np.sin(2 * np.pi * 48.0 * t + 1.0)
+         + 0.6 * np.sin(2 * np.pi * 94.0 * t + 2.0))
+    c = pp.cycle_peaks(t, y)
+    assert c.n_cycles in (14, 15)
+    # the largest local peak of a cycle may sit on either of two ripple crests: single
+    # periods vary, their mean does not
+    np.testing.assert_allclose(np.mean(c.period), 1 / f, rtol=0.01)
+    cycles = [(t >= a) & (t < b) for a, b in zip(c.t_max[:-1], c.t_max[1:])]
+    half_range = np.array([np.ptp(y[m]) / 2 for m in cycles])
+    np.testing.assert_allclose(c.amplitude, half_range[:c.amplitude.size], rtol=0.03)
 
 
 def test_cycle_peaks_follow_a_fast_decay_through_the_ripple_rule():
