@@ -43,6 +43,9 @@ from .postprocess import RIPPLE_FRACTION
 log = logging.getLogger(__name__)
 
 LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL = 4.0, 22.0, 26.0, 2.0
+#: the reduced mesh's LCO grows more slowly into its limit cycle (measured: still +1 % per
+#: cycle after 2 s); its runs are cheap, so they hold longer
+REDUCED_LCO_DWELL = 4.0
 FLUTTER_SPEEDS = "12:32:1"
 MODES = 16
 #: the load-transfer variants: (label, pressure scheme, load point, slope source)
@@ -78,6 +81,7 @@ class Row:
     theory: str = "corotational"
     transfer: tuple[str, str, str] = ("conservative", "cells", "spline")
     lco: bool = False
+    lco_dwell: float = LCO_DWELL      # s per speed of the LCO run (cheap meshes: longer)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -121,7 +125,7 @@ def studies() -> dict[str, list[Row]]:
     s["time_step_lco"] = [
         Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s (reduced mesh)",
             _merge(REDUCED_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
-            alpha_deg=LCO_ALPHA, lco=True)
+            alpha_deg=LCO_ALPHA, lco=True, lco_dwell=REDUCED_LCO_DWELL)
         for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4), (2.5e-4, 2.5e-4))]
     s["wake_length"] = [
         Row("wake_length", f"{w:g} root chords", _merge(PAPER_MESH, {"aero": {"wake_chords": w}}))
@@ -139,7 +143,8 @@ def studies() -> dict[str, list[Row]]:
             transfer=(scheme, point, slope))
         for label, scheme, point, slope in (LOAD_TRANSFER[0], LOAD_TRANSFER[4])]
     s["study_resolution"] = [
-        Row("study_resolution", f"{name}, alpha = {a:g} deg", mesh, alpha_deg=a, lco=a == 4.0)
+        Row("study_resolution", f"{name}, alpha = {a:g} deg", mesh, alpha_deg=a, lco=a == 4.0,
+            lco_dwell=REDUCED_LCO_DWELL if mesh is REDUCED_MESH else LCO_DWELL)
         for a in (0.0, 4.0)
         for name, mesh in (("reduced: 16 elements, 16 x 16 lattice", REDUCED_MESH),
                            ("paper: 33 elements, 30 x 30 lattice", PAPER_MESH))]
@@ -220,12 +225,12 @@ def lco(row: Row, config_path: Path, folder: Path) -> dict:
     from .ramp import Progress, Ramp, RampOptions
 
     folder.mkdir(parents=True, exist_ok=True)
-    options = RampOptions(speeds=(LCO_START, LCO_SPEED), dwell=LCO_DWELL)
+    options = RampOptions(speeds=(LCO_START, LCO_SPEED), dwell=row.lco_dwell)
     t0 = time.perf_counter()
     with open(folder / "progress.log", "a") as stream:
         ramp = Ramp(load_config(config_path), Case(LCO_ALPHA, "fixed", row.theory), options,
                     CouplingSettings(), folder,
-                    progress=Progress(stream=stream, total_sim_s=2 * LCO_DWELL))
+                    progress=Progress(stream=stream, total_sim_s=2 * row.lco_dwell))
         summary = ramp.run()
     result = lco_result(folder, summary)
     result["lco_wall_seconds"] = round(time.perf_counter() - t0, 1)
@@ -277,7 +282,9 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
                           "speeds": FLUTTER_SPEEDS, "modes": MODES}}
     if row.lco:
         wanted["lco"] = {"overrides": row.overrides, "theory": row.theory,
-                         "case": [LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL],
+                         "case": [LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL]
+                         if row.lco_dwell == LCO_DWELL else
+                         [LCO_ALPHA, LCO_START, LCO_SPEED, row.lco_dwell],
                          "ripple_fraction": RIPPLE_FRACTION}
     result = {"value": row.value, "config": config_path.name}
     for part, inputs in wanted.items():
