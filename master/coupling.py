@@ -25,6 +25,7 @@ accumulates. The coupling loop uses only the participant interface
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 from dataclasses import dataclass, field
@@ -55,7 +56,10 @@ class CouplingSettings:
     pressure): a field at rest, or one whose size is much below its scale (v_z about a
     static equilibrium), is then converged to ``tol`` of its physical scale rather than
     to round-off. ``max_halvings``: how often a step may be halved before the run stops;
-    ``grow_after``: successes at a reduced step before it is doubled again.
+    ``grow_after``: successes at a reduced step before it is doubled again;
+    ``stall_limit``: rejected attempts within the last ``stall_window`` accepted steps at
+    which the run stops as stalled (a run that keeps succeeding only at small steps, with
+    a failure every few of them, advances too slowly to ever finish).
     """
 
     method: str = "iqn-ils"
@@ -70,6 +74,8 @@ class CouplingSettings:
     predictor: str = "newmark"
     max_halvings: int = 6
     grow_after: int = 8
+    stall_limit: int = 100
+    stall_window: int = 400
 
     def __post_init__(self) -> None:
         def bad(name, value, rule):
@@ -86,7 +92,8 @@ class CouplingSettings:
         if self.floors is not None and (len(self.floors) != 3 or not all(
                 math.isfinite(f) and f >= 0 for f in self.floors)):
             bad("floors", self.floors, "must be three finite numbers >= 0 (uz m, vz m/s, p Pa)")
-        for name in ("min_iterations", "max_iterations", "grow_after", "reuse"):
+        for name in ("min_iterations", "max_iterations", "grow_after", "reuse", "stall_limit",
+                     "stall_window"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= (0 if name == "reuse" else 1)):
                 bad(name, value, "must be an integer >= " + ("0" if name == "reuse" else "1"))
@@ -371,6 +378,8 @@ class CoupledRun:
         self.grid._grow_after = coupling.settings.grow_after
         self.records: list[StepRecord] = []
         self.on_failure = on_failure
+        self._recent_rejections: collections.deque = collections.deque(
+            maxlen=coupling.settings.stall_window)
         #: optional ``f(record)`` called after every accepted step (e.g. VTU snapshots)
         self.after_step = None
 
@@ -386,6 +395,7 @@ class CoupledRun:
             t, h = grid.t, grid.h
             accepted, k, norms, outputs = coupling.try_step(t, h, U)
             if accepted:
+                self._check_stall(t, h, rejections, norms)
                 grid.advance()
                 record = StepRecord(t=grid.t, h=h, U=U, iterations=k, rejections=rejections,
                                     residuals={f: float(norms.get(f, math.nan))
@@ -406,6 +416,18 @@ class CoupledRun:
                     f"{norms.get('reason', 'failed')}; last residuals: {fields or 'none'}; "
                     f"last accepted state saved in {saved or '(not saved)'}")
             log.info("t = %.6g s: retrying with h = %.3g s", t, grid.h)
+
+    def _check_stall(self, t: float, h: float, rejections: int, norms: dict) -> None:
+        recent = self._recent_rejections
+        recent.append(rejections)
+        limit = self.coupling.settings.stall_limit
+        if sum(recent) >= limit:
+            saved = self.on_failure(t, norms) if self.on_failure else None
+            raise CouplingError(
+                f"coupled run stalled at t = {t:.9g} s: {sum(recent)} rejected attempts "
+                f"within the last {len(recent)} accepted steps (limit {limit}), now at "
+                f"h = {h:.3g} s; an FMU keeps refusing steps (see its log); last accepted "
+                f"state saved in {saved or '(not saved)'}")
 
     def run_until(self, t_end: float, speed) -> None:
         """Step until t >= t_end - δ/2 (steps are never cut to hit t_end exactly)."""

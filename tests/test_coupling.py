@@ -198,3 +198,32 @@ def test_time_grid_is_drift_free():
 def test_bad_settings_are_refused(bad, match):
     with pytest.raises(CouplingError, match=match):
         CouplingSettings(**bad)
+
+
+def test_a_run_that_only_limps_on_stops_as_stalled():
+    """Every full-size attempt refused (the step then succeeds at half the size, grows
+    back after 8 successes and is refused again): the run never reaches the smallest
+    step, but it must stop once the rejections pile up."""
+    from types import SimpleNamespace
+
+    from master.coupling import CoupledRun, CouplingSettings
+    from master.errors import CouplingError
+
+    attempts = []
+
+    def try_step(t, h, U):
+        attempts.append(h)
+        ok = h < 0.9e-3
+        outputs = {c: 0.0 for c in ("tip_ux", "tip_uy", "tip_uz", "tip_vz", "tip_az")}
+        return ok, 2, {"uz": 1e-9, "reason": "refused"}, dict(outputs, lift=0.0)
+
+    settings = CouplingSettings(stall_limit=10, stall_window=100)
+    saved = []
+    run = CoupledRun(SimpleNamespace(settings=settings, try_step=try_step), h0=1e-3,
+                     on_failure=lambda t, norms: saved.append(t) or "failure_state")
+    with pytest.raises(CouplingError, match=r"stalled at t = .* 10 rejected attempts "
+                                            r"within the last 73 accepted steps"):
+        run.run_until(1.0, lambda t: 20.0)
+    assert len(run.records) == 72 and len(saved) == 1    # 9 cycles of refusal + 8 steps
+    with pytest.raises(CouplingError, match="stall_limit"):
+        CouplingSettings(stall_limit=0)
