@@ -10,7 +10,7 @@ with the criterion stated next to it; where the numbers are missing it says
 ``results.json`` = ``{"cases": [...], "flutter_analysis": [...], "convergence": {...},
 "wall_seconds": ...}``. Each entry of ``cases`` has every key of ``aefmu ramp --json``
 plus ``name`` (the case) and ``error`` (null, or why the case failed: then the results
-are null and ``points`` is empty); each entry of ``flutter_analysis`` has every key of
+are null and ``points`` holds the speeds it completed before it failed); each entry of ``flutter_analysis`` has every key of
 ``aefmu flutter --json`` (``flutter_speed``: the first crossing of the unit circle) plus
 ``name``, ``error``, ``primary`` (the primary instability: the branch whose damping falls
 lowest over the speed grid, refined) and ``crossings`` (every crossing, with its branch's
@@ -85,6 +85,7 @@ def collect(out: Path, grid_names=None) -> dict:
         if (out / "cases").is_dir() else []
     order = {n: i for i, n in enumerate(grid_names or [])}
     folders.sort(key=lambda p: (order.get(p.name, len(order)), p.name))
+    partial = {}
     for folder in folders:
         spec_data = _read(folder / "spec.json")
         spec = None
@@ -98,6 +99,9 @@ def collect(out: Path, grid_names=None) -> dict:
         summary = finished_summary(spec, folder) if spec is not None else None
         if error is not None:
             cases[folder.name] = ("failed", None, error.get("error", "unknown error"), spec)
+            done = _read(folder / "summary.json")       # the speeds completed before it
+            if isinstance(done, dict) and isinstance(done.get("points"), list):
+                partial[folder.name] = done["points"]
         elif summary is not None:
             cases[folder.name] = ("finished", summary, None, spec)
         else:
@@ -125,6 +129,7 @@ def collect(out: Path, grid_names=None) -> dict:
     convergence = _read(out / "convergence.json")
     runs = _read(out / "study_runs.json")
     return {"cases": cases, "flutter": flutter, "states": states, "out": str(out),
+            "partial": partial,
             "grid_names": list(grid_names or []),
             "convergence": convergence if isinstance(convergence, dict) else {},
             "runs": runs if isinstance(runs, list) else []}
@@ -149,7 +154,7 @@ def results_json(data: dict) -> dict:
             entry = {k: summary.get(k) for k in RAMP_KEYS}
         else:
             entry = {k: None for k in RAMP_KEYS}
-            entry["points"] = []
+            entry["points"] = data.get("partial", {}).get(name, [])
             if spec is not None:
                 entry.update(alpha_deg=spec.alpha_deg, bc=spec.bc, theory=spec.theory,
                              tol=spec.tol, method=spec.method)
@@ -711,6 +716,9 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
         s = summary or {}
         speeds = "" if spec is None or not spec.speeds else \
             f"{spec.speeds[0]:g}–{spec.speeds[-1]:g} ({len(spec.speeds)})"
+        done = len(data.get("partial", {}).get(name, []))
+        if error is not None and done:
+            status = f"{status} after {done} completed speed(s)"
         case_rows.append((name, status if error is None else f"{status}: {error}", speeds,
                           "" if spec is None else spec.onset_source,
                           _fmt(s.get("flutter_speed")), _fmt(s.get("flutter_frequency_hz")),
