@@ -58,8 +58,9 @@ class CouplingSettings:
     to round-off. ``max_halvings``: how often a step may be halved before the run stops;
     ``grow_after``: successes at a reduced step before it is doubled again;
     ``stall_limit``: rejected attempts within the last ``stall_window`` accepted steps at
-    which the run stops as stalled (a run that keeps succeeding only at small steps, with
-    a failure every few of them, advances too slowly to ever finish).
+    which the run stops as stalled; it stops as well when those steps together advance
+    less than ``stall_window`` full steps / ``stall_slowdown`` (a run that succeeds only
+    at small steps, with a failure every few of them, advances too slowly to finish).
     """
 
     method: str = "iqn-ils"
@@ -76,6 +77,7 @@ class CouplingSettings:
     grow_after: int = 8
     stall_limit: int = 100
     stall_window: int = 400
+    stall_slowdown: int = 8
 
     def __post_init__(self) -> None:
         def bad(name, value, rule):
@@ -93,7 +95,7 @@ class CouplingSettings:
                 math.isfinite(f) and f >= 0 for f in self.floors)):
             bad("floors", self.floors, "must be three finite numbers >= 0 (uz m, vz m/s, p Pa)")
         for name in ("min_iterations", "max_iterations", "grow_after", "reuse", "stall_limit",
-                     "stall_window"):
+                     "stall_window", "stall_slowdown"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= (0 if name == "reuse" else 1)):
                 bad(name, value, "must be an integer >= " + ("0" if name == "reuse" else "1"))
@@ -380,6 +382,8 @@ class CoupledRun:
         self.on_failure = on_failure
         self._recent_rejections: collections.deque = collections.deque(
             maxlen=coupling.settings.stall_window)
+        self._recent_steps: collections.deque = collections.deque(
+            maxlen=coupling.settings.stall_window)
         #: optional ``f(record)`` called after every accepted step (e.g. VTU snapshots)
         self.after_step = None
 
@@ -418,9 +422,20 @@ class CoupledRun:
             log.info("t = %.6g s: retrying with h = %.3g s", t, grid.h)
 
     def _check_stall(self, t: float, h: float, rejections: int, norms: dict) -> None:
-        recent = self._recent_rejections
+        recent, steps = self._recent_rejections, self._recent_steps
         recent.append(rejections)
-        limit = self.coupling.settings.stall_limit
+        steps.append(h)
+        settings = self.coupling.settings
+        limit = settings.stall_limit
+        full = self.grid.h0 * steps.maxlen
+        if len(steps) == steps.maxlen and sum(steps) * settings.stall_slowdown < full:
+            saved = self.on_failure(t, norms) if self.on_failure else None
+            raise CouplingError(
+                f"coupled run stalled at t = {t:.9g} s: the last {len(steps)} accepted "
+                f"steps advanced {sum(steps):.3g} s, under 1/{settings.stall_slowdown} of "
+                f"{full:.3g} s at the full step ({sum(recent)} rejected attempts among "
+                f"them); an FMU keeps refusing steps (see its log); last accepted state "
+                f"saved in {saved or '(not saved)'}")
         if sum(recent) >= limit:
             saved = self.on_failure(t, norms) if self.on_failure else None
             raise CouplingError(

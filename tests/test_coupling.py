@@ -227,3 +227,23 @@ def test_a_run_that_only_limps_on_stops_as_stalled():
     assert len(run.records) == 72 and len(saved) == 1    # 9 cycles of refusal + 8 steps
     with pytest.raises(CouplingError, match="stall_limit"):
         CouplingSettings(stall_limit=0)
+
+
+def test_a_run_that_advances_only_at_small_steps_stops_as_stalled():
+    """Every attempt above an eighth of the step refused: few rejections, but the run
+    advances too slowly to finish."""
+    from types import SimpleNamespace
+
+    from master.coupling import CoupledRun, CouplingSettings
+    from master.errors import CouplingError
+
+    def try_step(t, h, U):
+        outputs = {c: 0.0 for c in ("tip_ux", "tip_uy", "tip_uz", "tip_vz", "tip_az")}
+        return h < 0.1e-3, 2, {"uz": 1e-9, "reason": "refused"}, dict(outputs, lift=0.0)
+
+    settings = CouplingSettings(stall_window=50, grow_after=1000)
+    run = CoupledRun(SimpleNamespace(settings=settings, try_step=try_step), h0=1e-3)
+    with pytest.raises(CouplingError, match=r"the last 50 accepted steps advanced 0.00313 s"
+                                            r", under 1/8 of 0.05 s"):
+        run.run_until(1.0, lambda t: 20.0)
+    assert len(run.records) == 49
