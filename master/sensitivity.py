@@ -259,7 +259,7 @@ def reanalyse(out: Path) -> int:
     n = 0
     for cache_path in sorted((work / "rows").glob("*.json")):
         cache = json.loads(cache_path.read_text())
-        folder = work / "lco" / cache_path.stem
+        folder = work / "lco" / (cache.get("lco") or {}).get("folder", cache_path.stem)
         if "lco" not in cache or not (folder / "history.npz").is_file():
             continue
         wall = cache["lco"]["result"].get("lco_wall_seconds")
@@ -288,6 +288,11 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
                          "ripple_fraction": RIPPLE_FRACTION}
     result = {"value": row.value, "config": config_path.name}
     for part, inputs in wanted.items():
+        if cache.get(part, {}).get("inputs") != inputs and part == "lco":
+            shared = _shared_lco(work, inputs)      # the same LCO run made for another row
+            if shared is not None:
+                cache["lco"] = shared
+                cache_path.write_text(json.dumps(cache, indent=1) + "\n")
         if cache.get(part, {}).get("inputs") == inputs:
             result.update(cache[part]["result"])
             continue
@@ -295,6 +300,8 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
         got = (linearised(row, config_path) if part == "flutter"
                else lco(row, config_path, work / "lco" / row.key))
         cache[part] = {"inputs": inputs, "result": got}
+        if part == "lco":
+            cache[part]["folder"] = row.key
         cache_path.parent.mkdir(parents=True, exist_ok=True)
         cache_path.write_text(json.dumps(cache, indent=1) + "\n")
         result.update(got)
@@ -303,6 +310,16 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
           + (f", LCO {_f(result.get('lco_amplitude'))} m/s" if row.lco else ""),
           file=progress, flush=True)
     return result
+
+
+def _shared_lco(work: Path, inputs: dict) -> dict | None:
+    """A cached LCO part with exactly these inputs in any row's cache (the LCO run does not
+    depend on the row's flutter case), or None."""
+    for path in sorted((work / "rows").glob("*.json")):
+        part = json.loads(path.read_text()).get("lco")
+        if part and part.get("inputs") == inputs:
+            return {"folder": path.stem} | part
+    return None
 
 
 def _f(x) -> str:

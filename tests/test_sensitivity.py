@@ -85,3 +85,16 @@ def test_a_row_is_cached_with_its_inputs(tmp_path, monkeypatch):
     other = se.Row("wake_length", "4 root chords", COARSE, alpha_deg=2.0)
     se.run_row(other, tmp_path)
     assert len(calls) == 2
+
+
+def test_one_lco_run_serves_every_row_of_the_same_configuration(tmp_path, monkeypatch):
+    runs = []
+    monkeypatch.setattr(se, "linearised", lambda row, path: {"flutter_speed": 21.0})
+    monkeypatch.setattr(se, "lco", lambda row, path, folder: runs.append(folder) or
+                        {"lco_amplitude": 2.9})
+    a = se.Row("structural_mesh", "8", COARSE, lco=True)
+    b = se.Row("study_resolution", "8, 4 deg", COARSE, alpha_deg=4.0, lco=True)
+    assert a.key != b.key
+    assert se.run_row(a, tmp_path)["lco_amplitude"] == 2.9
+    assert se.run_row(b, tmp_path)["lco_amplitude"] == 2.9
+    assert len(runs) == 1
