@@ -59,7 +59,7 @@ LOAD_TRANSFER = (
     ("interpolation of the pressure (the paper's)", "interpolate", "cells", "spline"),
     ("default, slope from the nodal rotations", "conservative", "cells", "rotations"),
 )
-SPRING_FACTORS = (0.01, 0.1, 1.0, 10.0, 100.0)
+SPRING_FACTORS = (0.01, 1.0, 100.0)
 PAPER_MESH = {"structure": {"n_chord_elements": 33}, "aero": {"n_chord": 30, "n_span": 30}}
 REDUCED_MESH = {"structure": {"n_chord_elements": 16}, "aero": {"n_chord": 16, "n_span": 16}}
 
@@ -116,8 +116,7 @@ def studies() -> dict[str, list[Row]]:
     s["vlm_mesh"] = [
         Row("vlm_mesh", f"{n} x {n}", _merge(PAPER_MESH, {"aero": {"n_chord": n, "n_span": n}}),
             lco=n in (16, 30)) for n in (8, 12, 16, 20, 30, 40)]
-    steps = ((1e-3, 5e-4), (5e-4, 5e-4), (5e-4, 1e-4), (5e-4, 3.3e-5), (2.5e-4, 2.5e-4),
-             (2.5e-4, 3.3e-5))
+    steps = ((1e-3, 5e-4), (5e-4, 5e-4), (5e-4, 1e-4), (5e-4, 3.3e-5), (2.5e-4, 2.5e-4))
     s["time_step"] = [
         Row("time_step", f"aero {dt:g} s, structure {sub:g} s",
             _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}))
@@ -126,10 +125,10 @@ def studies() -> dict[str, list[Row]]:
         Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s (reduced mesh)",
             _merge(REDUCED_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
             alpha_deg=LCO_ALPHA, lco=True, lco_dwell=REDUCED_LCO_DWELL)
-        for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4), (2.5e-4, 2.5e-4))]
+        for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4))]
     s["wake_length"] = [
         Row("wake_length", f"{w:g} root chords", _merge(PAPER_MESH, {"aero": {"wake_chords": w}}))
-        for w in (2.0, 3.0, 4.0, 6.0, 8.0)]
+        for w in (2.0, 4.0, 8.0)]
     s["spring_stiffness"] = [
         Row("spring_stiffness", f"{f:g} x (1e6 N/m, 1e3 N m/rad)",
             _merge(PAPER_MESH, {"structure": {"k_translation": 1e6 * f, "k_rotation": 1e3 * f}}),
