@@ -158,6 +158,12 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
     if point["state"] == "decayed" and (point["damping_ratio"] or 0.0) < 0.0:
         point["state"] = "transient"            # below the floor, but growing
         point["steady_reason"] += "; but the fitted mode grows"
+    amplitude = point.get("tip_vz_amplitude")
+    if point["state"] == "lco" and (amplitude is None or amplitude < options.lco_floor_vz):
+        point["state"] = "transient"            # near-neutral and small: not an LCO
+        point["steady_reason"] += (f"; but the amplitude is below the LCO floor "
+                                   f"{options.lco_floor_vz:g} m/s")
+        point["tip_vz_amplitude"] = point["tip_uz_amplitude_over_h"] = None
     return point
 
 

@@ -501,3 +501,23 @@ def test_critical_pole_is_the_lightly_damped_mode_not_the_most_energetic():
     mode = pp.critical_pole(fit)
     assert mode.damping_ratio == pytest.approx(0.01, rel=1e-6)
     assert mode.frequency_hz == pytest.approx(16.0 * np.sqrt(1 - 1e-4), rel=1e-8)
+
+
+def test_a_steady_oscillation_below_the_lco_floor_is_not_an_lco():
+    from master.ramp import RampOptions, summarize_point
+    f, dt, h = 16.0, 5e-4, 1.6e-3
+    t = np.arange(dt, 1.5 + dt / 2, dt)
+    w = 2 * np.pi * f
+
+    def point(vz_amplitude):
+        a = vz_amplitude / w
+        tips = {"tip_uz": a * np.sin(w * t), "tip_vz": vz_amplitude * np.cos(w * t),
+                "tip_ux": 0.0 * t, "tip_uy": 1e-3 * a * np.sin(w * t)}
+        return summarize_point(t, tips, 24.0, "up", h, 0.0, RampOptions(),
+                               np.full(t.size, 3), np.zeros(t.size))
+
+    small, large = point(0.02), point(0.5)
+    assert large["state"] == "lco"
+    np.testing.assert_allclose(large["tip_vz_amplitude"], 0.5, rtol=1e-6)
+    assert small["state"] == "transient" and small["tip_vz_amplitude"] is None
+    assert "below the LCO floor 0.05 m/s" in small["steady_reason"]
