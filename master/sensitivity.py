@@ -115,7 +115,7 @@ def studies() -> dict[str, list[Row]]:
             lco=n in (16, 33)) for n in (8, 12, 16, 24, 33, 40)]
     s["vlm_mesh"] = [
         Row("vlm_mesh", f"{n} x {n}", _merge(PAPER_MESH, {"aero": {"n_chord": n, "n_span": n}}),
-            lco=n in (16, 30)) for n in (8, 12, 16, 20, 30, 40)]
+            lco=n == 30) for n in (8, 12, 16, 20, 30, 40)]
     steps = ((1e-3, 5e-4), (5e-4, 5e-4), (5e-4, 1e-4), (5e-4, 3.3e-5), (2.5e-4, 2.5e-4))
     s["time_step"] = [
         Row("time_step", f"aero {dt:g} s, structure {sub:g} s",
