@@ -442,6 +442,8 @@ def reanalyse(out: Path) -> dict:
     simulation is not rerun: each hold keeps the length it had). Each point of
     ``points.json`` then says ``"reanalysed": true``. Returns the new summary."""
     out = Path(out)
+    if not (out / "run.json").is_file():
+        raise ConfigError(f"{out}: not a ramp output folder (no run.json); cannot re-analyse")
     saved = load_run_options(out)
     options = dict(saved["options"])
     options["speeds"] = tuple(options["speeds"])

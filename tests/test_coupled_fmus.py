@@ -210,6 +210,13 @@ def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+def test_reanalysing_a_folder_that_is_no_ramp_is_refused(capsys, tmp_path):
+    from master.cli import main
+    assert main(["ramp", "--reanalyse", str(tmp_path)]) == 2
+    assert "not a ramp output folder (no run.json); cannot re-analyse" in \
+        capsys.readouterr().err
+
+
 def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus, tmp_path):
     """A step the structure cannot take even at the smallest size (here: a Newton
     iteration limited to one iteration at an impossible tolerance) stops the run with
