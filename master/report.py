@@ -640,13 +640,17 @@ def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, li
             draw(f"Normalised LCO amplitude v/(ωh), α = {alpha:g}° (Figs. 15–17)",
                  f"normalised_a{alpha:g}.png", plots.plot_normalised_amplitude, at,
                  thickness, title=f"α = {alpha:g}°")
-    th = next((c for c in ok if c["name"].endswith("time-history")), None)
+    # a time history that stopped early is still drawn, up to where it stopped
+    th = next((c for c in results["cases"] if c["name"].endswith("time-history")), None)
     if th is not None and thickness is not None:
         history = _history(Path(out) / "cases" / th["name"] / "history.npz")
+        stopped = "" if th.get("error") is None else \
+            f" — up to t = {history['t'][-1]:.2f} s, where the run stopped" \
+            if history is not None else ""
         if history is None:
             problems.append("time_history.png: no readable history.npz")
         else:
-            draw("Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed (Figs. 18–20)",
+            draw("Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed (Figs. 18–20)" + stopped,
                  "time_history.png", plots.plot_tip_components, history["t"],
                  history["tip_ux"], history["tip_uy"], history["tip_uz"], thickness,
                  history["steps"])
