@@ -248,10 +248,31 @@ def lco_result(folder: Path, summary: dict) -> dict:
             "lco_simulated_seconds": summary.get("simulated_seconds")}
 
 
+def refresh_table(out: Path) -> None:
+    """Rewrite the LCO columns of ``out``/convergence.json from the rows' caches (after
+    :func:`reanalyse`); nothing is computed, rows without a cache are left as they are."""
+    path = Path(out) / "convergence.json"
+    if not path.is_file():
+        return
+    conv = json.loads(path.read_text())
+    work = Path(out) / "convergence"
+    for name, rows in studies().items():
+        entries = {r.get("value"): r for r in conv.get(name, {}).get("rows", [])}
+        for row in rows:
+            cache_path = work / "rows" / f"{row.key}.json"
+            entry = entries.get(row.value)
+            if entry is None or not row.lco or not cache_path.is_file():
+                continue
+            part = json.loads(cache_path.read_text()).get("lco")
+            if part is not None:
+                entry.update(part["result"])
+    path.write_text(json.dumps(conv, indent=1) + "\n")
+
+
 def reanalyse(out: Path) -> int:
     """Recompute the LCO part of every cached row from its ramp folder's history with the
-    current post-processing (:func:`master.ramp.reanalyse`); returns how many. Rerun
-    ``run`` afterwards to rebuild convergence.json from the rows."""
+    current post-processing (:func:`master.ramp.reanalyse`); returns how many. Then
+    :func:`refresh_table` puts the new numbers into convergence.json."""
     from .ramp import reanalyse as reanalyse_ramp
 
     work = Path(out) / "convergence"

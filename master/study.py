@@ -748,8 +748,7 @@ def reanalyse_study(out: Path, grid: list[CaseSpec], thickness: float | None) ->
             print(f"study: re-analysed {folder.name}", file=sys.stderr)
     n = sensitivity.reanalyse(out)
     if n:
-        conv = _read_json(out / "convergence.json") or {}
-        sensitivity.run(out, [k for k in conv if k in sensitivity.studies()])
+        sensitivity.refresh_table(out)
     print(f"study: {len(done)} case(s) and {n} convergence run(s) re-analysed",
           file=sys.stderr)
     written = write_report(out, grid_names=[c.name for c in grid], thickness=thickness)

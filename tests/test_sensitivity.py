@@ -98,3 +98,19 @@ def test_one_lco_run_serves_every_row_of_the_same_configuration(tmp_path, monkey
     assert se.run_row(a, tmp_path)["lco_amplitude"] == 2.9
     assert se.run_row(b, tmp_path)["lco_amplitude"] == 2.9
     assert len(runs) == 1
+
+
+def test_refreshing_the_table_takes_the_cached_lco_and_computes_nothing(tmp_path,
+                                                                        monkeypatch):
+    import json
+    row = se.studies()["study_resolution"][3]                  # the paper's mesh at 4 deg
+    cache = tmp_path / "convergence" / "rows" / f"{row.key}.json"
+    cache.parent.mkdir(parents=True)
+    cache.write_text(json.dumps({"lco": {"inputs": {}, "result": {"lco_amplitude": 2.9}}}))
+    (tmp_path / "convergence.json").write_text(json.dumps({"study_resolution": {
+        "rows": [{"value": row.value, "lco_amplitude": 0.5}, {"value": "other"}]}}))
+    monkeypatch.setattr(se, "linearised", lambda *a: pytest.fail("computed"))
+    monkeypatch.setattr(se, "lco", lambda *a: pytest.fail("computed"))
+    se.refresh_table(tmp_path)
+    rows = json.loads((tmp_path / "convergence.json").read_text())["study_resolution"]["rows"]
+    assert rows == [{"value": row.value, "lco_amplitude": 2.9}, {"value": "other"}]
