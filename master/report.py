@@ -478,22 +478,31 @@ def _lco_shape_rows(n: Numbers) -> list[dict]:
 
 
 def _inplane_rows(n: Numbers) -> list[dict]:
+    """The paper's in-plane claim, made for its α = 4° time histories, judged on the cases
+    at α > 0. At α = 0 the flat plate's in-plane motion is quadratic in the deflection, so
+    it oscillates at twice the frequency whatever the theory: those ratios are listed, not
+    judged."""
     rows = []
     for theory, paper in (("corotational", "in-plane tip frequency ≈ out-of-plane"),
                           ("von_karman", "in-plane tip frequency = 2 × out-of-plane")):
         target, tol = INPLANE_RATIO_TOL[theory]
-        ratios = [(name, inplane_ratio(n.lco_points(c))) for name, c in n.cases.items()
-                  if c["theory"] == theory]
-        ratios = [(k, r) for k, r in ratios if r is not None]
-        crit = f"every case: |median f_in/f_out − {target:g}| ≤ {tol:g} (LCO points)"
-        if not ratios:
-            rows.append(_row(f"{theory}: in-plane vs out-of-plane tip frequency", paper, "—",
-                             crit, NOT_COMPUTED))
+        ratios = [(name, c["alpha_deg"], inplane_ratio(n.lco_points(c)))
+                  for name, c in n.cases.items() if c["theory"] == theory]
+        ratios = [(k, a, r) for k, a, r in ratios if r is not None]
+        judged = [(k, r) for k, a, r in ratios if a != 0]
+        flat = [(k, r) for k, a, r in ratios if a == 0]
+        crit = (f"every case at α > 0: |median f_in/f_out − {target:g}| ≤ {tol:g} (LCO "
+                f"points)")
+        note = ("; not judged, α = 0 (flat plate, in-plane motion quadratic): " +
+                "; ".join(f"{k}: {r:.2f}" for k, r in flat)) if flat else ""
+        if not judged:
+            rows.append(_row(f"{theory}: in-plane vs out-of-plane tip frequency", paper,
+                             ("—" + note) if note else "—", crit, NOT_COMPUTED))
             continue
-        ours = "; ".join(f"{k}: {r:.2f}" for k, r in ratios)
-        ok = all(abs(r - target) <= tol for _, r in ratios)
+        ours = "; ".join(f"{k}: {r:.2f}" for k, r in judged)
+        ok = all(abs(r - target) <= tol for _, r in judged)
         rows.append(_row(f"{theory}: in-plane vs out-of-plane tip frequency", paper,
-                         "f_in/f_out " + ours, crit, "agree" if ok else "disagree"))
+                         "f_in/f_out " + ours + note, crit, "agree" if ok else "disagree"))
     return rows
 
 

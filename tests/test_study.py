@@ -587,3 +587,21 @@ def test_the_regenerate_command_has_the_settings_of_the_widest_run():
         "aefmu study --config configs/study_reduced.toml --n-speeds 7 --dwell 1.5 "
         "--out docs/study")
     assert _rerun({"runs": [{"ran": ["a"]}]}) == "aefmu study --out docs/study"
+
+
+def test_the_flat_plate_in_plane_ratio_is_listed_not_judged():
+    from master.report import Numbers, _inplane_rows
+
+    def case(name, alpha, ratio):
+        pts = [{"U": U, "branch": "up", "tip_vz_amplitude": 0.5 * k + 0.5,
+                "frequency_hz": 16.0, "inplane_frequency_hz": 16.0 * ratio}
+               for k, U in enumerate((24.0, 25.0, 26.0))]
+        return {"name": name, "theory": "corotational", "bc": "fixed", "alpha_deg": alpha,
+                "flutter_speed": 23.0, "points": pts, "error": None}
+
+    results = {"cases": [case("corotational-fixed-a0", 0.0, 2.0),
+                         case("corotational-fixed-a4", 4.0, 1.0)], "flutter_analysis": []}
+    row = _inplane_rows(Numbers(results))[0]
+    assert row["verdict"] == "agree"
+    assert "corotational-fixed-a4: 1.00" in row["ours"]
+    assert "not judged, α = 0" in row["ours"] and "corotational-fixed-a0: 2.00" in row["ours"]
