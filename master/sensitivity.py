@@ -317,8 +317,15 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
             result.update(cache[part]["result"])
             continue
         print(f"convergence: {row.study} = {row.value}: {part} ...", file=progress, flush=True)
-        got = (linearised(row, config_path) if part == "flutter"
-               else lco(row, config_path, work / "lco" / row.key))
+        try:
+            got = (linearised(row, config_path) if part == "flutter"
+                   else lco(row, config_path, work / "lco" / row.key))
+        except Exception as err:   # an LCO run that fails is a result (cached: not retried)
+            if part == "flutter":
+                raise
+            log.error("%s = %s: LCO run failed: %s", row.study, row.value, err)
+            got = {"lco_amplitude": None, "lco_state": f"failed: {type(err).__name__}: "
+                                                       f"{str(err)[:160]}"}
         cache[part] = {"inputs": inputs, "result": got}
         if part == "lco":
             cache[part]["folder"] = row.key
