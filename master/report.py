@@ -595,24 +595,41 @@ def second_instabilities(results: dict) -> list[str]:
 
 
 def subcritical_branches(results: dict) -> tuple[int, list[str]]:
-    """(cases with a down branch, findings): a down-branch LCO at a speed where the up
-    branch has none (amplitude > 2 × the up one's and > 10 % of the case's largest)."""
+    """(cases with a down branch, findings). Subcritical: a down-branch LCO of the flutter
+    mode (frequency within 20 % of the case's flutter frequency) below the case's flutter
+    speed, where the up branch decayed (no LCO and a positive fitted damping ratio) — an up
+    hold that was still growing proves nothing. Down-branch "LCOs" of another branch (e.g.
+    a weak high-frequency mode left ringing) are listed apart."""
     n_down, lines = 0, []
     for c in results["cases"]:
         down = [p for p in c.get("points", []) if p.get("branch") == "down"]
         if not down:
             continue
         n_down += 1
-        up = {p["U"]: p.get("tip_vz_amplitude") or 0.0 for p in c["points"]
-              if p.get("branch", "up") == "up"}
-        top = max(up.values(), default=0.0)
-        hits = [p["U"] for p in down if p.get("tip_vz_amplitude") and top > 0
-                and p["tip_vz_amplitude"] > 2 * up.get(p["U"], 0.0)
-                and p["tip_vz_amplitude"] > 0.1 * top]
+        up = {p["U"]: p for p in c["points"] if p.get("branch", "up") == "up"}
+        f_flutter = c.get("flutter_frequency_hz")
+        hits, other = [], []
+        for p in down:
+            if not p.get("tip_vz_amplitude"):
+                continue
+            q = up.get(p["U"], {})
+            onset = c.get("flutter_speed")
+            decayed = q.get("tip_vz_amplitude") is None and (
+                (q.get("damping_ratio") or 0.0) > 0.0) and onset is not None \
+                and p["U"] < onset
+            same_mode = f_flutter and p.get("frequency_hz") and \
+                abs(p["frequency_hz"] - f_flutter) <= 0.2 * f_flutter
+            if decayed and same_mode:
+                hits.append(p["U"])
+            elif decayed:
+                other.append(f"{p['U']:g} m/s at {_fmt(p.get('frequency_hz'))} Hz")
         if hits:
-            lines.append(f"{c['name']}: LCO persists on the way down at "
-                         f"{', '.join(f'{u:g}' for u in sorted(hits))} m/s, where the ramp "
-                         f"up had none: subcritical (hysteresis)")
+            lines.append(f"{c['name']}: the flutter-mode LCO persists on the way down at "
+                         f"{', '.join(f'{u:g}' for u in sorted(hits))} m/s, where the ramp up "
+                         f"decayed: subcritical (hysteresis)")
+        if other:
+            lines.append(f"{c['name']}: on the way down an oscillation of another branch "
+                         f"remains at {'; '.join(other)} (not the flutter mode)")
     return n_down, lines
 
 
@@ -778,8 +795,11 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     if n_down == 0:
         L += [NOT_COMPUTED + ": no case was ramped down (`aefmu study --down`)."]
     else:
-        L += [f"- {s}" for s in sub] or [f"None of the {n_down} cases ramped down shows an "
-                                         "LCO on the way down where the way up had none."]
+        subcritical = [x for x in sub if "subcritical" in x]
+        L += [f"- {x}" for x in sub]
+        if not subcritical:
+            L += ["", f"None of the {n_down} cases ramped down shows a flutter-mode LCO on the "
+                      "way down where the way up decayed."]
     L += ["", "## Wall time", ""]
     L += _wall(data, results)
     return "\n".join(L) + "\n"

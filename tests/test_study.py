@@ -605,3 +605,24 @@ def test_the_flat_plate_in_plane_ratio_is_listed_not_judged():
     assert row["verdict"] == "agree"
     assert "corotational-fixed-a4: 1.00" in row["ours"]
     assert "not judged, α = 0" in row["ours"] and "corotational-fixed-a0: 2.00" in row["ours"]
+
+
+def test_subcritical_needs_a_decayed_up_point_and_the_flutter_mode():
+    from master.report import subcritical_branches
+
+    def pt(U, branch, amp, f, zeta):
+        return {"U": U, "branch": branch, "tip_vz_amplitude": amp, "frequency_hz": f,
+                "damping_ratio": zeta}
+
+    case = {"name": "c", "flutter_frequency_hz": 15.0, "flutter_speed": 21.0, "points": [
+        pt(20.0, "up", None, 15.5, 0.01), pt(22.0, "up", None, 15.0, -0.01),
+        pt(24.0, "up", 1.0, 16.0, -0.04),
+        pt(22.0, "down", 0.4, 15.5, 0.0),      # the up hold was still growing: no proof
+        pt(20.0, "down", 0.3, 15.8, 0.0)]}     # the up hold decayed: subcritical
+    n, lines = subcritical_branches({"cases": [case]})
+    assert n == 1 and lines == ["c: the flutter-mode LCO persists on the way down at 20 m/s, "
+                                "where the ramp up decayed: subcritical (hysteresis)"]
+    case["points"][-1] = pt(20.0, "down", 1.2, 90.5, None)   # a 90 Hz mode left ringing
+    n, lines = subcritical_branches({"cases": [case]})
+    assert lines == ["c: on the way down an oscillation of another branch remains at "
+                     "20 m/s at 90.5 Hz (not the flutter mode)"]
