@@ -365,7 +365,6 @@ class AeroelasticSystem:
 
     def eigen_state(self, z: complex, x: np.ndarray) -> np.ndarray:
         """Full complex state of the eigen-motion (z, x): bound and wake circulation."""
-        n = self._n
         G = self._gamma(z, self.E @ x)
         W = np.outer(z ** (-self._k.astype(float)), G[self.ops.te])
         return np.concatenate([x, G, W.reshape(-1)])

@@ -32,7 +32,7 @@ import json
 import logging
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +82,6 @@ class Row:
     transfer: tuple[str, str, str] = ("conservative", "cells", "spline")
     lco: bool = False
     lco_dwell: float = LCO_DWELL      # s per speed of the LCO run (cheap meshes: longer)
-    extra: dict = field(default_factory=dict)
 
     @property
     def key(self) -> str:
