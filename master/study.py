@@ -578,6 +578,27 @@ def _flutter_inputs(spec: CaseSpec) -> dict:
             "summary": FLUTTER_SUMMARY_VERSION}
 
 
+def _run_inputs(spec: CaseSpec) -> dict:
+    """What a case's recorded run depends on (besides the code): its spec and the text of
+    its configuration file. A case is kept or resumed only where these are unchanged.
+    The flutter analysis's settings act through the speeds only (the same onset gives
+    the same ramp), so they are left out."""
+    ignored = ("resume", "flutter_speeds", "modes", "onset_source")
+    inputs = {k: v for k, v in dataclasses.asdict(spec).items() if k not in ignored}
+    inputs["speeds"] = list(inputs["speeds"])
+    inputs["config"] = _flutter_inputs(spec)["config"]
+    return inputs
+
+
+def _changed_inputs(case_dir: Path, inputs: dict) -> list[str]:
+    """The names of the inputs that differ from those recorded in ``case_dir`` (empty when
+    equal, or when the folder records none: a run from before inputs were recorded)."""
+    recorded = _read_json(case_dir / "inputs.json")
+    if not isinstance(recorded, dict):
+        return []
+    return sorted(k for k in set(recorded) | set(inputs) if recorded.get(k) != inputs.get(k))
+
+
 def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> None:
     tasks = []
     for spec in cases:
@@ -585,16 +606,22 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
             continue
         spec = with_speeds(spec, result.flutter.get(spec.flutter_key), n_speeds)
         case_dir = out / "cases" / spec.name
-        kept = finished_summary(spec, case_dir)
+        inputs = _run_inputs(spec)
+        changed = _changed_inputs(case_dir, inputs)
+        kept = finished_summary(spec, case_dir) if not changed else None
         if kept is not None:
             result.cases[spec.name] = kept
             result.skipped.append(spec.name)
             progress.event("kept", spec.name, "finished earlier")
             continue
-        resume = (case_dir / "checkpoint" / "meta.json").is_file()
+        if changed:
+            progress.event("rerun", spec.name, "its earlier run had other inputs ("
+                           + ", ".join(changed) + "); started afresh")
+        resume = not changed and (case_dir / "checkpoint" / "meta.json").is_file()
         spec = dataclasses.replace(spec, resume=resume)
         case_dir.mkdir(parents=True, exist_ok=True)
         _write_json(case_dir / "spec.json", dataclasses.asdict(spec))
+        _write_json(case_dir / "inputs.json", inputs)
         note = (f"{len(spec.speeds)} speeds {spec.speeds[0]:g}..{spec.speeds[-1]:g} m/s"
                 f"{' (resumed)' if resume else ''}")
         tasks.append((spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))

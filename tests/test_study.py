@@ -106,6 +106,13 @@ def interrupting_ramp(spec: CaseSpec, out_dir: Path) -> dict:
     return fake_ramp(spec, out_dir)
 
 
+def recording_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    """Records each call as :func:`interrupting_ramp` does, and never interrupts."""
+    with open(Path(out_dir).parents[1] / "calls.jsonl", "a") as fh:
+        fh.write(json.dumps({"name": spec.name, "resume": spec.resume}) + "\n")
+    return fake_ramp(spec, out_dir)
+
+
 def blas_probe() -> tuple[str | None, int]:
     from threadpoolctl import threadpool_info
     return (os.environ.get("OPENBLAS_NUM_THREADS"),
@@ -304,6 +311,26 @@ def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
     fourth = _run(wider, tmp_path, run_case=interrupting_ramp, progress=progress)
     assert ("finished", "flutter corotational-fixed-a0") in [e[:2] for e in progress.lines]
     assert fourth.skipped == ["corotational-fixed-a0"]      # same onset: same speeds
+
+
+def test_a_case_run_with_other_inputs_is_run_again_not_kept_or_resumed(tmp_path):
+    cases = _grid_named("corotational-fixed-a[01]")
+    with pytest.raises(KeyboardInterrupt):      # a0 finishes, a1 leaves a checkpoint
+        _run(cases, tmp_path, run_case=interrupting_ramp)
+    longer = [dataclasses.replace(c, dwell=c.dwell + 0.5) for c in cases]
+    progress = Quiet()
+    result = _run(longer, tmp_path, run_case=recording_ramp, progress=progress)
+    calls = [json.loads(line) for line in (tmp_path / "calls.jsonl").read_text().split("\n")
+             if line]
+    assert calls[-2:] == [{"name": "corotational-fixed-a0", "resume": False},
+                          {"name": "corotational-fixed-a1", "resume": False}]
+    assert result.skipped == [] and sorted(result.ran) == [c.name for c in cases]
+    reruns = [e for e in progress.lines if e[0] == "rerun"]
+    assert [e[1] for e in reruns] == ["corotational-fixed-a0", "corotational-fixed-a1"]
+    assert all("(dwell)" in e[2] for e in reruns)
+    # unchanged inputs again: both kept
+    again = _run(longer, tmp_path, run_case=recording_ramp)
+    assert again.ran == [] and len(again.skipped) == 2
 
 
 def test_dask_local_cluster_runs_the_cases(tmp_path):
