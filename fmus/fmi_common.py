@@ -580,7 +580,8 @@ def check_state_arrays(kind: str, state: Mapping[str, np.ndarray],
         got = np.asarray(state[key])
         if key.startswith("fmu.") and got.shape != np.shape(ref):
             raise StateBlobError(f"{kind}: state entry {key!r} has shape {got.shape}, this "
-                                 f"FMU needs {np.shape(ref)} (built for another mesh?)")
+                                 f"FMU needs {np.shape(ref)} (built for another mesh, or by "
+                                 f"another version of aefmu?)")
         if got.dtype.kind != np.asarray(ref).dtype.kind:
             raise StateBlobError(f"{kind}: state entry {key!r} has dtype {got.dtype}, "
                                  f"expected {np.asarray(ref).dtype}")

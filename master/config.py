@@ -117,11 +117,13 @@ class StructureConfig:
     n_chord_elements: int = 33
     max_substep: float = 5.0e-4
     newton_tol: float = 1.0e-6
+    rho_infinity: float = 1.0
 
     def __post_init__(self) -> None:
         _choice("structure", "theory", self.theory, THEORIES)
         _choice("structure", "root_bc", self.root_bc, ROOT_BCS)
-        for name in ("beta", "k_translation", "k_rotation", "max_substep", "newton_tol"):
+        for name in ("beta", "k_translation", "k_rotation", "max_substep", "newton_tol",
+                     "rho_infinity"):
             _parameter("structure", name, getattr(self, name), shell_parameters)
         _integer("structure", "n_chord_elements", self.n_chord_elements, 5)
         if (message := shell_mesh.size_error(self.n_chord_elements)) is not None:

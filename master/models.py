@@ -34,7 +34,7 @@ def shell_model(config: Config, root_bc: str | None = None, theory: str | None =
     return delta_wing_model(**mesh_arguments(config), thickness=m.thickness, E=m.E,
                             nu=m.nu, rho=m.rho, theory=theory or s.theory, beta=s.beta,
                             root_bc=root_bc or s.root_bc, k_translation=s.k_translation,
-                            k_rotation=s.k_rotation)
+                            k_rotation=s.k_rotation, rho_infinity=s.rho_infinity)
 
 
 def shell_parameters(config: Config) -> dict:
@@ -42,8 +42,8 @@ def shell_parameters(config: Config) -> dict:
     m, s = config.material, config.structure
     return {"E": m.E, "nu": m.nu, "rho": m.rho, "thickness": m.thickness, "beta": s.beta,
             "k_translation": s.k_translation, "k_rotation": s.k_rotation,
-            "max_substep": s.max_substep, "newton_tol": s.newton_tol, "theory": s.theory,
-            "root_bc": s.root_bc}
+            "max_substep": s.max_substep, "newton_tol": s.newton_tol,
+            "rho_infinity": s.rho_infinity, "theory": s.theory, "root_bc": s.root_bc}
 
 
 def lattice_arguments(config: Config) -> dict:

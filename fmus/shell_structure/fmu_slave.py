@@ -9,7 +9,7 @@ pythonfmu imports by file name and caches modules per interpreter). The build al
 and the parameter defaults of the wing configuration.
 
 Variables (the interface contract, docs/architecture.md): parameters ``E nu rho thickness beta k_translation
-k_rotation`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
+k_rotation rho_infinity`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
 initial_state``, integer ``blas_threads``; calculated parameters ``x0[k] y0[k] n_nodes``;
 input ``p[k]``; outputs ``ux[k] uy[k] uz[k] vz[k] az[k] tip_ux tip_uy tip_uz tip_vz
 tip_az newton_iterations``. Every variable has a description in modelDescription.xml;
@@ -49,8 +49,15 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Status
 
 if __package__:                       # imported from the project (fmus.shell_structure)
-    from . import ROOT_BCS, THEORIES, delta_wing_model, state_from_arrays, state_to_arrays
     from .. import fmi_common
+    from . import (
+        ROOT_BCS,
+        THEORIES,
+        delta_wing_model,
+        pseudo_acceleration,
+        state_from_arrays,
+        state_to_arrays,
+    )
     from .errors import ShellError
     from .parameters import PARAMETERS, parameter_error
 else:                                 # inside the FMU, imported by file name
@@ -59,6 +66,7 @@ else:                                 # inside the FMU, imported by file name
     _core = importlib.import_module(_prefix + "core")
     delta_wing_model = _core.delta_wing_model
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
+    pseudo_acceleration = _core.pseudo_acceleration
     THEORIES, ROOT_BCS = _core.THEORIES, _core.ROOT_BCS
     ShellError = importlib.import_module(_prefix + "core.errors").ShellError
     _parameters = importlib.import_module(_prefix + "core.parameters")
@@ -76,7 +84,8 @@ CONT = Fmi2Variability.continuous
 #: the Real parameters (ranges, units, descriptions in parameters.py) and their variability
 PHYSICS_PARAMETERS = (("E", FIXED), ("nu", FIXED), ("rho", FIXED), ("thickness", FIXED),
                       ("beta", FIXED), ("k_translation", FIXED), ("k_rotation", FIXED),
-                      ("max_substep", TUNABLE), ("newton_tol", TUNABLE))
+                      ("max_substep", TUNABLE), ("newton_tol", TUNABLE),
+                      ("rho_infinity", FIXED))
 INITIAL_STATES = ("rest", "static")
 
 OUTPUT_ARRAYS = (("ux", "m", "nodal displacement in x"),
@@ -194,7 +203,8 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         mesh, model = delta_wing_model(
             **self._mesh_args, thickness=get("thickness"), E=get("E"), nu=get("nu"),
             rho=get("rho"), theory=self.theory, beta=get("beta"), root_bc=self.root_bc,
-            k_translation=get("k_translation"), k_rotation=get("k_rotation"))
+            k_translation=get("k_translation"), k_rotation=get("k_rotation"),
+            rho_infinity=get("rho_infinity"))
         if np.shape(mesh.nodes) != self._nodes.shape or not np.array_equal(
                 np.asarray(mesh.nodes, float), self._nodes):
             raise ShellError("the core's mesh differs from the node set this FMU was built "
@@ -284,6 +294,7 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         same = (last_dt == dt and len(results) == n_sub and last_start.t == start.t
                 and all(np.array_equal(getattr(last_start, name), getattr(start, name))
                         for name in ("u", "v", "a", "tangent_u", "tangent_v", "tangent_p"))
+                and np.array_equal(pseudo_acceleration(last_start), pseudo_acceleration(start))
                 and last_start.tangent_dt == start.tangent_dt)
         if not same:
             return None, None

@@ -2,8 +2,10 @@
 
 - :meth:`ShellModel.modes` natural frequencies about the undeformed or a preloaded state;
 - :meth:`ShellModel.static` nonlinear static solution, load stepping and Newton;
-- :meth:`ShellModel.step` one Newmark (constant average acceleration) time step with
-  Newton-Raphson, a pure function of a :class:`ShellState`.
+- :meth:`ShellModel.step` one time step with Newton-Raphson, a pure function of a
+  :class:`ShellState`: Newmark's constant average acceleration (``rho_infinity = 1``, the
+  default) or the generalized-alpha method with numerical damping of the high frequencies
+  (``rho_infinity < 1``).
 
 Global dofs are node-major [ux, uy, uz, rx, ry, rz]. For the corotational theory the
 rotational part of a displacement is the rotation vector of the finite nodal rotation; for
@@ -56,18 +58,30 @@ class ShellState:
     tangent_v: np.ndarray
     tangent_p: np.ndarray
     tangent_dt: float = 0.0          # 0: no iteration matrix yet
+    #: the generalized-alpha pseudo-acceleration (n_nodes, 6); None where it equals ``a``
+    #: (Newmark's average acceleration, rho_infinity = 1, and every initial state)
+    a_hat: np.ndarray | None = None
 
 
 STATE_FIELDS = ("t", "u", "v", "a", "tangent_u", "tangent_v", "tangent_p", "tangent_dt")
 
 
 def state_to_arrays(state: ShellState) -> dict[str, np.ndarray]:
-    """Flat dict of numpy arrays (for np.savez without pickle)."""
-    return {name: np.array(getattr(state, name), dtype=float) for name in STATE_FIELDS}
+    """Flat dict of numpy arrays (for np.savez without pickle); ``a_hat`` is ``a`` where
+    unset, so that every state has the same entries."""
+    arrays = {name: np.array(getattr(state, name), dtype=float) for name in STATE_FIELDS}
+    arrays["a_hat"] = np.array(pseudo_acceleration(state), dtype=float)
+    return arrays
+
+
+def pseudo_acceleration(state: ShellState) -> np.ndarray:
+    """The state's generalized-alpha pseudo-acceleration (its acceleration where unset)."""
+    return state.a if state.a_hat is None else state.a_hat
 
 
 def state_from_arrays(arrays, n_nodes: int | None = None) -> ShellState:
-    """Inverse of :func:`state_to_arrays`, with shape checks."""
+    """Inverse of :func:`state_to_arrays`, with shape checks (a state saved before
+    ``a_hat`` existed, without it, is Newmark's, whose pseudo-acceleration is ``a``)."""
     missing = [k for k in STATE_FIELDS if k not in arrays]
     if missing:
         raise ShellInputError(f"shell state lacks {', '.join(missing)}")
@@ -84,6 +98,11 @@ def state_from_arrays(arrays, n_nodes: int | None = None) -> ShellState:
         if values[k].shape != ():
             raise ShellInputError(f"shell state field {k} must be a scalar")
         values[k] = float(values[k])
+    if "a_hat" in arrays:
+        values["a_hat"] = np.array(arrays["a_hat"], dtype=float)
+        if values["a_hat"].shape != (n, 6):
+            raise ShellInputError(f"shell state field a_hat has shape "
+                                  f"{values['a_hat'].shape}, expected ({n}, 6)")
     for k, val in values.items():
         if not np.all(np.isfinite(val)):
             raise ShellInputError(f"shell state field {k} holds NaN or infinity")
@@ -235,7 +254,7 @@ class ShellModel:
 
     def __init__(self, nodes, elements, thickness: float, E: float, nu: float, rho: float,
                  theory: str = "corotational", beta: float = 0.0, drill_factor: float = 1e-3,
-                 local_strains: str = "linear"):
+                 local_strains: str = "linear", rho_infinity: float = 1.0):
         nodes = np.asarray(nodes, dtype=float)
         elements = np.asarray(elements)
         if nodes.ndim != 2 or nodes.shape[1] != 3 or len(nodes) < 3:
@@ -252,7 +271,7 @@ class ShellModel:
         if unused.size:
             raise ShellInputError(f"node(s) {unused[:10].tolist()} belong to no element")
         for name, value in (("thickness", thickness), ("E", E), ("rho", rho), ("nu", nu),
-                            ("beta", beta)):
+                            ("beta", beta), ("rho_infinity", rho_infinity)):
             message = parameter_error(name, value)       # the ranges of parameters.py
             if message:
                 raise ShellInputError(message)
@@ -270,6 +289,7 @@ class ShellModel:
         self.elements = elements.astype(np.int64)
         self.thickness, self.E, self.nu, self.rho = float(thickness), float(E), float(nu), float(rho)
         self.theory, self.beta = theory, float(beta)
+        self.rho_infinity = float(rho_infinity)
         self.n_nodes, self.n_dof = len(nodes), 6 * len(nodes)
 
         is_tri = self.elements[:, 3] == self.elements[:, 2]
@@ -620,14 +640,36 @@ class ShellModel:
             a.reshape(-1)[free] = -f_int[free] / self.mass[free]
         return ShellState(float(t0), u, v, a, z.copy(), z.copy(), np.zeros(self.n_nodes), 0.0)
 
+    @property
+    def integrator(self) -> tuple[float, float, float, float]:
+        """(alpha_m, alpha_f, beta, gamma) of the generalized-alpha method for
+        ``rho_infinity`` (Chung & Hulbert, J. Appl. Mech. 60, 1993): second-order accurate,
+        with spectral radius rho_infinity at infinite frequency. rho_infinity = 1 is
+        Newmark's average acceleration (alpha_m = alpha_f = 1/2, beta = 1/4, gamma = 1/2).
+        """
+        r = self.rho_infinity
+        alpha_m, alpha_f = (2.0 * r - 1.0) / (r + 1.0), r / (r + 1.0)
+        gamma = 0.5 + alpha_f - alpha_m
+        return alpha_m, alpha_f, 0.25 * (gamma + 0.5) ** 2, gamma
+
+    def _newmark_coefficients(self, dt: float) -> tuple[float, float]:
+        """(d a/d u, d v/d u) of the step's end state: the mass and damping coefficients of
+        the iteration matrix; (4/dt^2, 2/dt) for the average acceleration."""
+        if self.rho_infinity == 1.0:
+            return 4.0 / dt**2, 2.0 / dt
+        alpha_m, alpha_f, beta_n, gamma = self.integrator
+        return (1.0 - alpha_m) / ((1.0 - alpha_f) * beta_n * dt**2), gamma / (beta_n * dt)
+
     def _iteration_matrix(self, u, v, p, dt):
-        """LU of K_t + (2/dt) C + (4/dt^2) M at (u, v, p); cached by the exact arguments."""
+        """LU of K_t + c_v C + c_a M at (u, v, p), c_a and c_v of
+        :meth:`_newmark_coefficients`; cached by the exact arguments."""
         key = (u.tobytes(), v.tobytes(), p.tobytes(), float(dt))
         lu = self._factor_cache.get(key)
         if lu is not None:
             self._factor_cache.move_to_end(key)
             return lu
-        K = self.tangent_matrix(u, v, p, mass_coef=4.0 / dt**2, damping_coef=2.0 / dt)
+        mass_coef, damping_coef = self._newmark_coefficients(dt)
+        K = self.tangent_matrix(u, v, p, mass_coef=mass_coef, damping_coef=damping_coef)
         # single precision where Newton iterates anyway: the nonlinear theories
         lu = _factorize(K, single=self.theory != "linear")
         self._factor_cache[key] = lu
@@ -637,7 +679,8 @@ class ShellModel:
 
     def step(self, state: ShellState, pressure, dt: float, tol: float = 1e-6,
              max_iterations: int = 25, guess: ShellState | None = None):
-        """One Newmark step (beta = 1/4, gamma = 1/2) -> (new_state, StepInfo).
+        """One time step (:attr:`integrator`; Newmark beta = 1/4, gamma = 1/2 by default)
+        -> (new_state, StepInfo).
 
         Modified Newton with Anderson mixing of the corrections (:class:`_AndersonMixing`):
         the iteration matrix of the state is reused while the residual contracts by at least
@@ -684,11 +727,23 @@ class ShellModel:
             R_n_t = np.ascontiguousarray(R_n.transpose(0, 2, 1))   # a transposed view
                                                                   # would slow each product
         c_a = 4.0 / dt**2
+        average = self.rho_infinity == 1.0          # Newmark's average acceleration
+        if not average:
+            # generalized alpha in the form of Arnold & Bruls (Multibody Syst. Dyn. 18, 2007),
+            # valid on the rotation group: equilibrium at the step's end, the update
+            # through the pseudo-acceleration a_hat,
+            #   delta = dt v_n + dt^2 ((1/2 - beta) a_hat_n + beta a_hat),
+            #   v = v_n + dt ((1 - gamma) a_hat_n + gamma a_hat),
+            #   (1 - alpha_m) a_hat + alpha_m a_hat_n = (1 - alpha_f) a + alpha_f a_n
+            alpha_m, alpha_f, beta_n, gamma = self.integrator
+            ah_n = pseudo_acceleration(state)
+            ah_known = dt * v_n + (0.5 - beta_n) * dt**2 * ah_n
+            v_known = v_n + (1.0 - gamma) * dt * ah_n
 
         corotational = self.theory == "corotational"
         if guess is None:
-            # predictor: unchanged acceleration
-            delta = dt * v_n + 0.5 * dt**2 * a_n
+            # predictor: unchanged (pseudo-)acceleration
+            delta = dt * v_n + 0.5 * dt**2 * (a_n if average else ah_n)
             delta.reshape(-1)[self.fixed] = 0.0
             if corotational:
                 # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
@@ -713,8 +768,13 @@ class ShellModel:
         last_correction = last_newton_correction = None
         anderson = _AndersonMixing(self._correction_weights())
         while True:
-            a = c_a * (delta - dt * v_n) - a_n
-            v = v_n + 0.5 * dt * (a_n + a)
+            if average:
+                a = c_a * (delta - dt * v_n) - a_n
+                v = v_n + 0.5 * dt * (a_n + a)
+            else:
+                a_hat = (delta - ah_known) / (beta_n * dt**2)
+                a = ((1.0 - alpha_m) * a_hat + alpha_m * ah_n - alpha_f * a_n) / (1.0 - alpha_f)
+                v = v_known + gamma * dt * a_hat
             if corotational:
                 # the rotation vectors of u are only needed for the new state (below)
                 u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
@@ -776,7 +836,8 @@ class ShellModel:
             iterations += 1
         if corotational:
             u[:, 3:] = rotation_vector(R)
-        new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt))
+        new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt),
+                               None if average else a_hat)
         return new_state, StepInfo(iterations, True, float(norm), refactorizations)
 
     def _check_guess(self, guess, state: ShellState, dt: float) -> None:

@@ -22,6 +22,10 @@ PARAMETERS: dict[str, tuple[float, float, bool, bool, str, str]] = {
     "k_rotation": (0.0, math.inf, False, False, "N.m/rad",
                    "drilling root spring stiffness per clamped node (springs root)"),
     "max_substep": (0.0, 1.0, False, True, "s", "largest internal Newmark step"),
+    "rho_infinity": (0.0, 1.0, True, True, "1",
+                     "spectral radius of the time integrator at infinite frequency: 1 is "
+                     "Newmark's average acceleration (no numerical damping), below 1 the "
+                     "generalized-alpha method damps the unresolved high frequencies"),
     "newton_tol": (0.0, 1.0e-2, False, False, "1",
                    "relative residual tolerance of the Newton iteration"),
 }
