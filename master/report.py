@@ -129,7 +129,7 @@ def collect(out: Path, grid_names=None) -> dict:
     convergence = _read(out / "convergence.json")
     runs = _read(out / "study_runs.json")
     return {"cases": cases, "flutter": flutter, "states": states, "out": str(out),
-            "partial": partial,
+            "partial": partial, "benchmark": _read(out / "benchmark_coupled.json"),
             "grid_names": list(grid_names or []),
             "convergence": convergence if isinstance(convergence, dict) else {},
             "runs": runs if isinstance(runs, list) else []}
@@ -986,7 +986,39 @@ def _wall(data: dict, results: dict) -> list[str]:
         total = sum(ramps.values())
         L += [f"The longest ramp, {name}, took {top:.0f} s "
               f"({100 * top / total if total else 0:.0f} % of the ramps' time)."]
+    timed = [c for c in results["cases"] if c.get("simulated_seconds") and c.get("wall_seconds")]
+    if timed:
+        simulated = sum(float(c["simulated_seconds"]) for c in timed)
+        wall = sum(float(c["wall_seconds"]) for c in timed)
+        L += [f"The {len(timed)} finished cases simulated {simulated:.1f} s of flight in "
+              f"{wall:.0f} s of worker time: {wall / simulated:.0f} s of wall time per "
+              f"simulated second and worker (each worker one core)."]
+    L += _cost_split(data.get("benchmark"))
     return L
+
+
+def _cost_split(bench: dict | None) -> list[str]:
+    """What one coupled step costs, from ``benchmark_coupled.json`` (the output of
+    ``benchmarks/coupled.py``) where the study folder holds one."""
+    if not isinstance(bench, dict) or not bench.get("schemes"):
+        return []
+    scheme, case = bench["schemes"][0], bench.get("case", {})
+    split = scheme.get("wall_per_simulated_second_split") or {}
+    total = sum(split.values())
+    if not total:
+        return []
+    parts = ", ".join(f"{name} {value:.0f} s ({100 * value / total:.0f} %)"
+                      for name, value in sorted(split.items(), key=lambda x: -x[1]))
+    return ["", f"What dominates (`benchmarks/coupled.py`, saved as `benchmark_coupled.json`: "
+                f"α = {case.get('alpha_deg')}°, `{case.get('bc')}`, U = {case.get('U')} m/s, "
+                f"{case.get('n_chord_elements')} elements along the root chord, "
+                f"{scheme.get('method')}, tolerance {case.get('tol')}, "
+                f"{scheme.get('subiterations_mean')} subiterations per step): one simulated "
+                f"second costs {scheme.get('wall_seconds_per_simulated_second')} s of wall "
+                f"time on one core: {parts}. The structure's share is its Newton iterations "
+                f"(a residual and a solve with the factored iteration matrix each) and the "
+                f"occasional new factorization; `exchange` is the FMI traffic (array ports "
+                f"and the FMU states of every rollback)."]
 
 
 def write_report(out: Path, grid_names=None, thickness: float | None = None,

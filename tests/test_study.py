@@ -388,10 +388,31 @@ def test_results_json_has_the_contract_shape(full_study):
         (out / "README.md").read_text()
     assert results["wall_seconds"] == pytest.approx(sum(r["wall_seconds"] for r in runs),
                                                     abs=1e-3)
+    simulated = sum(c["simulated_seconds"] for c in results["cases"])
+    assert (f"The 16 finished cases simulated {simulated:.1f} s of flight in 16 s of worker "
+            f"time: 0 s of wall time per simulated second") in (out / "README.md").read_text()
     # each ramp is centred on its flutter analysis's onset
     a2 = next(c for c in results["cases"] if c["name"] == "von_karman-fixed-a2")
     ups = [p["U"] for p in a2["points"] if p["branch"] == "up"]
     assert ups[0] == pytest.approx(0.8 * 57.0) and ups[-1] == pytest.approx(1.2 * 57.0)
+
+
+def test_the_cost_split_of_a_saved_coupled_benchmark_is_reported(full_study, tmp_path):
+    out, _ = full_study
+    folder = tmp_path / "study"
+    shutil.copytree(out, folder)
+    bench = {"case": {"alpha_deg": 4.0, "bc": "fixed", "U": 28.0, "tol": 1e-6,
+                      "n_chord_elements": 33},
+             "schemes": [{"method": "iqn-ils", "subiterations_mean": 3.0,
+                          "wall_seconds_per_simulated_second": 100.0,
+                          "wall_per_simulated_second_split": {"aero": 25.0, "structure": 60.0,
+                                                              "exchange": 10.0,
+                                                              "master": 5.0}}]}
+    (folder / "benchmark_coupled.json").write_text(json.dumps(bench))
+    write_report(folder, draw_figures=False)
+    text = (folder / "README.md").read_text()
+    assert ("one simulated second costs 100.0 s of wall time on one core: structure 60 s "
+            "(60 %), aero 25 s (25 %), exchange 10 s (10 %), master 5 s (5 %)") in text
 
 
 def test_every_claim_has_a_computed_verdict(full_study):
