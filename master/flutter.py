@@ -17,7 +17,11 @@ the initial normal otherwise) and P the panel-to-node pressure transfer. The New
 average-acceleration step (the shell core's, with the pressure held over its
 ceil(dt / max_substep) substeps) gives x_(n+1) = Phi_s x_n + Gamma_s f_(n+1) for
 x = (q, q', q''). It is the trapezoidal rule, so it neither damps nor excites: any
-growth or decay is the coupling's.
+growth or decay is the coupling's. With ``[structure] rho_infinity < 1`` the time domain
+integrates with the generalized-alpha method instead; this analysis keeps the average
+acceleration (and says so in its log), which differs for the resolved modes by a numerical
+damping ratio of order (omega dt)^3: 1e-8 at 16 Hz and 5e-4 s for rho_infinity = 0.9,
+2e-6 for 0.5 (tests/test_generalized_alpha.py has the scalar method).
 
 Aero (perturbation of the planar lattice; the model is linear, so it is the same at any
 alpha): bound circulation G (n_p) and wake rows W_k (N rows x n_s strips),
@@ -534,6 +538,11 @@ class FlutterAnalysis:
         self.cores = CorePieces(config, root_bc, theory)
         self.ops = LatticeOperators(self.cores.vl)
         self.n_sub = max(1, math.ceil(config.aero.dt / config.structure.max_substep - 1e-9))
+        if config.structure.rho_infinity != 1.0:
+            log.warning("the linearised analysis integrates the structure with Newmark's "
+                        "average acceleration; the configured rho_infinity = %g (generalized "
+                        "alpha) of the time domain damps the resolved modes by a damping "
+                        "ratio of order (omega dt)^3 more", config.structure.rho_infinity)
         #: where the modes' collocation slope comes from (see :func:`wing_structure`)
         self.slope_source = "spline"
         self._flat: ModalStructure | None = None

@@ -84,8 +84,10 @@ CONT = Fmi2Variability.continuous
 #: the Real parameters (ranges, units, descriptions in parameters.py) and their variability
 PHYSICS_PARAMETERS = (("E", FIXED), ("nu", FIXED), ("rho", FIXED), ("thickness", FIXED),
                       ("beta", FIXED), ("k_translation", FIXED), ("k_rotation", FIXED),
-                      ("max_substep", TUNABLE), ("newton_tol", TUNABLE),
-                      ("rho_infinity", FIXED))
+                      ("max_substep", TUNABLE), ("newton_tol", TUNABLE))
+#: Real parameters added since the contract, registered after every other variable so that
+#: the value references of those stay what they were
+LATER_PARAMETERS = (("rho_infinity", FIXED),)
 INITIAL_STATES = ("rest", "static")
 
 OUTPUT_ARRAYS = (("ux", "m", "nodal displacement in x"),
@@ -131,11 +133,7 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         defaults = build["defaults"]
 
         self.ports = fmi_common.PortTable(self)
-        for name, variability in PHYSICS_PARAMETERS:
-            lo, hi, lo_closed, hi_closed, unit, meaning = PARAMETERS[name]
-            bounds = (f"{'[' if lo_closed else '('}{lo:g}, {hi:g}{']' if hi_closed else ')'}")
-            self.ports.scalar(name, P, variability, start=float(defaults[name]), unit=unit,
-                              description=f"{meaning}, in {bounds}", check=_checker(name))
+        self._register_parameters(PHYSICS_PARAMETERS, defaults)
         fmi_common.register_string_parameter(self, "theory", THEORIES, defaults["theory"],
                                              "structural theory")
         fmi_common.register_string_parameter(
@@ -165,6 +163,7 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
                                     Fmi2Variability.discrete,
                                     lambda: self._newton_iterations,
                                     "Newton iterations of the last communication step")
+        self._register_parameters(LATER_PARAMETERS, defaults)
         self.ports.finalize(len(self.vars))
 
         self._model = None
@@ -175,6 +174,13 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
         # Deliberately not part of the FMU state: it only speeds up a retry.
         self._last_attempt = None
         self._blas = None
+
+    def _register_parameters(self, parameters, defaults) -> None:
+        for name, variability in parameters:
+            lo, hi, lo_closed, hi_closed, unit, meaning = PARAMETERS[name]
+            bounds = (f"{'[' if lo_closed else '('}{lo:g}, {hi:g}{']' if hi_closed else ')'}")
+            self.ports.scalar(name, P, variability, start=float(defaults[name]), unit=unit,
+                              description=f"{meaning}, in {bounds}", check=_checker(name))
 
     # FMI model description ------------------------------------------------------------
     def to_xml(self, model_options=dict()):
