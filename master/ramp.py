@@ -186,16 +186,34 @@ def _safe(fn, *args, **kwargs):
 
 
 def flutter_onsets(points: list[dict]) -> dict:
-    """Onset from the damping crossing (up branch) and from the LCO amplitude growth."""
+    """Onset from the damping crossing (up branch) and from the LCO amplitude growth.
+
+    The damping crossing uses the speeds whose hold started near rest: a hold that starts
+    inside the LCO of the speed before measures how the motion settles onto the new limit
+    cycle, not the linear damping (the von Karman ``springs`` wing at 2 deg on the reduced
+    mesh shows +0.016 there). Where those speeds do not cross zero but the last of them is
+    already an LCO, the onset lies below it: the damping of its last two speeds is
+    extrapolated to zero, accepted up to the next speed of the ramp.
+    """
     up = [p for p in points if p["branch"] == "up"]
-    U = np.array([p["U"] for p in up])
-    zeta = np.array([np.nan if p["damping_ratio"] is None else p["damping_ratio"] for p in up])
+    linear = len(up)
+    for i in range(1, len(up)):
+        if up[i - 1].get("state") == "lco":
+            linear = i
+            break
+    U = np.array([p["U"] for p in up[:linear]])
+    zeta = np.array([np.nan if p["damping_ratio"] is None else p["damping_ratio"]
+                     for p in up[:linear]])
     freq = np.array([np.nan if p["frequency_hz"] is None else p["frequency_hz"]
-                     for p in up])
+                     for p in up[:linear]])
     result = {"flutter_speed": None, "flutter_frequency_hz": None,
               "flutter_speed_from_amplitude": None}
     if np.isfinite(zeta).sum() >= 2:
         crossing = _safe(pp.flutter_onset_from_damping, U, zeta, freq)
+        if crossing is not None and crossing.speed is None and up[linear - 1].get("state") \
+                == "lco":
+            limit = up[linear]["U"] if linear < len(up) else U[-1]
+            crossing = _extrapolated_crossing(U, zeta, freq, limit)
         if crossing is not None and crossing.speed is not None:
             result["flutter_speed"] = float(crossing.speed)
             result["flutter_frequency_hz"] = (None if crossing.frequency_hz is None
@@ -207,6 +225,26 @@ def flutter_onsets(points: list[dict]) -> dict:
         if fit is not None and fit.speed is not None:
             result["flutter_speed_from_amplitude"] = float(fit.speed)
     return result
+
+
+def _extrapolated_crossing(U, zeta, freq, limit: float):
+    """The zero of the line through the last two finite damping ratios, if it lies between
+    the second-last speed and ``limit``; else None."""
+    ok = np.flatnonzero(np.isfinite(zeta))
+    if ok.size < 2:
+        return None
+    i, j = ok[-2], ok[-1]
+    if not zeta[i] > zeta[j] > 0.0:
+        return None
+    w = zeta[i] / (zeta[i] - zeta[j])
+    speed = U[i] + w * (U[j] - U[i])
+    if not U[i] <= speed <= limit:
+        return None
+    fi = freq[i] + w * (freq[j] - freq[i])
+    return pp.FlutterOnset(float(speed), float(fi) if np.isfinite(fi) else None, "damping",
+                           f"damping ratio {zeta[i]:+.3g} at {U[i]:.6g} m/s, {zeta[j]:+.3g} "
+                           f"at {U[j]:.6g} m/s (an LCO), extrapolated to zero",
+                           bracket=(float(U[i]), float(limit)), n_points=int(ok.size))
 
 
 class Ramp:

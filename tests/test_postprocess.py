@@ -521,3 +521,40 @@ def test_a_steady_oscillation_below_the_lco_floor_is_not_an_lco():
     np.testing.assert_allclose(large["tip_vz_amplitude"], 0.5, rtol=1e-6)
     assert small["state"] == "transient" and small["tip_vz_amplitude"] is None
     assert "below the LCO floor 0.05 m/s" in small["steady_reason"]
+
+
+def _ramp_points(rows):
+    return [{"U": U, "branch": "up", "damping_ratio": z, "frequency_hz": f, "state": s,
+             "tip_vz_amplitude": a} for U, z, f, s, a in rows]
+
+
+def test_ramp_onset_ignores_the_damping_of_holds_that_start_inside_an_lco():
+    """The von Karman `springs` wing at 2 deg on the reduced mesh (its recorded points):
+    the holds after the first LCO measure the settling onto the next limit cycle (+0.016
+    at 24.24 m/s), which put the crossing at 24.69 m/s against the linearised 22.73 m/s.
+    From the holds that start near rest the onset is extrapolated just past the first LCO
+    (0.09 m/s at 22.73 m/s)."""
+    from master.ramp import flutter_onsets
+    points = _ramp_points([(18.18, 0.01844, 17.03, "decayed", None),
+                           (19.70, 0.01694, 16.63, "transient", None),
+                           (21.21, 0.01170, 16.15, "transient", None),
+                           (22.73, 0.00015, 15.59, "lco", 0.093),
+                           (24.24, 0.01624, 15.72, "lco", 0.813),
+                           (25.76, -0.03827, 15.92, "lco", 1.428),
+                           (27.27, -0.05419, 16.38, "lco", 2.399)])
+    onset = flutter_onsets(points)
+    w = 0.01170 / (0.01170 - 0.00015)
+    assert onset["flutter_speed"] == pytest.approx(21.21 + w * (22.73 - 21.21), abs=1e-9)
+    assert onset["flutter_frequency_hz"] == pytest.approx(16.15 + w * (15.59 - 16.15))
+    assert onset["flutter_speed"] < 22.76
+    # a crossing among the holds from rest is interpolated as before, the later ones unused
+    points[3]["damping_ratio"], points[3]["state"] = -0.004, "transient"
+    points[4]["damping_ratio"] = 0.3
+    onset = flutter_onsets(points)
+    w = 0.01170 / (0.01170 + 0.004)
+    assert onset["flutter_speed"] == pytest.approx(21.21 + w * (22.73 - 21.21), abs=1e-9)
+    # an extrapolation beyond the next speed of the ramp is refused
+    far = _ramp_points([(18.0, 0.0200, 16.0, "decayed", None),
+                        (20.0, 0.0199, 16.0, "lco", 0.06),
+                        (22.0, -0.0100, 16.0, "lco", 0.5)])
+    assert flutter_onsets(far)["flutter_speed"] is None
