@@ -563,20 +563,25 @@ def state_from_bytes(blob: bytes, kind: str) -> dict[str, np.ndarray]:
 
 
 def check_state_arrays(kind: str, state: Mapping[str, np.ndarray],
-                       expected: Mapping[str, np.ndarray]) -> None:
+                       expected: Mapping[str, np.ndarray],
+                       optional: frozenset[str] = frozenset()) -> None:
     """Raise :class:`StateBlobError` unless ``state`` has exactly the keys and dtype kinds
     of ``expected`` (a state of this very instance) and the same shapes for the adapter's
     own ``fmu.*`` entries; the core checks the shapes of its ``core.*`` entries (a wake,
-    for one, grows)."""
+    for one, grows). Keys in ``optional`` may be absent: entries added by a later
+    version whose default the core supplies (a state saved before them still restores)."""
     if not isinstance(state, Mapping):
         raise StateBlobError(f"{kind}: an FMU state must be a mapping of arrays, got "
                              f"{type(state).__name__}")
-    missing = sorted(set(expected) - set(state))
+    missing = sorted(set(expected) - set(state) - optional)
     extra = sorted(set(state) - set(expected))
     if missing or extra:
         raise StateBlobError(f"{kind}: state does not fit this FMU (missing {missing}, "
-                             f"unexpected {extra})")
+                             f"unexpected {extra}): saved for another mesh or theory, or "
+                             f"by another version of aefmu")
     for key, ref in expected.items():
+        if key not in state:
+            continue
         got = np.asarray(state[key])
         if key.startswith("fmu.") and got.shape != np.shape(ref):
             raise StateBlobError(f"{kind}: state entry {key!r} has shape {got.shape}, this "
@@ -603,19 +608,37 @@ class FmuStateMixin:
     """
 
     KIND = "aefmu"
+    #: state entries a state saved by an earlier version may lack (see check_state_arrays)
+    OPTIONAL_STATE_KEYS: frozenset[str] = frozenset()
 
     def _require_ready(self, call: str) -> None:
         if not self._core_ready():
             raise StateBlobError(f"{self.KIND}: {call} before exitInitializationMode")
 
+    def _state_call(self, call: str, fn):
+        """Run a state hook; an exception is reported to the host's logger before it
+        reaches pythonfmu (which returns fmi2Fatal without a message)."""
+        try:
+            return fn()
+        except Exception as err:  # noqa: BLE001 - the FMI boundary: say why, then fail
+            reason = str(err) if isinstance(err, StateBlobError) else (
+                f"{type(err).__name__}: {err}")
+            self.report(f"{call} failed: {reason}", Fmi2Status.error)
+            raise
+
     def _get_fmu_state(self):
-        self._require_ready("fmi2GetFMUstate")
-        return copy_arrays(self._state_arrays())
+        def get():
+            self._require_ready("fmi2GetFMUstate")
+            return copy_arrays(self._state_arrays())
+        return self._state_call("fmi2GetFMUstate", get)
 
     def _set_fmu_state(self, state):
-        self._require_ready("fmi2SetFMUstate")
-        check_state_arrays(self.KIND, state, self._state_arrays())
-        self._restore_state(state)
+        def set_():
+            self._require_ready("fmi2SetFMUstate")
+            check_state_arrays(self.KIND, state, self._state_arrays(),
+                               self.OPTIONAL_STATE_KEYS)
+            self._restore_state(state)
+        self._state_call("fmi2SetFMUstate", set_)
 
     @classmethod
     def _fmu_state_to_bytes(cls, state) -> bytes:

@@ -45,7 +45,7 @@ from . import postprocess as pp
 from .case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from .config import Config
 from .coupling import Coupling, CoupledRun, CouplingSettings, reference_scales
-from .errors import ConfigError
+from .errors import AefmuError, ConfigError
 from .arguments import check_speeds, parse_speeds  # noqa: F401 (parse_speeds re-exported)
 from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
                        write_json)
@@ -247,6 +247,11 @@ def _extrapolated_crossing(U, zeta, freq, limit: float):
                            bracket=(float(U[i]), float(limit)), n_points=int(ok.size))
 
 
+class CheckpointMismatch(AefmuError):
+    """A checkpoint saved with other FMU builds than the ones now open (see
+    :meth:`Ramp.run`'s ``same_fmus``)."""
+
+
 class Ramp:
     """One ramp experiment writing into ``out``; :meth:`run` does the whole schedule."""
 
@@ -326,12 +331,25 @@ class Ramp:
         history = self.history.arrays()
         master.update({f"history.{k}": v for k, v in history.items()})
         meta = {"index": self.index, "points": self.points, "reason": reason,
-                "t": grid.t, "wall_seconds": self._wall()}
+                "t": grid.t, "wall_seconds": self._wall(), "fmu_guids": self._fmu_guids()}
         save_checkpoint(folder, blobs[0], blobs[1], master, meta)
 
-    def _resume_from(self, folder: Path) -> None:
+    def _fmu_guids(self) -> dict:
+        """The GUIDs of the open FMUs (a hash of each build's contents)."""
+        return {p.name: p.handle.model_description.guid
+                for p in (self._open.aero, self._open.structure) if hasattr(p, "handle")}
+
+    def _resume_from(self, folder: Path, same_fmus: bool) -> None:
         aero_blob, structure_blob, master, meta = load_checkpoint(folder)
         oc, run = self._open, self._run
+        saved, now = meta.get("fmu_guids"), self._fmu_guids()
+        if saved != now:
+            what = (f"{folder}: saved by other FMU builds ({saved or 'not recorded'}, now "
+                    f"{now})")
+            if same_fmus:
+                raise CheckpointMismatch(what)
+            log.warning("%s: resuming all the same (the states are checked on restore); "
+                        "the results then come from two builds", what)
         for participant, blob in ((oc.aero, aero_blob), (oc.structure, structure_blob)):
             token = participant.deserialize(blob)
             try:
@@ -352,13 +370,20 @@ class Ramp:
     def _wall(self) -> float:
         return self.wall_seconds_before + (time.perf_counter() - self._t_wall0)
 
-    def run(self, resume: bool = False) -> dict:
+    def run(self, resume: bool = False, same_fmus: bool = False) -> dict:
+        """The whole schedule, or its rest from ``out/checkpoint`` with ``resume``; with
+        ``same_fmus`` a checkpoint of other FMU builds raises :class:`CheckpointMismatch`
+        (else it is a warning)."""
         self._t_wall0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         schedule = self.options.schedule()
         if resume:
             self._open_case(None)
-            self._resume_from(self.out / "checkpoint")
+            try:
+                self._resume_from(self.out / "checkpoint", same_fmus)
+            except BaseException:
+                self._open.close()
+                raise
         else:
             write_json(self.out / "run.json", self._options_json())
             self._open_case(self._static_start(schedule[0][0]))

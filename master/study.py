@@ -220,7 +220,7 @@ def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
     from .case import Case
     from .config import load_config
     from .coupling import CouplingSettings
-    from .ramp import Progress, Ramp, RampOptions
+    from .ramp import CheckpointMismatch, Progress, Ramp, RampOptions
 
     out_dir = Path(out_dir)
     config = load_config(spec.config_path)
@@ -236,11 +236,18 @@ def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
             resume = False
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "progress.log", "a") as stream:
-        ramp = Ramp(config, Case(spec.alpha_deg, spec.bc, spec.theory), options,
-                    CouplingSettings(method=spec.method, tol=spec.tol), out_dir,
-                    progress=Progress(stream=stream,
-                                      total_sim_s=spec.dwell * spec.schedule_length))
-        return ramp.run(resume=resume)
+        def ramp():
+            return Ramp(config, Case(spec.alpha_deg, spec.bc, spec.theory), options,
+                        CouplingSettings(method=spec.method, tol=spec.tol), out_dir,
+                        progress=Progress(stream=stream,
+                                          total_sim_s=spec.dwell * spec.schedule_length))
+        if resume:
+            try:
+                return ramp().run(resume=True, same_fmus=True)
+            except CheckpointMismatch as err:   # a case's results come from one build
+                log.warning("%s: %s; starting afresh", spec.name, err)
+                print(f"checkpoint not resumed: {err}; starting afresh", file=stream)
+        return ramp().run()
 
 
 # -- workers ---------------------------------------------------------------------------------

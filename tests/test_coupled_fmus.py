@@ -13,7 +13,7 @@ import pytest
 from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
 from master.case import Case, open_case
 from master.coupling import CoupledRun, Coupling, CouplingSettings
-from master.ramp import Ramp, RampOptions, _pulse
+from master.ramp import CheckpointMismatch, Ramp, RampOptions, _pulse
 
 
 @pytest.fixture()
@@ -138,6 +138,22 @@ def test_resume_gives_the_same_numbers(fmus, tmp_path):
     b = np.load(tmp_path / "part" / "history.npz")
     np.testing.assert_array_equal(a["tip_uz"], b["tip_uz"])
     assert json.loads((tmp_path / "part" / "summary.json").read_text())["points"]
+
+    # the checkpoint names the FMU builds it was saved with: a strict resume (the study's)
+    # refuses other builds before touching anything, a plain one warns and goes on
+    meta_path = tmp_path / "part" / "checkpoint" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    assert set(meta["fmu_guids"]) == {"aero", "structure"}
+    meta["fmu_guids"]["structure"] = "another build"
+    meta_path.write_text(json.dumps(meta))
+    history_before = (tmp_path / "part" / "history.npz").read_bytes()
+    with pytest.raises(CheckpointMismatch, match="another build"):
+        Ramp(TEST_CONFIG, case, options, settings, tmp_path / "part",
+             fmus=fmus).run(resume=True, same_fmus=True)
+    assert (tmp_path / "part" / "history.npz").read_bytes() == history_before
+    again = Ramp(TEST_CONFIG, case, options, settings, tmp_path / "part",
+                 fmus=fmus).run(resume=True)
+    assert again["points"] == resumed["points"]
 
 
 CONTRACT_KEYS = {"alpha_deg", "bc", "theory", "tol", "method", "flutter_speed",

@@ -128,3 +128,38 @@ def test_memory_does_not_grow_over_10000_state_cycles(standin_shell, tmp_path):
     print(f"tracemalloc growth {grown} B, RSS growth {rss_grown} KiB, state {state_bytes} B")
     assert grown < 64 * 1024, grown
     assert rss_grown < 4 * 1024, (rss_grown, state_bytes)
+
+
+def _blob_without(handle: FmuHandle, key: str) -> bytes:
+    """This instance's state re-packed without one entry (as an older version saved it)."""
+    state = handle.get_state()
+    arrays = fmi_common.state_from_bytes(handle.serialize_state(state), "shell_structure")
+    handle.free_state(state)
+    del arrays[key]
+    return fmi_common.state_to_bytes("shell_structure", arrays)
+
+
+def test_a_shell_state_saved_before_generalized_alpha_restores_exactly(shell_fmu):
+    with FmuHandle(shell_fmu, "old") as fmu:
+        fmu.initialize()
+        fmu.set_array("p", np.full(fmu.array_size("p"), 30.0))
+        fmu.do_step(0.0, 1e-3)
+        full = fmu.get_state()
+        old = fmu.deserialize_state(_blob_without(fmu, "core.a_hat"))
+        results = []
+        for state in (full, old):
+            fmu.set_state(state)
+            fmu.do_step(1e-3, 1e-3)
+            results.append((fmu.get_array("uz").copy(), fmu.get_array("vz").copy()))
+        np.testing.assert_array_equal(results[0][0], results[1][0])
+        np.testing.assert_array_equal(results[0][1], results[1][1])
+        assert np.abs(results[0][1]).max() > 0                # the step did move the plate
+
+
+def test_a_state_missing_an_entry_is_refused_with_the_reason(shell_fmu):
+    with FmuHandle(shell_fmu, "victim") as fmu:
+        fmu.initialize()
+        fmu.do_step(0.0, 1e-3)
+        token = fmu.deserialize_state(_blob_without(fmu, "core.u"))
+        with pytest.raises(FmuError, match=r"missing \['core.u'\].*another version"):
+            fmu.set_state(token)

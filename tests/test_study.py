@@ -313,6 +313,30 @@ def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
     assert fourth.skipped == ["corotational-fixed-a0"]      # same onset: same speeds
 
 
+def test_a_checkpoint_of_other_fmu_builds_is_run_afresh_not_resumed(tmp_path, monkeypatch):
+    from master import ramp as ramp_module
+    calls = []
+
+    class StandInRamp:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def run(self, resume=False, same_fmus=False):
+            calls.append((resume, same_fmus))
+            if resume:
+                raise ramp_module.CheckpointMismatch("saved by other FMU builds")
+            return {"fresh": True}
+
+    monkeypatch.setattr(ramp_module, "Ramp", StandInRamp)
+    spec = dataclasses.replace(with_speeds(_grid_named("corotational-fixed-a0")[0], None),
+                               resume=True)
+    (tmp_path / "run.json").write_text(json.dumps({"options": {"speeds": spec.speeds}}))
+    assert study.run_ramp_case(spec, tmp_path) == {"fresh": True}
+    assert calls == [(True, True), (False, False)]
+    assert "not resumed: saved by other FMU builds; starting afresh" in \
+        (tmp_path / "progress.log").read_text()
+
+
 def test_a_case_run_with_other_inputs_is_run_again_not_kept_or_resumed(tmp_path):
     cases = _grid_named("corotational-fixed-a[01]")
     with pytest.raises(KeyboardInterrupt):      # a0 finishes, a1 leaves a checkpoint

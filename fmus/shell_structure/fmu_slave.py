@@ -115,6 +115,9 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
     """Corotational shell plate; all heavy set-up happens in exit_initialization_mode."""
 
     KIND = KIND
+    #: a state saved before generalized-alpha has no pseudo-acceleration: the core takes
+    #: a_hat = a, exact for Newmark's average acceleration, the only integrator then
+    OPTIONAL_STATE_KEYS = frozenset({"core.a_hat"})
 
     description = "Corotational shell FE model of the delta-wing plate (aefmu)"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=5.0e-4)
