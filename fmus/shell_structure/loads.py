@@ -104,13 +104,23 @@ def prepare_compiled_pressure() -> None:
         pressure_forces(square, np.ones((1, 4)))
 
 
-def reference_pressure_forces(x0: np.ndarray, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Pressure along a fixed direction on the reference surface (linear, von Karman).
-
-    x0 (n_el, 4, 3), p (n_el, 4), normal (n_el, 3) unit -> (n_el, 4, 3).
-    """
+def reference_pressure_matrix(x0: np.ndarray) -> np.ndarray:
+    """The linear map of :func:`reference_pressure_forces` from nodal pressures to nodal
+    force magnitudes, M[e, a, b] = sum_g N_ga N_gb |x,s x x,t|_g (n_el, 4, 4): it depends on
+    the reference surface x0 (n_el, 4, 3) only, so a model computes it once."""
     x_s = np.einsum("ga,eai->egi", N_S, x0)
     x_t = np.einsum("ga,eai->egi", N_T, x0)
     area = np.linalg.norm(np.cross(x_s, x_t), axis=-1)           # (e, g)
-    p_g = p @ N.T
-    return np.einsum("ga,eg,eg,ei->eai", N, p_g, area, normal)
+    return np.einsum("ga,gb,eg->eab", N, N, area)
+
+
+def reference_pressure_forces(x0: np.ndarray, p: np.ndarray, normal: np.ndarray,
+                              matrix: np.ndarray | None = None) -> np.ndarray:
+    """Pressure along a fixed direction on the reference surface (linear, von Karman).
+
+    x0 (n_el, 4, 3), p (n_el, 4), normal (n_el, 3) unit -> (n_el, 4, 3); ``matrix``:
+    :func:`reference_pressure_matrix` of x0, if the caller has it.
+    """
+    if matrix is None:
+        matrix = reference_pressure_matrix(x0)
+    return (matrix @ p[..., None]) * normal[:, None, :]

@@ -27,7 +27,8 @@ from . import theories
 from .assembly import DOF_NAMES, ReducedAssembler
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
-from .loads import prepare_compiled_pressure, pressure_forces, reference_pressure_forces
+from .loads import (prepare_compiled_pressure, pressure_forces, reference_pressure_forces,
+                    reference_pressure_matrix)
 from .parameters import parameter_error
 from .rotations import rotation_matrix, rotation_vector
 from .von_karman import VonKarmanElements
@@ -333,6 +334,8 @@ class ShellModel:
             prepare_compiled_pressure()
             if local_strains == "linear" and not self.beta:
                 cr.prepare_compiled_residual()
+        self._reference_pressure = (None if theory == "corotational"
+                                    else reference_pressure_matrix(self.ed.X))
         self._vk = None
         if theory == "von_karman" or local_strains == "von_karman":
             self._vk = VonKarmanElements(self.ed, thickness, E, nu, drill_factor)
@@ -449,7 +452,8 @@ class ShellModel:
                 k_full[:, :, :3, :, :3] = k.reshape(n_el, 4, 3, 4, 3)
                 k_full = k_full.reshape(n_el, 24, 24)
         else:
-            fe = reference_pressure_forces(self.ed.X, p_el, self.ed.normal0)
+            fe = reference_pressure_forces(self.ed.X, p_el, self.ed.normal0,
+                                           self._reference_pressure)
             k_full = None
         return self.assembler.translation_vector(fe), k_full
 

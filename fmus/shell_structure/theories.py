@@ -61,12 +61,12 @@ class ElementData:
 def _to_local(R0: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Global element vectors (n_el, 24) -> initial-frame components (n_el, 24)."""
     n_el = q.shape[0]
-    return np.einsum("eji,ekj->eki", R0, q.reshape(n_el, 8, 3)).reshape(n_el, 24)
+    return (q.reshape(n_el, 8, 3) @ R0).reshape(n_el, 24)          # q_k^T R0 = (R0^T q_k)^T
 
 
 def _to_global(R0: np.ndarray, f: np.ndarray) -> np.ndarray:
     n_el = f.shape[0]
-    return np.einsum("eij,ekj->eki", R0, f.reshape(n_el, 8, 3)).reshape(n_el, 24)
+    return (f.reshape(n_el, 8, 3) @ R0.transpose(0, 2, 1)).reshape(n_el, 24)
 
 
 def linear_transformation(R0: np.ndarray) -> np.ndarray:
