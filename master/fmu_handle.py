@@ -19,7 +19,9 @@ import ctypes
 import logging
 import re
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 from typing import Mapping
 
@@ -34,6 +36,37 @@ logger = logging.getLogger(__name__)
 _OK, _WARNING, _DISCARD = 0, 1, 2
 _STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>[A-Za-z_][\w.]*)\[(?P<k>\d+)\]$")
+
+
+# -- Ctrl-C ----------------------------------------------------------------------------------
+# Python's SIGINT handler raises KeyboardInterrupt wherever Python runs when the signal
+# arrives. During a co-simulation that is most often inside an FMU's own Python code
+# (pythonfmu runs it in this interpreter), which turns the exception into a failed FMI
+# call that the master then retries with a smaller step: Ctrl-C would go unnoticed. The
+# handler below raises as Python's does and also records the interrupt; an FMI call
+# through a handle during which it arrived then raises KeyboardInterrupt in the master.
+_interrupt_pending = False
+
+
+def _on_sigint(signum, frame) -> None:
+    global _interrupt_pending
+    _interrupt_pending = True
+    raise KeyboardInterrupt
+
+
+def watch_interrupts() -> None:
+    """Install the SIGINT handler above, where Python's default one is in place and this
+    is the main thread (signal handlers can be set only there); otherwise nothing."""
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def _raise_pending_interrupt() -> None:
+    global _interrupt_pending
+    if _interrupt_pending:
+        _interrupt_pending = False
+        raise KeyboardInterrupt("interrupted (SIGINT) during an FMU call")
 
 
 class _ArrayPort:
@@ -69,6 +102,7 @@ class FmuHandle:
         self.unzip_dir = Path(unzip_dir) if unzip_dir else Path(
             extract(str(self.path), tempfile.mkdtemp(prefix=f"{md.coSimulation.modelIdentifier}_")))
         self.name = instance_name
+        watch_interrupts()
         self.messages: list[tuple[int, str]] = []       # (status, message) from the FMU
         self.errors_logged = 0                          # messages of status error or fatal
 
@@ -130,9 +164,12 @@ class FmuHandle:
         return " | ".join(m for _, m in self.messages[-n:]) or "no message from the FMU"
 
     def _call(self, what: str, fn, *args):
+        global _interrupt_pending
+        _interrupt_pending = False         # an earlier one was delivered where it arrived
         try:
             return fn(*args)
         except Exception as err:  # noqa: BLE001 - fmpy's FMICallException is a bare Exception
+            _raise_pending_interrupt()
             status = getattr(err, "status", None)
             raise FmuError(f"{self.name}: {what} failed (status "
                            f"{_STATUS.get(status, status)}): {self._last_messages()}") from err
@@ -140,6 +177,7 @@ class FmuHandle:
     @staticmethod
     def _check(name: str, status: int, handle: "FmuHandle") -> None:
         if status > _WARNING:
+            _raise_pending_interrupt()
             raise FmuError(f"{handle.name}: {name} returned {_STATUS.get(status, status)}: "
                            f"{handle._last_messages()}")
 
@@ -170,8 +208,12 @@ class FmuHandle:
 
     def do_step(self, t: float, h: float, no_rollback: bool = False) -> bool:
         """fmi2DoStep from ``t`` over ``h``; False on fmi2Discard (the FMU kept its state)."""
+        global _interrupt_pending
+        _interrupt_pending = False         # an earlier one was delivered where it arrived
         status = self._do_step(self._fmu.component, ctypes.c_double(t), ctypes.c_double(h),
                                ctypes.c_int(1 if no_rollback else 0))
+        if _interrupt_pending:
+            _raise_pending_interrupt()
         if status == _DISCARD:
             return False
         self._check("fmi2DoStep", status, self)

@@ -258,7 +258,11 @@ def blas_threads(workers: int, cores: int | None = None) -> int:
 
 
 def _init_worker(threads: int) -> None:
-    """Process-pool initializer: the BLAS thread limit, set before numpy loads."""
+    """Process-pool initializer: the BLAS thread limit, set before numpy loads; Python's
+    SIGINT handler (a worker spawned by a parent that ignores SIGINT would inherit that),
+    so that :meth:`_Local.close` can interrupt it."""
+    import signal
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     for name in BLAS_VARIABLES:
         os.environ[name] = str(threads)
     import numpy  # noqa: F401  (loads BLAS under the limit just set)
@@ -295,7 +299,7 @@ class _Serial:
     def wait_first(self, pending):
         return set(pending)
 
-    def close(self):
+    def close(self, interrupted: bool = False):
         pass
 
 
@@ -324,7 +328,19 @@ class _Local:
     def wait_first(self, pending):
         return futures.wait(pending, return_when=futures.FIRST_COMPLETED).done
 
-    def close(self):
+    def close(self, interrupted: bool = False):
+        """Shut the pool down after its running tasks; ``interrupted`` (Ctrl-C reached
+        this process, perhaps not the workers: ``kill -INT`` of the parent alone) first
+        passes SIGINT on to the workers, so that their cases stop at the next step and
+        keep their checkpoints instead of running to the end."""
+        if interrupted:
+            import signal
+            processes = getattr(self.pool, "_processes", None) or {}    # pid -> Process
+            for process in list(processes.values()):
+                try:
+                    os.kill(process.pid, signal.SIGINT)
+                except (OSError, AttributeError):
+                    pass
         try:
             self.pool.shutdown(wait=True, cancel_futures=True)
         finally:
@@ -359,7 +375,7 @@ class _Dask:
         with self.client.as_current():           # wait() looks for the current client
             return set(wait(list(pending), return_when="FIRST_COMPLETED").done)
 
-    def close(self):
+    def close(self, interrupted: bool = False):
         self.client.close()
 
 
@@ -475,14 +491,17 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
             executor.close()
         raise StudyError(f"--out {out}: cannot create the folder: {err.strerror}") from None
     result = StudyResult(out, {}, {}, {}, [], [], 0.0)
-    completed = False
+    completed = interrupted = False
     try:
         _flutter_phase(cases, out, executor, run_flutter, progress, result)
         _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
         completed = True
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         if own_executor:
-            executor.close()
+            executor.close(interrupted=interrupted)
         result.wall_seconds = time.perf_counter() - t0
         _record_run(out, result, executor, scheduler, completed,
                     _settings(cases, n_speeds))

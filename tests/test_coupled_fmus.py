@@ -257,3 +257,34 @@ def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus,
     assert (tmp_path / "fail" / "failure_state" / "structure.state").is_file()
     history = np.load(tmp_path / "fail" / "history.npz")
     assert all(np.isfinite(history[k]).all() for k in history.files)
+
+
+def test_ctrl_c_inside_an_fmu_reaches_the_master_as_keyboard_interrupt(fmus, monkeypatch):
+    # Python's own handler raises KeyboardInterrupt inside the FMU's Python code, which
+    # pythonfmu turns into a fatal fmi2DoStep without a message: Ctrl-C became an FmuError
+    import os
+    import signal
+    import sys
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        oc = open_case(TEST_CONFIG, Case(alpha_deg=1.0), 22.0, fmus=fmus)
+        try:
+            core = next(m for name, m in sys.modules.items()
+                        if name.startswith("aefmu_shell_") and name.endswith("_core.model"))
+            step = core.ShellModel.step
+
+            def step_then_ctrl_c(self, *args, **kwargs):
+                os.kill(os.getpid(), signal.SIGINT)       # arrives inside the FMU's code
+                return step(self, *args, **kwargs)
+
+            monkeypatch.setattr(core.ShellModel, "step", step_then_ctrl_c)
+            coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, CouplingSettings())
+            coupling.start()
+            with pytest.raises(KeyboardInterrupt, match="during an FMU call"):
+                CoupledRun(coupling, h0=oc.aero_dt).step(22.0)
+        finally:
+            monkeypatch.undo()
+            oc.close()
+    finally:
+        signal.signal(signal.SIGINT, previous)

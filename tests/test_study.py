@@ -106,6 +106,15 @@ def interrupting_ramp(spec: CaseSpec, out_dir: Path) -> dict:
     return fake_ramp(spec, out_dir)
 
 
+def sleeper(started: str, seconds: float) -> str:
+    """A task that says it has started and then waits (for the pool's interruption)."""
+    Path(started).write_text("started")
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        time.sleep(0.05)
+    return "finished"
+
+
 def recording_ramp(spec: CaseSpec, out_dir: Path) -> dict:
     """Records each call as :func:`interrupting_ramp` does, and never interrupts."""
     with open(Path(out_dir).parents[1] / "calls.jsonl", "a") as fh:
@@ -698,3 +707,18 @@ def test_subcritical_needs_a_decayed_up_point_and_the_flutter_mode():
     n, lines = subcritical_branches({"cases": [case]})
     assert lines == ["c: on the way down an oscillation of another branch remains at "
                      "20 m/s at 90.5 Hz (not the flutter mode)"]
+
+
+def test_an_interrupted_local_pool_stops_its_running_workers(tmp_path):
+    executor = study._Local(2)
+    started = tmp_path / "started"
+    future = executor.submit(sleeper, str(started), 120.0)
+    deadline = time.time() + 60
+    while not started.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    assert started.exists()
+    t0 = time.perf_counter()
+    executor.close(interrupted=True)                    # as after Ctrl-C in the parent
+    assert time.perf_counter() - t0 < 30
+    with pytest.raises(KeyboardInterrupt):
+        future.result()
