@@ -1,6 +1,7 @@
 """Shell core performance at the default delta-wing mesh; prints one JSON object.
 
     python benchmarks/shell_step.py [--steps 400] [--dt 5e-4] [--n-chord 33]
+                                    [--theory corotational] [--pieces-only]
 
 Measures milliseconds per Newmark step and Newton iterations per step for a free vibration
 in the first mode at tip amplitude 0.1 h (small) and 10 h (large, the LCO regime), and the
@@ -127,15 +128,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--dt", type=float, default=5e-4)
     parser.add_argument("--n-chord", type=int, default=33)
+    parser.add_argument("--theory", default="corotational",
+                        choices=("corotational", "von_karman", "linear"))
+    parser.add_argument("--pieces-only", action="store_true",
+                        help="only the pieces (residual, solve, tangent, factorization)")
     args = parser.parse_args()
 
     t0 = time.perf_counter()
-    mesh, model = delta_wing_model(n_chord_elements=args.n_chord)
+    mesh, model = delta_wing_model(n_chord_elements=args.n_chord, theory=args.theory)
     setup_s = time.perf_counter() - t0
 
     u = np.zeros((model.n_nodes, 6))
     u[:, 2] = 0.02 * (mesh.nodes[:, 1] / 0.381) ** 2
-    R = rotation_matrix(u[:, 3:])
+    R = rotation_matrix(u[:, 3:]) if model.theory == "corotational" else None
     p = np.full(model.n_nodes, 50.0)
     K = model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2)
     lu = _factorize(K)
@@ -153,20 +158,20 @@ def main() -> None:
         "solve_single_ms": _best_ms(lambda: lu_single.solve(rhs), 50),
         "factorization_single_ms": _best_ms(lambda: _factorize(K, single=True), 5),
     }
-    cases = {name: run_case(model, mesh, amplitude, args.steps, args.dt)
-             for name, amplitude in (("small", 0.1 * model.thickness),
-                                     ("large", 10.0 * model.thickness))}
-    start = preloaded_vibration(model, mesh, args.dt)
-    print(json.dumps({
+    report = {
         "benchmark": "shell_step",
         "machine": machine_info(),
         "sizes": {"n_nodes": model.n_nodes, "n_elements": len(model.elements),
                   "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
-        "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
-        "pieces": pieces, "cases": cases,
-        "repeated": run_repeated(model, mesh, args.dt, start),
-        "repeated_tol_1e-08": run_repeated(model, mesh, args.dt, start, tol=1e-8)},
-        indent=1))
+        "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s, "pieces": pieces}
+    if not args.pieces_only:
+        report["cases"] = {name: run_case(model, mesh, amplitude, args.steps, args.dt)
+                           for name, amplitude in (("small", 0.1 * model.thickness),
+                                                   ("large", 10.0 * model.thickness))}
+        start = preloaded_vibration(model, mesh, args.dt)
+        report["repeated"] = run_repeated(model, mesh, args.dt, start)
+        report["repeated_tol_1e-08"] = run_repeated(model, mesh, args.dt, start, tol=1e-8)
+    print(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":
