@@ -17,7 +17,7 @@ coupling master asks of the shell FMU (1e-8).
 
 ``pieces``: ``solve_ms`` and ``factorization_ms`` in double precision,
 ``solve_single_ms`` and ``factorization_single_ms`` with the single-precision factor the
-time steps of the nonlinear theories use (``_factorize(K, single=True)``).
+time steps of the nonlinear theories use (``factorize(K, single=True)``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from fmus.shell_structure import delta_wing_model
-from fmus.shell_structure.model import _factorize
+from fmus.shell_structure.model import factorize
 from fmus.shell_structure.rotations import rotation_matrix
 from machine import machine_info   # benchmarks/machine.py, this script's folder
 
@@ -143,8 +143,8 @@ def main() -> None:
     R = rotation_matrix(u[:, 3:]) if model.theory == "corotational" else None
     p = np.full(model.n_nodes, 50.0)
     K = model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2)
-    lu = _factorize(K)
-    lu_single = _factorize(K, single=True)
+    lu = factorize(K)
+    lu_single = factorize(K, single=True)
     rhs = np.ones(K.shape[0])
     pieces = {
         "residual_ms": _best_ms(lambda: (model.internal_forces(u, None, R=R),
@@ -154,9 +154,9 @@ def main() -> None:
         "solve_ms": _best_ms(lambda: lu.solve(rhs), 50),
         "tangent_assembly_ms": _best_ms(
             lambda: model.tangent_matrix(u, None, p, mass_coef=4 / args.dt**2), 10),
-        "factorization_ms": _best_ms(lambda: _factorize(K), 5),
+        "factorization_ms": _best_ms(lambda: factorize(K), 5),
         "solve_single_ms": _best_ms(lambda: lu_single.solve(rhs), 50),
-        "factorization_single_ms": _best_ms(lambda: _factorize(K, single=True), 5),
+        "factorization_single_ms": _best_ms(lambda: factorize(K, single=True), 5),
     }
     report = {
         "benchmark": "shell_step",

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from fmus.shell_structure.model import factorize
+
 from .config import Config
 from .errors import AefmuError
 from .models import interface, shell_model, vortex_lattice
@@ -172,7 +174,7 @@ def _newton(problem: _Problem, alpha: float, u: np.ndarray, tol: float,
             return None
         K = model.tangent_matrix(u, None, p).tocsc()
         try:
-            lu = spla.splu(K)
+            lu = factorize(K)              # the shell's symmetric-mode LU (COLAMD fallback)
         except RuntimeError:
             return None
         aero = problem.aero_stiffness(u)
@@ -207,7 +209,7 @@ def divergence_ratio(problem: _Problem, u: np.ndarray, p: np.ndarray) -> float:
     """Real part of the dominant eigenvalue of K_t^-1 A_aero at (u, p); 1 is divergence."""
     model = problem.c.model
     K = model.tangent_matrix(u, None, p).tocsc()
-    lu = spla.splu(K)
+    lu = factorize(K)
     aero = problem.aero_stiffness(u)
     op = spla.LinearOperator(K.shape, matvec=lambda v: lu.solve(aero(v)), dtype=float)
     try:

@@ -120,11 +120,14 @@ def studies() -> dict[str, list[Row]]:
         Row("time_step", f"aero {dt:g} s, structure {sub:g} s",
             _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}))
         for dt, sub in steps]
+    # the first row is the paper's steps, the configuration's defaults: its LCO is the one
+    # of the structural-mesh row at 33 elements (the same run, shared)
     s["time_step_lco"] = [
-        Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s (reduced mesh)",
-            _merge(REDUCED_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
-            alpha_deg=LCO_ALPHA, lco=True, lco_dwell=REDUCED_LCO_DWELL)
-        for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4))]
+        Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s",
+            PAPER_MESH if (dt, sub) == (5e-4, 5e-4) else
+            _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
+            alpha_deg=LCO_ALPHA, lco=True)
+        for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4), (2.5e-4, 2.5e-4))]
     s["wake_length"] = [
         Row("wake_length", f"{w:g} root chords", _merge(PAPER_MESH, {"aero": {"wake_chords": w}}))
         for w in (2.0, 4.0, 8.0)]
@@ -358,17 +361,17 @@ NOTES = {
     "vlm_mesh": "Linearised, alpha = 0, fixed; paper's 33-element mesh. LCO as above.",
     "time_step": "Linearised, alpha = 0, fixed, paper's meshes: the aero step and the largest "
                  "structural substep (the analysis uses the FMUs' Newmark substepping).",
-    "time_step_lco": "LCO at 26 m/s, alpha = 4 deg, fixed, on the reduced mesh (16 elements, "
-                     "16 x 16 lattice); flutter: the linearised onset at alpha = 4 deg.",
+    "time_step_lco": "LCO at 26 m/s, alpha = 4 deg, fixed, paper's meshes; flutter: the "
+                     "linearised onset at alpha = 4 deg.",
     "wake_length": "Linearised, alpha = 0, fixed, paper's meshes.",
     "spring_stiffness": "Linearised, alpha = 4 deg, springs root (at alpha = 0 the in-plane "
                         "springs cannot act), paper's meshes.",
     "load_transfer": "Linearised, fixed, paper's meshes, alpha = 0 unless said. Point loads are shared "
                      "among the nodes by the conservative scheme's shape functions; the "
                      "rotation slope interpolates -theta_y with the spline.",
-    "study_resolution": "The committed study runs on the reduced mesh; this is what that "
-                        "costs against the paper's mesh. Linearised primary onset; LCO at "
-                        "26 m/s, alpha = 4 deg, fixed.",
+    "study_resolution": "The companion study (reduced_mesh/) runs on the reduced mesh; this "
+                        "is what that costs against the paper's mesh. Linearised primary "
+                        "onset; LCO at 26 m/s, alpha = 4 deg, fixed.",
 }
 
 

@@ -149,7 +149,7 @@ def _single_precision_factor(K: sp.csc_matrix) -> _SinglePrecisionLU | None:
     return lu if np.isfinite(error) and error < SINGLE_PRECISION_ERROR else None
 
 
-def _factorize(K: sp.csc_matrix, single: bool = False):
+def factorize(K: sp.csc_matrix, single: bool = False):
     """LU of an iteration matrix; with ``single``, in single precision where that is
     accurate enough.
 
@@ -675,7 +675,7 @@ class ShellModel:
         mass_coef, damping_coef = self._newmark_coefficients(dt)
         K = self.tangent_matrix(u, v, p, mass_coef=mass_coef, damping_coef=damping_coef)
         # single precision where Newton iterates anyway: the nonlinear theories
-        lu = _factorize(K, single=self.theory != "linear")
+        lu = factorize(K, single=self.theory != "linear")
         self._factor_cache[key] = lu
         while len(self._factor_cache) > 4:
             self._factor_cache.popitem(last=False)
