@@ -423,6 +423,71 @@ def _run_all(executor, tasks, progress: StudyProgress, on_done) -> None:
             on_done(label, result)
 
 
+# -- one writer per study folder -------------------------------------------------------------
+LOCK_NAME = ".study.lock"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:              # exists, owned by someone else
+        return True
+    return True
+
+
+class StudyLock:
+    """An exclusive claim on a study folder, ``<out>/.study.lock`` holding the owner's pid.
+
+    Two studies writing one folder would run the same case twice and overwrite each
+    other's summaries and report. A lock whose process is gone (a killed study) is taken
+    over; one held by this process is re-entered (the command holds it around
+    :func:`run_study`, which takes it too).
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.path = Path(out) / LOCK_NAME
+        self.owned = False
+
+    def _holder(self) -> int | None:
+        try:
+            return int(self.path.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def __enter__(self) -> "StudyLock":
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise StudyError(f"--out {self.path.parent}: cannot create the folder: "
+                             f"{err.strerror}") from None
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                pid = self._holder()
+                if pid == os.getpid():
+                    return self
+                if pid is not None and _process_alive(pid):
+                    raise StudyError(
+                        f"--out {self.path.parent}: another aefmu study (pid {pid}) is "
+                        f"writing to this folder; wait for it, stop it, or use another "
+                        f"--out (if no such study runs, delete {self.path})") from None
+                self.path.unlink(missing_ok=True)          # stale: its process is gone
+                continue
+            with os.fdopen(fd, "w") as stream:
+                stream.write(f"{os.getpid()}\n")
+            self.owned = True
+            return self
+        raise StudyError(f"--out {self.path.parent}: cannot take {self.path}")
+
+    def __exit__(self, *exc) -> None:
+        if self.owned:
+            self.path.unlink(missing_ok=True)
+            self.owned = False
+
+
 # -- files -------------------------------------------------------------------------------
 def _write_json(path: Path, data) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -493,23 +558,33 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
     result = StudyResult(out, {}, {}, {}, [], [], 0.0)
     completed = interrupted = False
     try:
-        _flutter_phase(cases, out, executor, run_flutter, progress, result)
-        _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
-        completed = True
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
+        lock = StudyLock(out).__enter__()
+    except StudyError:
         if own_executor:
-            executor.close(interrupted=interrupted)
-        result.wall_seconds = time.perf_counter() - t0
-        _record_run(out, result, executor, scheduler, completed,
-                    _settings(cases, n_speeds))
-    if report:
-        from . import report as report_module
-        grid = case_grid()
-        result.report = report_module.write_report(out, grid_names=[c.name for c in grid],
-                                                   thickness=thickness, draw_figures=figures)
+            executor.close()
+        raise
+    try:
+        try:
+            _flutter_phase(cases, out, executor, run_flutter, progress, result)
+            _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
+            completed = True
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            if own_executor:
+                executor.close(interrupted=interrupted)
+            result.wall_seconds = time.perf_counter() - t0
+            _record_run(out, result, executor, scheduler, completed,
+                        _settings(cases, n_speeds))
+        if report:
+            from . import report as report_module
+            grid = case_grid()
+            result.report = report_module.write_report(
+                out, grid_names=[c.name for c in grid], thickness=thickness,
+                draw_figures=figures)
+    finally:
+        lock.__exit__(None, None, None)
     return result
 
 
@@ -752,6 +827,12 @@ def run(args) -> int:
         return 0
     selected = select_cases(grid, args.cases)
     thickness = _thickness(config_path)
+    with StudyLock(args.out):
+        return _study_command(args, grid, selected, thickness)
+
+
+def _study_command(args, grid, selected, thickness) -> int:
+    """The body of ``aefmu study`` once the arguments are checked and --out is claimed."""
     if args.reanalyse:
         return reanalyse_study(args.out, grid, thickness)
     if args.convergence is not None:

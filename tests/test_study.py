@@ -722,3 +722,22 @@ def test_an_interrupted_local_pool_stops_its_running_workers(tmp_path):
     assert time.perf_counter() - t0 < 30
     with pytest.raises(KeyboardInterrupt):
         future.result()
+
+
+def test_a_second_study_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):
+    import subprocess
+    import sys
+    cases = _grid_named("corotational-fixed-a0")
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / study.LOCK_NAME).write_text(f"{holder.pid}\n")
+        with pytest.raises(StudyError, match=rf"another aefmu study \(pid {holder.pid}\)"):
+            _run(cases, tmp_path)
+        assert not (tmp_path / "cases" / "corotational-fixed-a0").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: its lock is stale, taken over and released at the end
+    result = _run(cases, tmp_path)
+    assert result.ran == ["corotational-fixed-a0"]
+    assert not (tmp_path / study.LOCK_NAME).exists()
