@@ -710,6 +710,11 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
         inputs = _run_inputs(spec)
         changed = _changed_inputs(case_dir, inputs)
         kept = finished_summary(spec, case_dir) if not changed else None
+        if changed == ["down"] and not spec.down:
+            # ramped up and back down: its way up is this case's whole ramp (the down
+            # branch comes after it and is kept in the summary for the report)
+            kept = finished_summary(dataclasses.replace(spec, down=True), case_dir)
+            changed = [] if kept is not None else changed
         if kept is not None:
             result.cases[spec.name] = kept
             result.skipped.append(spec.name)

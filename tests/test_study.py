@@ -741,3 +741,18 @@ def test_a_second_study_on_the_same_folder_is_refused_and_a_stale_lock_taken_ove
     result = _run(cases, tmp_path)
     assert result.ran == ["corotational-fixed-a0"]
     assert not (tmp_path / study.LOCK_NAME).exists()
+
+
+def test_a_case_ramped_up_and_down_is_kept_by_a_study_of_the_way_up(tmp_path):
+    cases = _grid_named("corotational-fixed-a0")
+    both = [dataclasses.replace(c, down=True) for c in cases]
+    first = _run(both, tmp_path, run_case=recording_ramp)
+    assert first.ran == ["corotational-fixed-a0"]
+    up_only = _run(cases, tmp_path, run_case=recording_ramp)
+    assert up_only.ran == [] and up_only.skipped == ["corotational-fixed-a0"]
+    branches = {p["branch"] for p in up_only.cases["corotational-fixed-a0"]["points"]}
+    assert branches == {"up", "down"}
+    # the other way round the down branch is missing: run again
+    _run(cases, tmp_path / "up", run_case=recording_ramp)
+    again = _run(both, tmp_path / "up", run_case=recording_ramp)
+    assert again.ran == ["corotational-fixed-a0"]
