@@ -456,6 +456,12 @@ class StudyLock:
         except (OSError, ValueError, IndexError):
             return None
 
+    def _age(self) -> float:
+        try:
+            return time.time() - self.path.stat().st_mtime
+        except OSError:
+            return math.inf
+
     def __enter__(self) -> "StudyLock":
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -469,9 +475,12 @@ class StudyLock:
                 pid = self._holder()
                 if pid == os.getpid():
                     return self
-                if pid is not None and _process_alive(pid):
+                if pid is None and self._age() < 5.0:
+                    pid = -1                                 # just created, pid not written
+                if pid == -1 or (pid is not None and _process_alive(pid)):
                     raise StudyError(
-                        f"--out {self.path.parent}: another aefmu study (pid {pid}) is "
+                        f"--out {self.path.parent}: another aefmu study "
+                        f"({'starting' if pid == -1 else f'pid {pid}'}) is "
                         f"writing to this folder; wait for it, stop it, or use another "
                         f"--out (if no such study runs, delete {self.path})") from None
                 self.path.unlink(missing_ok=True)          # stale: its process is gone

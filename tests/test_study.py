@@ -756,3 +756,9 @@ def test_a_case_ramped_up_and_down_is_kept_by_a_study_of_the_way_up(tmp_path):
     _run(cases, tmp_path / "up", run_case=recording_ramp)
     again = _run(both, tmp_path / "up", run_case=recording_ramp)
     assert again.ran == ["corotational-fixed-a0"]
+
+
+def test_a_lock_being_created_is_not_taken_for_a_stale_one(tmp_path):
+    (tmp_path / study.LOCK_NAME).write_text("")      # created, its pid not yet written
+    with pytest.raises(StudyError, match="another aefmu study \\(starting\\)"):
+        _run(_grid_named("corotational-fixed-a0"), tmp_path)
