@@ -96,6 +96,16 @@ def tolerance(text: str) -> float:
     return value
 
 
+def damped_zeta(text: str) -> float | None:
+    """--damped-zeta: a damping ratio in (0, 0.2); 0 switches the rule off (None)."""
+    value = _number(text)
+    if value == 0:
+        return None
+    if not (math.isfinite(value) and 0 < value < 0.2):
+        raise argparse.ArgumentTypeError(f"{text} must lie in (0, 0.2), or be 0 (off)")
+    return value
+
+
 def alpha(text: str) -> float:
     try:
         return check_alpha(_number(text))

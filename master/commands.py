@@ -20,7 +20,7 @@ from .coupling import CRITERIA, METHODS, CouplingSettings
 from .errors import ConfigError
 from .predictors import PREDICTORS
 from . import arguments
-from .ramp import Progress, Ramp, RampOptions, load_run_options
+from .ramp import Progress, Ramp, RampOptions, load_run_options, saved_options
 
 DEFAULTS = {"tol": 1e-6, "method": "iqn-ils", "alpha": 0.0, "bc": "fixed",
             "theory": "corotational", "speeds": "20:24:2", "dwell": 1.0, "time": 1.0,
@@ -85,6 +85,11 @@ def add_parsers(subparsers, parents=()) -> None:
                            "(default 20:24:2, around the wing's flutter onset at 0 deg)")
     ramp.add_argument("--dwell", type=arguments.positive_float, default=DEFAULTS["dwell"],
                       metavar="S", help="longest hold at one speed, s (default 1)")
+    ramp.add_argument("--damped-zeta", type=arguments.damped_zeta, default=0.005,
+                      metavar="ZETA",
+                      help="end a hold once every mode fitted on the tip deflection has at "
+                           "least this damping ratio and the motion decays (default 0.005; "
+                           "0: hold until it decays below the floor or the dwell ends)")
     ramp.add_argument("--down", action="store_true",
                       help="after the highest speed, ramp back down the same speeds")
     ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",
@@ -146,12 +151,10 @@ def cmd_ramp(args) -> int:
         from .config import config_from_dict
         config = config_from_dict(saved["config"], f"{args.resume}/run.json")
         case = Case(**saved["case"])
-        options = dict(saved["options"])
-        options["speeds"] = tuple(options["speeds"])
         settings = dict(saved["settings"])
         if settings.get("floors") is not None:
             settings["floors"] = tuple(settings["floors"])
-        ramp = Ramp(config, case, RampOptions(**options), CouplingSettings(**settings),
+        ramp = Ramp(config, case, saved_options(saved), CouplingSettings(**settings),
                     args.resume, progress=Progress(),
                     start_equilibrium=saved["start_equilibrium"])
         return _report(ramp.run(resume=True), args, "ramp")
@@ -159,6 +162,7 @@ def cmd_ramp(args) -> int:
     case = Case(alpha_deg=args.alpha, bc=args.bc, theory=args.theory)
     options = RampOptions(speeds=args.speeds, down=args.down, dwell=args.dwell,
                           min_dwell=min(0.3, args.dwell), disturbance_pa=args.disturbance,
+                          damped_zeta=args.damped_zeta,
                           vtu=args.vtu)
     out = _out_folder(args, "ramp")
     ramp = Ramp(config, case, options, _settings(args), out,

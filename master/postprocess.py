@@ -358,7 +358,7 @@ def cycle_peaks(t, y, *, hysteresis: float | None = None,
 
 # --------------------------------------------------------------------------- steady state
 
-DECAYED, LCO, TRANSIENT = "decayed", "lco", "transient"
+DECAYED, DAMPED, LCO, TRANSIENT = "decayed", "damped", "lco", "transient"
 
 
 @dataclass(frozen=True)
@@ -388,6 +388,7 @@ def steady_state(t, y, *, decay_floor: float, lco_change: float,
 
     A slow decay that changes less than ``lco_change`` per cycle counts as a limit cycle:
     choose ``lco_change`` below the smallest decay per cycle that should count as decay.
+    (The ramp's fourth verdict, ``damped``, is :func:`damped_response`.)
     """
     t, y = _signal(t, y)
     floor = _positive("decay_floor", decay_floor)
@@ -412,8 +413,7 @@ def steady_state(t, y, *, decay_floor: float, lco_change: float,
         return SteadyState(TRANSIENT, amplitude, None, n, period, mean,
                            f"{n} complete cycles, {m} needed to judge a limit cycle")
     a = peaks.amplitude[-m:]
-    slope = np.polyfit(np.arange(m, dtype=float), np.log(np.maximum(a, 1e-300)), 1)[0]
-    change = float(np.expm1(slope))
+    change = amplitude_change_per_cycle(a)
     if abs(change) < change_tol:
         return SteadyState(LCO, amplitude, change, n, period, mean,
                            f"amplitude changes {change:+.2%} per cycle over the last {m} "
@@ -422,6 +422,13 @@ def steady_state(t, y, *, decay_floor: float, lco_change: float,
     return SteadyState(TRANSIENT, amplitude, change, n, period, mean,
                        f"amplitude {word} {abs(change):.2%} per cycle over the last {m} "
                        f"cycles (limit {change_tol:.2%})")
+
+
+def amplitude_change_per_cycle(a: np.ndarray) -> float:
+    """Relative change per cycle of the amplitudes a (k >= 2,) from a least-squares line
+    through log a against cycle number."""
+    slope = np.polyfit(np.arange(a.size, dtype=float), np.log(np.maximum(a, 1e-300)), 1)[0]
+    return float(np.expm1(slope))
 
 
 # --------------------------------------------------------------------------- frequency
@@ -901,6 +908,70 @@ def critical_pole(fit: "DampingFit", damping_limit: float = 0.2,
     if not candidates:
         return None
     return max(candidates, key=lambda q: q.energy_fraction)
+
+
+@dataclass(frozen=True)
+class DampedResponse:
+    """:func:`damped_response`'s verdict and the numbers behind it."""
+
+    damped: bool
+    zeta_min: float | None           # least damping ratio of the two fits (None: no mode)
+    change_per_cycle: float | None   # of the velocity's amplitude, last cycles
+    reason: str
+
+
+def _least_damping(t: np.ndarray, y: np.ndarray, damping_limit: float,
+                   min_energy: float) -> float | None:
+    try:
+        fit = fit_damping(t, y)
+    except PostprocessError:
+        return None
+    zetas = [q.damping_ratio for q in fit.poles if q.frequency_hz > 0.0
+             and abs(q.damping_ratio) < damping_limit and q.energy_fraction >= min_energy]
+    return min(zetas) if zetas else None
+
+
+def damped_response(t, y, v, *, zeta_min: float, cycles: int = 8,
+                    damping_limit: float = 0.2, min_energy: float = 0.02) -> DampedResponse:
+    """Whether a transient is damped: safely decaying, so that holding it on tells nothing
+    more. t (n,) s uniformly sampled; y (n,) a displacement; v (n,) its velocity.
+
+    Damped when both
+    - every oscillatory mode of matrix-pencil fits of y (:func:`fit_damping`) with
+      |ζ| < ``damping_limit`` and at least ``min_energy`` of the energy has ζ >=
+      ``zeta_min``, fitted over the whole record and over its last half (a mode that
+      grows, or one too weak at first to be fitted, shows in the later fit), and
+    - the amplitude of v over its last ``cycles`` cycles (3 at least) falls by at least
+      π ζ_min per cycle, half the decrement of a mode at ζ_min: a response settling onto
+      a limit cycle after a speed step fits as decaying modes, but its amplitude stays.
+
+    A decay that is not damped this way (a mode near neutral, a fit that finds nothing)
+    is left to the other verdicts of :func:`steady_state`."""
+    t, y = _signal(t, y)
+    v = _signal(t, v, name="v")[1]
+    zeta_min = _positive("zeta_min", zeta_min)
+    try:
+        a = cycle_peaks(t, v).amplitude[-int(cycles):]
+    except PostprocessError:
+        a = np.empty(0)
+    if a.size < 3:
+        return DampedResponse(False, None, None, f"{a.size} cycles of v, 3 needed")
+    change = amplitude_change_per_cycle(a)
+    if change > -np.pi * zeta_min:
+        return DampedResponse(False, None, change, f"amplitude changes {change:+.2%} per "
+                              f"cycle, not a decay of {np.pi * zeta_min:.2%} or more")
+    late = t >= t[0] + 0.5 * (t[-1] - t[0])
+    zetas = [_least_damping(t, y, damping_limit, min_energy),
+             _least_damping(t[late], y[late], damping_limit, min_energy)]
+    if any(z is None for z in zetas):
+        return DampedResponse(False, None, change, "no lightly damped mode fitted")
+    least = min(zetas)
+    if least < zeta_min:
+        return DampedResponse(False, least, change, f"a mode at damping ratio {least:.4f} "
+                              f"(below {zeta_min:g})")
+    return DampedResponse(True, least, change,
+                          f"damped: every fitted mode at damping ratio >= {least:.4f} "
+                          f"(>= {zeta_min:g}), amplitude {change:+.2%} per cycle")
 
 
 def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,

@@ -9,11 +9,14 @@ is held until the response is steady, then the speed steps to the next one:
   below flutter as well as above;
 * the hold ends when the tip velocity has **decayed** below ``decay_floor_vz`` (default
   5 mm/s; the pulse's response starts at a few cm/s, an LCO of this wing has tenths of
-  m/s), or has settled into an **LCO** whose amplitude changes by less than
-  ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles`` (default 8)
-  cycles with a tip velocity amplitude of at least ``lco_floor_vz`` (default 5 cm/s), or
-  after ``dwell`` seconds (default 2 s); near the onset, where a response changes by
-  less than 0.5 % per cycle and stays small, the hold runs to ``dwell``;
+  m/s), or is **damped**: every mode fitted on the tip deflection has a damping ratio of
+  at least ``damped_zeta`` (default 0.005), over the whole hold and over its second half,
+  and the tip velocity's amplitude falls (:func:`master.postprocess.damped_response`;
+  None switches this off), or has settled into an **LCO** whose amplitude changes by
+  less than ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles``
+  (default 8) cycles with a tip velocity amplitude of at least ``lco_floor_vz`` (default
+  5 cm/s), or after ``dwell`` seconds (default 2 s); near the onset, where the flutter
+  mode's damping is below 0.005 and the response stays small, the hold runs to ``dwell``;
   no verdict is taken before ``min_dwell`` (default 0.3 s);
 * with ``down`` the speeds are run again from the highest back to the lowest (the
   ``down`` branch), to find LCO hysteresis as wind-tunnel tests do.
@@ -67,6 +70,7 @@ class RampOptions:
     lco_floor_vz: float = 5e-2
     lco_change: float = 0.005
     lco_cycles: int = 8
+    damped_zeta: float | None = 0.005
     disturbance_pa: float = 2.0
     disturbance_s: float = 0.01
     check_interval: float = 0.1
@@ -82,6 +86,10 @@ class RampOptions:
                 raise ConfigError(f"{name} = {value!r}: must be a finite number > 0")
         if not (isinstance(self.lco_cycles, int) and self.lco_cycles >= 2):
             raise ConfigError(f"lco_cycles = {self.lco_cycles!r}: must be an integer >= 2")
+        if self.damped_zeta is not None and not (
+                isinstance(self.damped_zeta, (int, float)) and 0.0 < self.damped_zeta < 0.2):
+            raise ConfigError(f"damped_zeta = {self.damped_zeta!r}: must lie in (0, 0.2), or "
+                              f"be None (off)")
         if self.min_dwell > self.dwell:
             raise ConfigError(f"min_dwell = {self.min_dwell} s must not exceed dwell = "
                               f"{self.dwell} s")
@@ -155,6 +163,10 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         return point
     point["state"] = numbers.pop("verdict")
     point.update(numbers)
+    if point["state"] == "transient":
+        damped = _damped(ta_u, channels["tip_uz"], channels["tip_vz"], options)
+        if damped is not None and damped.damped:
+            point["state"], point["steady_reason"] = "damped", damped.reason
     if point["state"] == "decayed" and (point["damping_ratio"] or 0.0) < 0.0:
         point["state"] = "transient"            # below the floor, but growing
         point["steady_reason"] += "; but the fitted mode grows"
@@ -167,14 +179,22 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
     return point
 
 
+def _damped(t: np.ndarray, uz: np.ndarray, vz: np.ndarray,
+            options: RampOptions) -> pp.DampedResponse | None:
+    """:func:`master.postprocess.damped_response` of a hold's uniformly resampled tip
+    records after the pulse; None where the rule is off or the record too short."""
+    if options.damped_zeta is None:
+        return None
+    return _safe(pp.damped_response, t, uz, vz, zeta_min=options.damped_zeta,
+                 cycles=options.lco_cycles)
+
+
 def _growing(t: np.ndarray, y: np.ndarray, cycles: int = 4) -> bool:
     """Whether the per-cycle amplitude of the last ``cycles`` cycles grows."""
     peaks = _safe(pp.cycle_peaks, t, y)
     if peaks is None or peaks.amplitude.size < 3:
         return False
-    a = peaks.amplitude[-cycles:]
-    slope = np.polyfit(np.arange(a.size, dtype=float), np.log(np.maximum(a, 1e-300)), 1)[0]
-    return bool(slope > 0.0)
+    return pp.amplitude_change_per_cycle(peaks.amplitude[-cycles:]) > 0.0
 
 
 def _safe(fn, *args, **kwargs):
@@ -434,13 +454,14 @@ class Ramp:
             t = h.array("t", first)
             elapsed = run.t - t_start
             if elapsed >= o.min_dwell - 1e-12:
-                verdict = self._verdict(t, h.array("tip_vz", first), t_start)
+                verdict = self._verdict(t, h.array("tip_vz", first),
+                                        h.array("tip_uz", first), t_start)
             if self.progress:
                 it = h.array("iterations", first)
                 self.progress.report(run.t, U, branch, float(np.mean(it)) if len(it) else 0.0,
                                      self._done_sim(), note=verdict if verdict != "transient"
                                      else "")
-            if verdict in ("decayed", "lco") or elapsed >= o.dwell - 1e-12:
+            if verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12:
                 break
             next_check += o.check_interval
         coupling.external_pressure = None
@@ -453,7 +474,7 @@ class Ramp:
     def _done_sim(self) -> float:
         return float(self.history.columns["t"][-1]) if len(self.history) else 0.0
 
-    def _verdict(self, t: np.ndarray, vz: np.ndarray, t_start: float) -> str:
+    def _verdict(self, t: np.ndarray, vz: np.ndarray, uz: np.ndarray, t_start: float) -> str:
         o = self.options
         after = t >= t_start + o.disturbance_s - 1e-12
         if after.sum() < 32:
@@ -462,6 +483,12 @@ class Ramp:
                        lco_change=o.lco_change, min_cycles=o.lco_cycles)
         if result is None:
             return "transient"
+        if result.verdict == "transient" and o.damped_zeta is not None:
+            # as summarize_point judges it: on the records resampled onto the base step
+            ta, uz_u = pp.resample_uniform(t[after], uz[after])
+            damped = _damped(ta, uz_u, pp.resample_uniform(t[after], vz[after])[1], o)
+            if damped is not None and damped.damped:
+                return "damped"
         if result.verdict == "decayed" and _growing(t[after], vz[after]):
             return "transient"              # small, but growing: not decayed
         if result.verdict == "lco" and result.amplitude < o.lco_floor_vz:
@@ -508,9 +535,7 @@ def reanalyse(out: Path) -> dict:
     if not (out / "run.json").is_file():
         raise ConfigError(f"{out}: not a ramp output folder (no run.json); cannot re-analyse")
     saved = load_run_options(out)
-    options = dict(saved["options"])
-    options["speeds"] = tuple(options["speeds"])
-    options = RampOptions(**options)
+    options = saved_options(saved)
     thickness = float(saved["config"]["material"]["thickness"])
     try:
         old_points = json.loads((out / "points.json").read_text())
@@ -536,6 +561,15 @@ def reanalyse(out: Path) -> dict:
     write_json(out / "points.json", points)
     write_json(out / "summary.json", summary)
     return summary
+
+
+def saved_options(saved: dict) -> RampOptions:
+    """The RampOptions of a ``run.json`` (:func:`load_run_options`); a run recorded before
+    ``damped_zeta`` existed held every decaying response on, and keeps doing so."""
+    options = dict(saved["options"])
+    options["speeds"] = tuple(options["speeds"])
+    options.setdefault("damped_zeta", None)
+    return RampOptions(**options)
 
 
 def load_run_options(out: Path) -> dict:

@@ -118,6 +118,7 @@ class CaseSpec:
     tol: float = 1e-6
     method: str = "iqn-ils"
     modes: int = 16
+    damped_zeta: float | None = 0.005
     resume: bool = False
     onset_source: str = ""
 
@@ -225,7 +226,7 @@ def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
     out_dir = Path(out_dir)
     config = load_config(spec.config_path)
     options = RampOptions(speeds=spec.speeds, down=spec.down, dwell=spec.dwell,
-                          min_dwell=min(0.3, spec.dwell))
+                          min_dwell=min(0.3, spec.dwell), damped_zeta=spec.damped_zeta)
     resume = spec.resume
     if resume:
         saved = json.loads((out_dir / "run.json").read_text()) \

@@ -218,6 +218,8 @@ def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
                           (["ramp", "--dwell", "0"], "--dwell: 0 must be a finite number"),
                           (["run", "--time", "-1"], "--time: -1 must be a finite number"),
                           (["ramp", "--method", "newton"], "invalid choice: 'newton'"),
+                          (["ramp", "--damped-zeta", "0.3"],
+                           "--damped-zeta: 0.3 must lie in (0, 0.2), or be 0 (off)"),
                           (["ramp", "--frobnicate"], "unrecognized arguments")):
         with pytest.raises(SystemExit) as exit_info:
             main(argv + ["--out", str(tmp_path / "never")])

@@ -7,8 +7,9 @@ import json
 
 import numpy as np
 import pytest
-
 from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
+
+from master import postprocess as pp
 from master.case import Case
 from master.coupling import CouplingSettings
 from master.flutter import flutter
@@ -41,3 +42,21 @@ def test_ramp_onset_agrees_with_the_linearised_analysis(shell_fmu, aero_fmu, tmp
     assert again == ramp
     points = json.loads((tmp_path / "ramp" / "points.json").read_text())
     assert all(p["reanalysed"] for p in points)
+
+
+def test_a_weak_near_neutral_mode_keeps_a_decaying_hold_on(shell_fmu, aero_fmu,  # noqa: F811
+                                                           tmp_path):
+    # 12 m/s on the coarse wing: the dominant 5 Hz and 16 Hz responses decay fast, but a
+    # weak 38.6 Hz mode (about 2 % of the deflection's energy, but it keeps the tip velocity
+    # from decaying) has ζ ~ 0.001: the hold is not cut short
+    Ramp(TEST_CONFIG, Case(alpha_deg=0.0), RampOptions(speeds=(12.0,), dwell=0.5),
+         CouplingSettings(tol=1e-6), tmp_path / "ramp",
+         fmus={"shell_structure": shell_fmu, "vlm_aero": aero_fmu}).run()
+    (point,) = json.loads((tmp_path / "ramp" / "points.json").read_text())
+    assert point["state"] == "transient" and point["damping_ratio"] > 0.005
+    assert point["t_end"] - point["t_start"] == pytest.approx(0.5, abs=1e-9)
+    history = np.load(tmp_path / "ramp" / "history.npz")
+    after = history["t"] > 0.01
+    verdict = pp.damped_response(history["t"][after], history["tip_uz"][after],
+                                 history["tip_vz"][after], zeta_min=0.005)
+    assert not verdict.damped

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from master import postprocess as pp
+from master.errors import ConfigError
 from master.postprocess import PostprocessError
 
 
@@ -178,6 +179,59 @@ def test_steady_state_verdicts_on_a_decay():
     s = pp.steady_state(t, y, decay_floor=1e-5, lco_change=0.01)
     assert s.verdict == "decayed" and s.amplitude < 1e-5
     assert s.mean == pytest.approx(-3e-3, abs=1e-6)
+
+
+def _pulse_response(t, modes):
+    """Sum of damped sinusoids (f Hz, ζ, amplitude) and its exact time derivative."""
+    y, v = np.zeros_like(t), np.zeros_like(t)
+    for f, zeta, amplitude in modes:
+        wn = 2.0 * np.pi * f / np.sqrt(1.0 - zeta ** 2)
+        s = complex(-zeta * wn, 2.0 * np.pi * f)
+        z = amplitude * np.exp(s * t)
+        y, v = y + z.real, v + (s * z).real
+    return y, v
+
+
+def test_damped_response_of_two_decaying_modes():
+    t = np.arange(0.0, 0.5, 5e-4)
+    y, v = _pulse_response(t, [(16.0, 0.011, 1e-3), (45.0, 0.05, 4e-4)])
+    r = pp.damped_response(t, y, v, zeta_min=0.005)
+    assert r.damped and r.zeta_min == pytest.approx(0.011, rel=1e-6)
+    assert r.change_per_cycle < -np.pi * 0.005
+    # the rule's threshold is a damping ratio, not a decay of the sum
+    assert not pp.damped_response(t, y, v, zeta_min=0.02).damped
+
+
+def test_damped_response_sees_a_neutral_mode_under_a_decaying_one():
+    # a strongly damped response that hides a small near-neutral flutter mode: the sum
+    # decays for the first cycles, but the fit finds the mode at ζ = 0.0005
+    t = np.arange(0.0, 0.5, 5e-4)
+    y, v = _pulse_response(t, [(14.0, 0.06, 1e-3), (16.0, 0.0005, 2e-4)])
+    a = pp.cycle_peaks(t, v).amplitude[-8:]
+    assert pp.amplitude_change_per_cycle(a) < -0.02
+    r = pp.damped_response(t, y, v, zeta_min=0.005)
+    assert not r.damped and r.zeta_min == pytest.approx(0.0005, abs=1e-5)
+    assert "0.0005" in r.reason
+
+
+def test_damped_response_of_a_limit_cycle_settling_after_a_speed_step():
+    # an LCO stepping to a new amplitude: the envelope relaxes as a damped mode would,
+    # but the velocity amplitude stays
+    t = np.arange(0.0, 0.5, 5e-4)
+    envelope = 1e-3 * (1.0 + 0.05 * np.exp(-t / 0.2))
+    y = envelope * np.sin(2 * np.pi * 16.0 * t)
+    v = np.gradient(y, t)
+    r = pp.damped_response(t, y, v, zeta_min=0.005)
+    assert not r.damped and "not a decay" in r.reason
+
+
+def test_damped_response_needs_cycles_and_a_valid_threshold():
+    t = np.arange(0.0, 0.1, 5e-4)
+    y, v = _pulse_response(t, [(16.0, 0.02, 1e-3)])
+    r = pp.damped_response(t, y, v, zeta_min=0.005)
+    assert not r.damped and "3 needed" in r.reason
+    with pytest.raises(pp.PostprocessError, match="zeta_min"):
+        pp.damped_response(t, y, v, zeta_min=0.0)
 
 
 def test_steady_state_of_growth_to_a_limit_cycle():
@@ -521,6 +575,33 @@ def test_a_steady_oscillation_below_the_lco_floor_is_not_an_lco():
     np.testing.assert_allclose(large["tip_vz_amplitude"], 0.5, rtol=1e-6)
     assert small["state"] == "transient" and small["tip_vz_amplitude"] is None
     assert "below the LCO floor 0.05 m/s" in small["steady_reason"]
+
+
+def test_a_hold_of_well_damped_modes_is_summarised_as_damped():
+    from master.ramp import RampOptions, summarize_point
+    h = 1.6e-3
+    t = np.arange(5e-4, 0.6 + 2.5e-4, 5e-4)
+
+    def point(modes, **options):
+        uz, vz = _pulse_response(t, modes)
+        tips = {"tip_uz": 0.01 + uz, "tip_vz": vz, "tip_ux": 0.0 * t, "tip_uy": 0.1 * uz}
+        return summarize_point(t, tips, 20.0, "up", h, 0.0, RampOptions(**options),
+                               np.full(t.size, 3), np.zeros(t.size))
+
+    damped_hold = point([(16.0, 0.011, 1e-3), (45.0, 0.05, 4e-4)])
+    assert damped_hold["state"] == "damped"
+    assert "every fitted mode at damping ratio >= 0.0110" in damped_hold["steady_reason"]
+    assert damped_hold["damping_ratio"] == pytest.approx(0.011, rel=1e-6)
+    # off, or with a near-neutral mode under the decaying one: held on
+    assert point([(16.0, 0.011, 1e-3)], damped_zeta=None)["state"] == "transient"
+    assert point([(14.0, 0.06, 1e-3), (16.0, 0.0005, 2e-4)])["state"] == "transient"
+
+
+def test_ramp_options_refuse_a_bad_damped_zeta():
+    from master.ramp import RampOptions
+    for bad in (0.0, 0.2, -0.01, "0.01"):
+        with pytest.raises(ConfigError, match="damped_zeta"):
+            RampOptions(damped_zeta=bad)
 
 
 def _ramp_points(rows):
