@@ -254,7 +254,11 @@ class AeroelasticSystem:
         left = np.vstack([self.BD, self.Brho, te_rows])
         left_inv = scipy.linalg.lu_solve(ops.lu_b, left.T, trans=1).T
         self._n = n
-        self._LW = (left_inv @ self.A_w).reshape(len(left), self.n_rows, n_s)
+        # (rows n_s, wake rows): the sum over wake rows as one real matrix product per
+        # real and imaginary part (a tensordot with the complex weights copies and
+        # upcasts the whole array each call)
+        self._LW = np.ascontiguousarray((left_inv @ self.A_w).reshape(
+            len(left), self.n_rows, n_s).transpose(0, 2, 1)).reshape(-1, self.n_rows)
         self._LR = left_inv @ self.R
         self._k = np.arange(1, self.n_rows + 1)
 
@@ -265,7 +269,7 @@ class AeroelasticSystem:
         n = self._n
         k = self._k
         w = z ** (-k.astype(float))
-        Y = np.tensordot(self._LW, w, axes=(1, 0))                        # (rows, n_s)
+        Y = self._wake_sum(w)                                             # (rows, n_s)
         c = 1.0 - 1.0 / z
         cap = np.eye(self.ops.n_s) + Y[2 * n:]
         Z = np.linalg.solve(cap, self._LR[2 * n:])
@@ -273,12 +277,16 @@ class AeroelasticSystem:
         F = self._LR[:n] + c * self._LR[n:2 * n] - YBc @ Z
         if not derivative:
             return F
-        dY = np.tensordot(self._LW, -k * w / z, axes=(1, 0))
+        dY = self._wake_sum(-k * w / z)
         dc = 1.0 / (z * z)
         dZ = -np.linalg.solve(cap, dY[2 * n:] @ Z)
         dF = (dc * self._LR[n:2 * n] - (dY[:n] + c * dY[n:2 * n] + dc * Y[n:2 * n]) @ Z
               - YBc @ dZ)
         return F, dF
+
+    def _wake_sum(self, w: np.ndarray) -> np.ndarray:
+        """sum_k LW[:, k, :] w_k (rows, n_s) for complex weights w (wake rows,)."""
+        return (self._LW @ w.real + 1j * (self._LW @ w.imag)).reshape(-1, self.ops.n_s)
 
     def T(self, z: complex, aero_scale: float = 1.0, derivative: bool = False):
         """The nonlinear eigenproblem matrix T(z) (3 n_m, 3 n_m) (and dT/dz)."""
@@ -300,29 +308,32 @@ class AeroelasticSystem:
         """Eigenvalue near z0 -> (z, right eigenvector x (3 n_m), relative residual).
 
         Successive linear problems: T(z_k) x = theta T'(z_k) x, z_(k+1) = z_k - theta with
-        the theta nearest 0 (quadratic convergence).
+        the theta nearest 0 (quadratic convergence). Only the eigenvalues of each linear
+        problem are needed (those of T'^-1 T, the standard problem, about 2.5x cheaper than
+        the generalised one with vectors); the eigenvector is the null vector of T(z) at
+        the converged z, the right singular vector of its smallest singular value.
         """
         z = complex(z0)
-        x = None
         previous = math.inf
         for _ in range(max_iterations):
             T0, dT = self.T(z, aero_scale, derivative=True)
-            theta, X = scipy.linalg.eig(T0, dT)
+            try:
+                theta = scipy.linalg.eigvals(np.linalg.solve(dT, T0))
+            except np.linalg.LinAlgError:
+                theta = scipy.linalg.eigvals(T0, dT)
             ok = np.isfinite(theta)
             if not ok.any():
                 raise FlutterError(f"U = {self.U} m/s: the eigenvalue iteration from "
                                    f"z = {z0:.6g} broke down")
             k = np.flatnonzero(ok)[np.argmin(np.abs(theta[ok]))]
             z = z - theta[k]
-            x = X[:, k]
             step = abs(theta[k])
             # converged, or stalled at round-off (no longer quadratic)
             if step <= tol * max(abs(z), 1.0) or (step < 1e-9 and step > 0.1 * previous):
                 break
             previous = step
-        T0 = self.T(z, aero_scale)
-        smin = np.linalg.svd(T0, compute_uv=False)[-1]
-        return z, x / np.linalg.norm(x), float(smin / np.linalg.norm(T0, 2))
+        _, sv, vh = np.linalg.svd(self.T(z, aero_scale))
+        return z, vh[-1].conj(), float(sv[-1] / sv[0])
 
     # -- time domain (the full state; used for checks and small meshes) -----------------
     def state_size(self) -> int:
@@ -548,6 +559,7 @@ class FlutterAnalysis:
         self._flat: ModalStructure | None = None
         # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
         self._solved: list[tuple[StaticSolution, ModalStructure]] = []
+        self.n_points_solved = 0      # speed points solved (grid, halvings, refinement)
 
     def system(self, U: float) -> tuple[AeroelasticSystem, StaticSolution]:
         """The linear system about the equilibrium at speed U (m/s)."""
@@ -570,6 +582,7 @@ class FlutterAnalysis:
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 
     def point(self, U: float, previous: SpeedPoint | None, guess=None) -> SpeedPoint:
+        self.n_points_solved += 1
         system, static = self.system(U)
         if previous is None:
             z, x, shapes, res = initial_branches(system)
