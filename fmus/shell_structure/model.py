@@ -149,6 +149,11 @@ def _single_precision_factor(K: sp.csc_matrix) -> _SinglePrecisionLU | None:
     return lu if np.isfinite(error) and error < SINGLE_PRECISION_ERROR else None
 
 
+#: largest error of the symmetric-mode factor's solve of a probe of ones (K x = 1) that
+#: is taken for round-off rather than a breakdown of its diagonal pivots
+SYMMETRIC_MODE_ERROR = 1e-6
+
+
 def factorize(K: sp.csc_matrix, single: bool = False):
     """LU of an iteration matrix; with ``single``, in single precision where that is
     accurate enough.
@@ -156,8 +161,13 @@ def factorize(K: sp.csc_matrix, single: bool = False):
     The Newmark iteration matrix is symmetric up to the small follower-load and
     geometric asymmetries and has a strong diagonal, so SuperLU's symmetric mode (minimum
     degree on A + A^T, diagonal pivots) is tried first: about half the fill of the default
-    COLAMD ordering and a 40 % faster solve on the wing. A factor that does not solve its
-    own matrix to 1e-8 falls back to the default, pivoting factorization.
+    COLAMD ordering and a 40 % faster solve on the wing. A factor that breaks down
+    (its solve of a probe errs by more than SYMMETRIC_MODE_ERROR, or SuperLU fails)
+    falls back to the default, pivoting factorization. That bound catches a failed
+    diagonal pivot, not round-off: on the static tangent of the wing at 4 deg and 25 m/s
+    (no mass term, condition number of order 1e9) the symmetric factor errs by 4.5e-8
+    and the pivoting one by 9.0e-8, with 70 % more fill (a bound of 1e-8 used to reject
+    the better factor there).
 
     The factor only drives the modified Newton iteration (convergence is judged on the
     float64 residual), and a stale matrix already errs by far more than single precision
@@ -176,7 +186,7 @@ def factorize(K: sp.csc_matrix, single: bool = False):
                        options=dict(SymmetricMode=True))
         probe = np.ones(K.shape[0])
         error = np.abs(K @ lu.solve(probe) - probe).max()
-        if np.isfinite(error) and error < 1e-8:
+        if np.isfinite(error) and error < SYMMETRIC_MODE_ERROR:
             return lu
     except RuntimeError:
         pass
