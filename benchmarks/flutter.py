@@ -26,8 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import machine_info  # noqa: E402
 
 
-def timed(module, name: str, seconds: dict, label: str) -> None:
-    """Replace module.name by a wrapper adding its wall time to seconds[label]."""
+def timed(module, name: str, seconds: dict, label: str, calls: dict | None = None) -> None:
+    """Replace module.name by a wrapper adding its wall time to seconds[label] (and its
+    calls to calls[label])."""
     function = getattr(module, name)
 
     def wrapper(*args, **kwargs):
@@ -36,6 +37,8 @@ def timed(module, name: str, seconds: dict, label: str) -> None:
             return function(*args, **kwargs)
         finally:
             seconds[label] += time.perf_counter() - t0
+            if calls is not None:
+                calls[label] += 1
     setattr(module, name, wrapper)
 
 
@@ -57,6 +60,8 @@ def main() -> None:
     from master.config import config_from_dict
 
     seconds: dict[str, float] = defaultdict(float)
+    calls: dict[str, int] = defaultdict(int)
+    timed(fl.FlutterAnalysis, "point", defaultdict(float), "point", calls)
     timed(fl, "static_aeroelastic", seconds, "static_equilibrium")
     timed(fl, "wing_structure", seconds, "modal_basis")
     timed(fl.AeroelasticSystem, "__init__", seconds, "system_setup")
@@ -69,7 +74,7 @@ def main() -> None:
         setup = time.perf_counter() - t0
         result = analysis.run(parse_speeds(args.speeds))
         wall = time.perf_counter() - t0
-    n_points = analysis.n_points_solved
+    n_points = calls["point"]
     print(json.dumps({
         "benchmark": "flutter",
         "machine": machine_info(),

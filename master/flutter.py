@@ -559,7 +559,6 @@ class FlutterAnalysis:
         self._flat: ModalStructure | None = None
         # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
         self._solved: list[tuple[StaticSolution, ModalStructure]] = []
-        self.n_points_solved = 0      # speed points solved (grid, halvings, refinement)
 
     def system(self, U: float) -> tuple[AeroelasticSystem, StaticSolution]:
         """The linear system about the equilibrium at speed U (m/s)."""
@@ -582,7 +581,6 @@ class FlutterAnalysis:
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 
     def point(self, U: float, previous: SpeedPoint | None, guess=None) -> SpeedPoint:
-        self.n_points_solved += 1
         system, static = self.system(U)
         if previous is None:
             z, x, shapes, res = initial_branches(system)
