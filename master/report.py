@@ -715,7 +715,8 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += [f"Cases: {statuses.count('finished')} finished, {statuses.count('failed')} failed, "
           f"{statuses.count('incomplete')} incomplete; "
           f"{sum(1 for v in data['flutter'].values() if v[1] is None)} linearised flutter "
-          f"analyses. Total wall time {results['wall_seconds']:.0f} s.", ""]
+          f"analyses behind the ramps (the flutter-only cases are among the cases). Total "
+          f"wall time {results['wall_seconds']:.0f} s.", ""]
     L += _resolution(data)
     L += ["## The paper's claims", "",
           "Each verdict is computed from the numbers with the criterion shown.", ""]

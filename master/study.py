@@ -738,8 +738,9 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
         case_dir.mkdir(parents=True, exist_ok=True)
         _write_json(case_dir / "spec.json", dataclasses.asdict(spec))
         _write_json(case_dir / "inputs.json", inputs)
+        resumed = " (resumed from its checkpoint if these FMU builds saved it)"
         note = (f"{len(spec.speeds)} speeds {spec.speeds[0]:g}..{spec.speeds[-1]:g} m/s"
-                f"{' (resumed)' if resume else ''}")
+                f"{resumed if resume else ''}")
         tasks.append((spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
 
     def done(name, r):
