@@ -560,6 +560,31 @@ def lco_amplitude(t, y, *, n_cycles: int = 3) -> LcoAmplitude:
                         spread=float(np.ptp(a) / amp) if amp > 0 else 0.0)
 
 
+def harmonic_amplitudes(t, y, frequency_hz: float, *, n_cycles: int = 3,
+                        n_harmonics: int = 3) -> np.ndarray:
+    """Amplitudes (n_harmonics,) of the harmonics k f, k = 1..n_harmonics, of y over the
+    last ``n_cycles`` periods 1/f of the record, by least squares on a mean plus the
+    harmonics (unit of y). t (n,) s; y (n,); f in Hz, the limit cycle's frequency.
+
+    An LCO's peak amplitude (:func:`lco_amplitude`) counts every harmonic; the first one
+    is the 16 Hz cycle itself. Of a periodic y with the given f and no harmonic above
+    n_harmonics the fit is exact; other content (a second frequency) shows in it by its
+    leakage into the harmonics over a window of n_cycles periods."""
+    t, y = _signal(t, y)
+    f = _positive("frequency_hz", frequency_hz)
+    m = int(_positive("n_cycles", n_cycles, integer=True))
+    k = np.arange(1, int(_positive("n_harmonics", n_harmonics, integer=True)) + 1)
+    window = t >= t[-1] - m / f
+    if t[-1] - t[0] < m / f * (1.0 - 1e-9) or window.sum() < 4 * k.size + 2:
+        raise PostprocessError(f"the record ({t[-1] - t[0]:.4g} s) is shorter than "
+                               f"n_cycles = {m} periods of {f:.4g} Hz")
+    tw = t[window] - t[window][0]
+    phase = 2.0 * np.pi * f * tw[:, None] * k[None, :]
+    basis = np.hstack([np.ones((tw.size, 1)), np.cos(phase), np.sin(phase)])
+    c = np.linalg.lstsq(basis, y[window], rcond=None)[0]
+    return np.hypot(c[1:k.size + 1], c[k.size + 1:])
+
+
 def growth_window(t, y, *, max_fraction: float = 0.5) -> slice:
     """Samples of a growing record before its amplitude reaches max_fraction of its maximum.
 
@@ -992,6 +1017,10 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
     - ``inplane_frequency_hz``: dominant frequency of the larger in-plane tip motion
       (u_x or u_y) over the same cycles, limit cycles only;
     - ``inplane_component``: "ux" or "uy", the one used;
+    - ``tip_vz_harmonics`` (m/s): amplitudes of the first three harmonics of v_z at
+      ``frequency_hz`` over the last ``n_cycles`` cycles (:func:`harmonic_amplitudes`),
+      limit cycles only; the first is the LCO's own 16 Hz motion, the peak amplitude
+      adds what rides on it;
     - ``damping_ratio``: matrix-pencil fit of the tip deflection over the part of the
       dwell before its amplitude reaches 0.2 of its maximum for a limit cycle
       (:func:`growth_window`), over the whole dwell otherwise; the pole of
@@ -1022,6 +1051,7 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
              "tip_uz_amplitude_over_h": None,
              "frequency_hz": mode.frequency_hz if mode else None,
              "inplane_frequency_hz": None, "inplane_component": None,
+             "tip_vz_harmonics": None,
              "damping_ratio": mode.damping_ratio if mode else None}
     if state.verdict != LCO:
         return point
@@ -1038,4 +1068,9 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
         inplane_frequency_hz=_or_none("in-plane frequency", dominant_frequency, t[tail],
                                       inplane[1][tail]),
         inplane_component=inplane[0])
+    if point["frequency_hz"]:
+        harmonics = _or_none("v_z harmonics", harmonic_amplitudes, t, vz,
+                             point["frequency_hz"], n_cycles=n_cycles)
+        point["tip_vz_harmonics"] = None if harmonics is None else [float(a) for a in
+                                                                    harmonics]
     return point

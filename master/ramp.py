@@ -133,7 +133,8 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
                     t_start: float, options: RampOptions, iterations: np.ndarray,
                     rejections: np.ndarray) -> dict:
     """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
-    ``state``, ``steady_reason``, ``inplane_component``, ``t_start`` and ``t_end``).
+    ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``, ``t_start``
+    and ``t_end``).
 
     The samples after the disturbance pulse are resampled onto the base step first:
     rejected steps leave a record with halved steps in places.
@@ -141,7 +142,7 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
     point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
              "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
              "frequency_hz": None, "inplane_frequency_hz": None, "inplane_component": None,
-             "damping_ratio": None,
+             "tip_vz_harmonics": None, "damping_ratio": None,
              "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
              "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
              "t_end": float(t[-1]) if len(t) else t_start}
@@ -176,6 +177,7 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         point["steady_reason"] += (f"; but the amplitude is below the LCO floor "
                                    f"{options.lco_floor_vz:g} m/s")
         point["tip_vz_amplitude"] = point["tip_uz_amplitude_over_h"] = None
+        point["tip_vz_harmonics"] = None
     return point
 
 

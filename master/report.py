@@ -119,16 +119,20 @@ def collect(out: Path, grid_names=None) -> dict:
                 data = _read(path)
                 if isinstance(data, dict):
                     flutter[path.stem] = (data, None)
-    states = {}
+    states, harmonics = {}, {}
     for name, (status, summary, _, _) in cases.items():
         points = _read(out / "cases" / name / "points.json") if summary else None
         if isinstance(points, list) and len(points) == len(summary["points"]) and all(
                 isinstance(p, dict) and p.get("U") == q["U"]
                 for p, q in zip(points, summary["points"])):
             states[name] = [p.get("state") for p in points]
+            harmonics[name] = [(p["U"], p.get("branch", "up"), p.get("tip_vz_amplitude"),
+                                p.get("tip_vz_harmonics")) for p in points
+                               if p.get("tip_vz_harmonics")]
     convergence = _read(out / "convergence.json")
     runs = _read(out / "study_runs.json")
-    return {"cases": cases, "flutter": flutter, "states": states, "out": str(out),
+    return {"cases": cases, "flutter": flutter, "states": states, "harmonics": harmonics,
+            "out": str(out),
             "partial": partial, "benchmark": _read(out / "benchmark_coupled.json"),
             "grid_names": list(grid_names or []),
             "convergence": convergence if isinstance(convergence, dict) else {},
@@ -780,6 +784,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
                 [(r["name"], _fmt(r["ramp"]), _fmt(r["amplitude"]), _fmt(r["linear"]),
                   _fmt(r["spacing"], digits=3), r["verdict"])
                  for r in onset_comparison(results)]) or [NOT_COMPUTED]
+    L += _harmonics(data.get("harmonics") or {})
     L += _mechanism(_read(Path(data.get("out", ".")) / "mechanism.json"))
     L += _companions(Path(data.get("out", ".")), results)
     L += ["", "## Convergence and sensitivities", ""]
@@ -887,6 +892,26 @@ def _companions(out: Path, results: dict) -> list[str]:
     return L
 
 
+def _harmonics(harmonics: dict) -> list[str]:
+    """The LCO tip-velocity amplitude of every LCO point beside its first and third
+    harmonics (points.json's ``tip_vz_harmonics``)."""
+    L = ["", "## LCO tip-velocity amplitude and its harmonics", "",
+         "The LCO amplitude of the figures is the peak one (half the range of v_z over the "
+         "last cycles); beside it the amplitudes of the LCO's first harmonic (the "
+         "16 Hz cycle itself) and third harmonic (near 49 Hz), fitted over the same cycles. "
+         "Per case and LCO point: U (m/s): peak / first / third (m/s).", ""]
+    rows = []
+    for name, points in harmonics.items():
+        cells = [f"{U:g}{'' if branch == 'up' else ' (' + branch + ')'}: {_fmt(peak)} / "
+                 f"{_fmt(h[0])} / {_fmt(h[2] if len(h) > 2 else None)}"
+                 for U, branch, peak, h in points]
+        if cells:
+            rows.append((name, "; ".join(cells)))
+    return L + (_table(("case", "U: peak / first / third harmonic"), rows) if rows
+                else ["No LCO point records its harmonics (none yet, or post-processed "
+                      "before they were: `aefmu study --reanalyse` adds them)."])
+
+
 def _resolution(data: dict) -> list[str]:
     """Which wing configuration (and so which meshes and steps) the cases ran on."""
     from .config import load_config
@@ -926,8 +951,10 @@ def _convergence(conv: dict) -> list[str]:
                         for r in rows)
         header = [study.get("parameter", "value"), "primary onset (m/s)", "frequency (Hz)"]
         header += ["first crossing"] if has_first else []
-        header += ["LCO v_z amplitude (m/s)", "LCO frequency (Hz)", "LCO u_z/h"] \
-            if has_lco else []
+        has_fundamental = any(r.get("lco_fundamental") is not None for r in rows)
+        header += ["LCO v_z amplitude (m/s)"] if has_lco else []
+        header += ["its fundamental (m/s)"] if has_fundamental else []
+        header += ["LCO frequency (Hz)", "LCO u_z/h"] if has_lco else []
         table = []
         for r in rows:
             if r.get("error"):
@@ -943,8 +970,9 @@ def _convergence(conv: dict) -> list[str]:
             if has_lco:
                 state = r.get("lco_state")
                 amp = _fmt(r.get("lco_amplitude"))
-                line += [amp if state in (None, "lco") else f"{amp} ({state})",
-                         _fmt(r.get("lco_frequency_hz")),
+                line += [amp if state in (None, "lco") else f"{amp} ({state})"]
+                line += [_fmt(r.get("lco_fundamental"))] if has_fundamental else []
+                line += [_fmt(r.get("lco_frequency_hz")),
                          _fmt(r.get("lco_tip_uz_amplitude_over_h"))]
             table.append(line)
         L += _table(header, table)
@@ -952,7 +980,8 @@ def _convergence(conv: dict) -> list[str]:
         if len(good) >= 2:
             changes = []
             for k, what in (("flutter_speed", "primary onset"),
-                            ("lco_amplitude", "LCO amplitude")):
+                            ("lco_amplitude", "LCO amplitude"),
+                            ("lco_fundamental", "its fundamental")):
                 vals = [r.get(k) for r in good if r.get(k) is not None]
                 if len(vals) >= 2 and vals[-1]:
                     changes.append(f"{what} {100 * (vals[-1] - vals[-2]) / vals[-1]:+.2f} %")

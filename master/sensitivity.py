@@ -243,7 +243,9 @@ def lco_result(folder: Path, summary: dict) -> dict:
     point = summary["points"][-1]
     points = json.loads((Path(folder) / "points.json").read_text())
     detail = points[-1]
+    harmonics = detail.get("tip_vz_harmonics")
     return {"lco_amplitude": point.get("tip_vz_amplitude"),
+            "lco_fundamental": harmonics[0] if harmonics else None,
             "lco_frequency_hz": point.get("frequency_hz"),
             "lco_tip_uz_amplitude_over_h": point.get("tip_uz_amplitude_over_h"),
             "lco_state": detail.get("state"),

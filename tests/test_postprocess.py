@@ -577,6 +577,32 @@ def test_a_steady_oscillation_below_the_lco_floor_is_not_an_lco():
     assert "below the LCO floor 0.05 m/s" in small["steady_reason"]
 
 
+def test_harmonic_amplitudes_of_a_periodic_signal_are_exact():
+    f, dt = 16.2, 5e-4
+    t = np.arange(0.0, 1.0, dt)
+    y = 0.3 + 1.9 * np.cos(2 * np.pi * f * t + 0.4) + 0.02 * np.sin(4 * np.pi * f * t) \
+        + 1.0 * np.cos(6 * np.pi * f * t - 1.1)
+    a = pp.harmonic_amplitudes(t, y, f, n_cycles=3)
+    np.testing.assert_allclose(a, [1.9, 0.02, 1.0], rtol=1e-9, atol=1e-12)
+    # the peak amplitude of the same record counts all of them
+    assert pp.lco_amplitude(t, y).amplitude == pytest.approx(2.4527, abs=1e-3)
+    with pytest.raises(PostprocessError, match="shorter than n_cycles = 3 periods"):
+        pp.harmonic_amplitudes(t[:60], y[:60], f)
+
+
+def test_speed_point_of_a_limit_cycle_has_its_velocity_harmonics():
+    f, dt, h = 16.0, 5e-4, 1.6e-3
+    t = np.arange(0.0, 2.0, dt)
+    w = 2 * np.pi * f
+    uz = 0.02 * np.sin(w * t) + 1e-4 * np.sin(3 * w * t)
+    vz = 0.02 * w * np.cos(w * t) + 3e-4 * w * np.cos(3 * w * t)
+    p = pp.speed_point(t, uz, vz, 0.0 * t, 1e-3 * uz, h, vz_floor=1e-3, lco_change=1e-3)
+    assert p["verdict"] == "lco"
+    np.testing.assert_allclose(p["tip_vz_harmonics"], [0.02 * w, 0.0, 3e-4 * w],
+                               rtol=1e-6, atol=1e-8)
+    assert p["tip_vz_amplitude"] > p["tip_vz_harmonics"][0]
+
+
 def test_a_hold_of_well_damped_modes_is_summarised_as_damped():
     from master.ramp import RampOptions, summarize_point
     h = 1.6e-3

@@ -522,6 +522,28 @@ def test_convergence_data_fills_its_section(full_study, tmp_path):
     assert readme.count("not computed.") == 7   # the other seven studies
 
 
+def test_lco_harmonics_section_lists_the_points_that_record_them(full_study, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    name = "corotational-fixed-a4"
+    summary = json.loads((out / "cases" / name / "summary.json").read_text())
+    points = [dict(p, state="lco" if p["tip_vz_amplitude"] else "damped",
+                   tip_vz_harmonics=[0.8 * p["tip_vz_amplitude"], 0.01,
+                                     0.3 * p["tip_vz_amplitude"]]
+                   if p["tip_vz_amplitude"] else None) for p in summary["points"]]
+    (out / "cases" / name / "points.json").write_text(json.dumps(points))
+    readme = write_report(out, thickness=THICKNESS, draw_figures=False)["readme"].read_text()
+    section = readme.split("## LCO tip-velocity amplitude and its harmonics")[1]
+    row = next(line for line in section.splitlines() if line.startswith(f"| {name} "))
+    lco = [p for p in points if p["tip_vz_harmonics"]]
+    assert lco and row.count(" / ") == 2 * len(lco)
+    first = lco[0]
+    assert (f"{first['U']:g}: {first['tip_vz_amplitude']:.4g} / "
+            f"{first['tip_vz_harmonics'][0]:.4g} / {first['tip_vz_harmonics'][2]:.4g}") in row
+    # the other cases record none: they have no row
+    assert "| corotational-fixed-a0 " not in section.split("## ")[0]
+
+
 def test_mechanism_section_from_the_deformed_state_frequencies(full_study, tmp_path):
     from master.report import first_bending_torsion
     assert first_bending_torsion([3.0, 5.0, 9.0], ["in-plane", "bending", "torsion"]) \
