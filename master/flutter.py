@@ -308,32 +308,29 @@ class AeroelasticSystem:
         """Eigenvalue near z0 -> (z, right eigenvector x (3 n_m), relative residual).
 
         Successive linear problems: T(z_k) x = theta T'(z_k) x, z_(k+1) = z_k - theta with
-        the theta nearest 0 (quadratic convergence). Only the eigenvalues of each linear
-        problem are needed (those of T'^-1 T, the standard problem, about 2.5x cheaper than
-        the generalised one with vectors); the eigenvector is the null vector of T(z) at
-        the converged z, the right singular vector of its smallest singular value.
+        the theta nearest 0 (quadratic convergence). The iterations need only the
+        eigenvalues (the QZ algorithm without vectors, 40 % cheaper); the eigenvector is
+        that of the last linear problem, solved once more with vectors. (T(z)'s null
+        vector, its smallest singular vector, is no substitute: near a close pair of
+        branches it mixes them.)
         """
         z = complex(z0)
         previous = math.inf
         for _ in range(max_iterations):
             T0, dT = self.T(z, aero_scale, derivative=True)
-            try:
-                theta = scipy.linalg.eigvals(np.linalg.solve(dT, T0))
-            except np.linalg.LinAlgError:
-                theta = scipy.linalg.eigvals(T0, dT)
-            ok = np.isfinite(theta)
-            if not ok.any():
-                raise FlutterError(f"U = {self.U} m/s: the eigenvalue iteration from "
-                                   f"z = {z0:.6g} broke down")
-            k = np.flatnonzero(ok)[np.argmin(np.abs(theta[ok]))]
-            z = z - theta[k]
+            theta = scipy.linalg.eigvals(T0, dT)
+            k = _nearest_zero(theta, self.U, z0)
+            z_k, z = z, z - theta[k]
             step = abs(theta[k])
             # converged, or stalled at round-off (no longer quadratic)
             if step <= tol * max(abs(z), 1.0) or (step < 1e-9 and step > 0.1 * previous):
                 break
             previous = step
-        _, sv, vh = np.linalg.svd(self.T(z, aero_scale))
-        return z, vh[-1].conj(), float(sv[-1] / sv[0])
+        theta, X = scipy.linalg.eig(T0, dT)           # the last linear problem, at z_k
+        x = X[:, _nearest_zero(theta, self.U, z_k)]
+        T0 = self.T(z, aero_scale)
+        smin = np.linalg.svd(T0, compute_uv=False)[-1]
+        return z, x / np.linalg.norm(x), float(smin / np.linalg.norm(T0, 2))
 
     # -- time domain (the full state; used for checks and small meshes) -----------------
     def state_size(self) -> int:
@@ -394,6 +391,15 @@ class AeroelasticSystem:
         return np.linalg.solve(A, self.R @ qv)
 
 
+def _nearest_zero(theta: np.ndarray, U: float, z0: complex) -> int:
+    """Index of the finite theta nearest 0 (the successive linear problems' update)."""
+    ok = np.isfinite(theta)
+    if not ok.any():
+        raise FlutterError(f"U = {U} m/s: the eigenvalue iteration from z = {z0:.6g} broke "
+                           f"down")
+    return int(np.flatnonzero(ok)[np.argmin(np.abs(theta[ok]))])
+
+
 # -- eigenvalue bookkeeping ---------------------------------------------------------------
 def continuous(z: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(growth rate 1/s, damping ratio, frequency Hz) of discrete eigenvalues z."""
@@ -439,27 +445,36 @@ class SpeedPoint:
 
 
 def _solve_branches(system: AeroelasticSystem, guesses, previous_shapes, aero_scale=1.0,
-                    min_mac: float = 0.6):
+                    min_mac: float = 0.6, isolation: float = 0.1):
     """Solve every branch from its guess; None where continuity or uniqueness fails.
 
     Continuity (MAC of the nodal shape with the previous point's >= ``min_mac``) is asked
     of every branch but the two highest: those live at the top of the truncated basis,
     where the deformed-state modes that make up the basis change with the speed (a mode
     from above the basis takes a place in it), so their shapes may jump; they are far
-    above any flutter frequency and are followed by their eigenvalue alone.
+    above any flutter frequency and are followed by their eigenvalue alone. A branch whose
+    eigenvalue moved by less than ``isolation`` of the distance from its guess to the
+    nearest other branch's guess is unambiguous as well and needs no shape check: its
+    shape may change where the deformed-state basis does (a mode of the basis near its
+    top replaced by one from above, as on the von Kármán `fixed` wing at 4 deg, 42.6 m/s:
+    branch 14 at 215.5 Hz moved by 0.03 of its distance to branch 15, while its shape's
+    MAC fell to 0.15; with the shape check alone that analysis failed there).
     """
     zs, xs, shapes, worst = [], [], [], 0.0
     n = system.s.n_modes
     checked = n - 2 if n > 3 else n
+    z_guess = np.asarray(guesses, complex)
     for k, z0 in enumerate(guesses):
         z, x, res = system.solve_eigen(z0, aero_scale)
         worst = max(worst, res)
         shape = system.s.physical(x[:n])
-        if (previous_shapes is not None and k < checked
-                and mac(shape, previous_shapes[k]) < min_mac):
-            system.failure = (f"branch {k + 1} changed shape (MAC "
-                              f"{mac(shape, previous_shapes[k]):.3f} < {min_mac})")
-            return None
+        if previous_shapes is not None and k < checked:
+            own = mac(shape, previous_shapes[k])
+            others = np.delete(z_guess, k)
+            nearest = np.abs(others - z0).min() if others.size else np.inf
+            if own < min_mac and not abs(z - z0) < isolation * nearest:
+                system.failure = f"branch {k + 1} changed shape (MAC {own:.3f} < {min_mac})"
+                return None
         if res > 1e-8:
             system.failure = f"branch {k + 1} did not converge (residual {res:.2e})"
             return None

@@ -363,3 +363,38 @@ if __name__ == "__main__":     # diagnostics of the time-domain cross-check
     for start in (0, 20, 50, 100):
         zf = _prony_pair(h[start:])
         print(start, fl.continuous(np.array([zf]), system.dt), fl.continuous(z[k:k + 1], system.dt))
+
+
+class _StandInSystem:
+    """What _solve_branches asks of an AeroelasticSystem: solve_eigen and s.physical."""
+
+    def __init__(self, solutions):
+        self.solutions, self.failure = solutions, ""
+        self.s = type("S", (), {"n_modes": 4, "physical": staticmethod(lambda q: q)})()
+
+    def solve_eigen(self, z0, aero_scale=1.0):
+        z, x = self.solutions[complex(z0)]
+        return z, np.asarray(x, complex), 0.0
+
+
+def test_branch_tracking_accepts_an_isolated_branch_whose_shape_changed():
+    from master.flutter import _solve_branches
+    guesses = [0.99 + 0.05j, 0.9 + 0.4j, 0.5 + 0.8j, 0.1 + 0.99j]
+    previous = np.eye(4, dtype=complex)
+    # branch 1 keeps its shape; branch 2's shape turns away (MAC 0) but its eigenvalue
+    # moves by 1e-5, far less than 0.1 of its 0.5 distance to the nearest other guess
+    solutions = {complex(guesses[0]): (guesses[0] + 1e-6, previous[0]),
+                 complex(guesses[1]): (guesses[1] + 1e-5, previous[3]),
+                 complex(guesses[2]): (guesses[2], previous[2]),
+                 complex(guesses[3]): (guesses[3], previous[3])}
+    out = _solve_branches(_StandInSystem(solutions), guesses, previous)
+    assert out is not None and out[0][1] == guesses[1] + 1e-5
+    # the same shape change with a neighbour close by (a possible swap) is refused
+    close = [guesses[0], guesses[0] + 2e-4, guesses[2], guesses[3]]
+    solutions = {complex(close[0]): (close[0], previous[0]),
+                 complex(close[1]): (close[1] + 1e-4, previous[3]),
+                 complex(close[2]): (close[2], previous[2]),
+                 complex(close[3]): (close[3], previous[3])}
+    system = _StandInSystem(solutions)
+    assert _solve_branches(system, close, previous) is None
+    assert system.failure == "branch 2 changed shape (MAC 0.000 < 0.6)"
