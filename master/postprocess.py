@@ -928,11 +928,17 @@ def critical_pole(fit: "DampingFit", damping_limit: float = 0.2,
     hold more energy than the mode that goes unstable; and a fit on displacement weights
     the low-frequency flutter mode over weak high-frequency ones. None if no pole
     qualifies."""
-    candidates = [q for q in fit.poles if q.frequency_hz > 0.0
-                  and abs(q.damping_ratio) < damping_limit and q.energy_fraction >= min_energy]
+    candidates = _lightly_damped(fit, damping_limit, min_energy)
     if not candidates:
         return None
     return max(candidates, key=lambda q: q.energy_fraction)
+
+
+def _lightly_damped(fit: "DampingFit", damping_limit: float, min_energy: float) -> list:
+    """The oscillatory poles of ``fit`` with |ζ| < damping_limit and at least min_energy
+    of the model's energy (the candidates of :func:`critical_pole`)."""
+    return [q for q in fit.poles if q.frequency_hz > 0.0
+            and abs(q.damping_ratio) < damping_limit and q.energy_fraction >= min_energy]
 
 
 @dataclass(frozen=True)
@@ -951,8 +957,7 @@ def _least_damping(t: np.ndarray, y: np.ndarray, damping_limit: float,
         fit = fit_damping(t, y)
     except PostprocessError:
         return None
-    zetas = [q.damping_ratio for q in fit.poles if q.frequency_hz > 0.0
-             and abs(q.damping_ratio) < damping_limit and q.energy_fraction >= min_energy]
+    zetas = [q.damping_ratio for q in _lightly_damped(fit, damping_limit, min_energy)]
     return min(zetas) if zetas else None
 
 
