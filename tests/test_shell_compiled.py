@@ -1,4 +1,5 @@
-"""The optional compiled corotational residual (numba) against the numpy path it replaces."""
+"""The optional compiled corotational residual and tangent (numba) against the numpy path
+they replace."""
 
 from __future__ import annotations
 
@@ -43,6 +44,30 @@ def test_compiled_residual_equals_numpy_on_large_deformations(seed):
     compiled, reference = _both_paths(model, u)
     assert np.abs(reference).max() > 1.0                               # not a trivial state
     np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-11 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_tangent_equals_numpy_on_large_deformations(seed):
+    """The same states: force, material tangent J^T K_loc J and geometric stiffness of the
+    compiled tangent equal the numpy path's to round-off, entry by entry (the model's
+    tangent, compiled where numba is installed, is checked against finite differences in
+    test_shell_model.py)."""
+    from fmus.shell_structure.compiled_tangent import compiled_tangent_available
+    assert compiled_tangent_available()
+    _, model = delta_wing_model(n_chord_elements=12)
+    rng = np.random.default_rng(seed)
+    u = np.zeros((model.n_nodes, 6))
+    u[:, :3] = 2e-3 * rng.standard_normal((model.n_nodes, 3))
+    u[:, 2] += 0.05 * (model.nodes[:, 1] / 0.381) ** 2
+    u[:, 3:] = 0.3 * rng.standard_normal((model.n_nodes, 3))
+    x, Rn = _element_inputs(model, u)
+    v = np.zeros((len(model.elements), 24))
+    compiled = theories.corotational_forces(model.ed, x, Rn, v, 0.0, True)
+    reference = theories.corotational_forces(model.ed, x, Rn, v, 0.0, True, compiled=False)
+    for name, a, b in zip(("force", "material tangent", "geometric stiffness"), compiled,
+                          reference):
+        assert np.abs(b).max() > 1.0, name                             # not a trivial state
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max(), err_msg=name)
 
 
 def test_compiled_residual_vanishes_under_a_rigid_motion():

@@ -25,6 +25,7 @@ import scipy.sparse.linalg as spla
 from . import corotational as cr
 from . import theories
 from .assembly import DOF_NAMES, ReducedAssembler
+from .compiled_tangent import prepare_compiled_tangent
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
 from .loads import (prepare_compiled_pressure, pressure_forces, reference_pressure_forces,
@@ -344,6 +345,7 @@ class ShellModel:
             prepare_compiled_pressure()
             if local_strains == "linear" and not self.beta:
                 cr.prepare_compiled_residual()
+                prepare_compiled_tangent()
         self._reference_pressure = (None if theory == "corotational"
                                     else reference_pressure_matrix(self.ed.X))
         self._vk = None

@@ -23,6 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from . import corotational as cr
+from .compiled_tangent import linear_tangent
 
 
 @dataclass(frozen=True)
@@ -90,13 +91,19 @@ def corotational_forces(ed: ElementData, x: np.ndarray, Rn: np.ndarray, v: np.nd
     paper's eq. 27 (its initial-stress matrix), with the frame rotation (third integral)
     in :func:`corotational.geometric_stiffness` either way.
 
-    ``compiled``: a residual (no tangent) of the undamped linear local element runs through
-    :func:`corotational.linear_residual` where numba is installed (the same arithmetic,
-    about four times faster); False forces the numpy path.
+    ``compiled``: for the undamped linear local element, where numba is installed, a
+    residual runs through :func:`corotational.linear_residual` (the same arithmetic, about
+    four times faster) and a tangent's J and K_geo through
+    :func:`compiled_tangent.linear_tangent`; False forces the numpy path.
     """
-    if (compiled and not tangent and local is None and not beta
-            and cr.compiled_residual_available() and ed.K_blocks is not None):
-        return cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_blocks), None, None
+    if (compiled and local is None and not beta and cr.compiled_residual_available()
+            and ed.K_blocks is not None):
+        if not tangent:
+            return (cr.linear_residual(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_blocks),
+                    None, None)
+        J, f_loc, k_geo = linear_tangent(x, Rn, ed.X_loc, ed.R0, ed.weights, ed.K_blocks)
+        Jt = J.transpose(0, 2, 1)
+        return (Jt @ f_loc[:, :, None])[:, :, 0], Jt @ ed.K_loc @ J, k_geo
     kin = cr.kinematics(x, Rn, ed.X_loc, ed.R0, ed.weights, jacobian=tangent)
     if local is None:
         d = kin.d_loc + beta * cr.apply_J(kin, v, ed.weights) if beta else kin.d_loc
