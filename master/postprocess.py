@@ -17,7 +17,8 @@ Conventions:
 
 Entry points: :func:`cycle_peaks`, :func:`steady_state` (the ramp's "hold until steady"),
 :func:`dominant_frequency` and :func:`harmonic_amplitudes`, :func:`lco_amplitude`,
-:func:`growth_window` and :func:`fit_damping`, :func:`flutter_onset_from_damping` and
+:func:`growth_window` and :func:`fit_damping`, :func:`landau_fit`,
+:func:`flutter_onset_from_damping` and
 :func:`flutter_onset_from_amplitude`, and :func:`speed_point`, which gathers the numbers of
 one ramp speed under the keys of ``aefmu ramp --json``.
 
@@ -509,23 +510,6 @@ def dominant_frequency(t, y, *, f_min: float | None = None,
     return float(res.x)
 
 
-def harmonic_amplitudes(t, y, frequency_hz: float, n_harmonics: int = 3) -> np.ndarray:
-    """Amplitudes (n_harmonics,) of y at frequency_hz·(1, 2, …, n_harmonics).
-
-    Least-squares fit of a mean plus cosines and sines at the harmonics to t (n,) s, y (n,)
-    (any sampling). For the in-plane tip motion the ratio of the second to the first
-    harmonic tells whether it oscillates at the out-of-plane frequency or at twice it.
-    The record should hold whole cycles, or many of them, for the fit to be clean.
-    """
-    t, y = _signal(t, y)
-    f0 = _positive("frequency_hz", frequency_hz)
-    nh = int(_positive("n_harmonics", n_harmonics, integer=True))
-    phase = 2.0 * np.pi * f0 * (t - t[0])[:, None] * np.arange(1, nh + 1)[None, :]
-    basis = np.concatenate([np.ones((t.size, 1)), np.cos(phase), np.sin(phase)], axis=1)
-    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
-    return np.hypot(coef[1:nh + 1], coef[nh + 1:])
-
-
 # --------------------------------------------------------------------------- LCO amplitude
 
 @dataclass(frozen=True)
@@ -770,6 +754,64 @@ def fit_damping(t, y, *, max_order: int = 16, sv_tol: float = 1e-3,
                       amplitude=dominant.amplitude, poles=tuple(p for p, _ in poles),
                       order=int(z.size), singular_values=s_norm[:max(m_max, z.size) + 4],
                       n_samples=int(xd.size), decimation=q, residual=residual)
+
+
+# --------------------------------------------------------------------------- growth toward a limit cycle
+
+@dataclass(frozen=True)
+class LandauFit:
+    """Zero-amplitude limit of a record growing toward a limit cycle (unit of y, s, Hz)."""
+
+    damping_ratio: float     # -σ0/√(σ0² + ω0²), the damping of the linearised motion
+    frequency_hz: float      # ω0/2π
+    growth_rate: float       # σ0, 1/s: d ln A/dt extrapolated to A = 0
+    saturation: float        # l = -d(d ln A/dt)/d(A²), 1/((unit of y)² s); > 0 saturates
+    saturated_fraction: float  # l A²/σ0 at the largest amplitude used: 0 exponential, 1 LCO
+    amplitudes: tuple[float, float]  # first and last cycle amplitude used
+    n_cycles: int            # cycle-to-cycle growth rates fitted
+
+
+def landau_fit(t, y, *, skip_cycles: int = 2, min_growth: float = 1.5) -> LandauFit:
+    """Linear growth rate and frequency of a record growing toward a limit cycle.
+
+    Near a Hopf bifurcation the amplitude A and phase of the critical mode obey the
+    Landau (Stuart–Landau) equations d ln A/dt = σ0 - l A², dφ/dt = ω0 - c A². A hold
+    that starts at a finite amplitude, or saturates within the record, does not grow as
+    one exponential, and a damping fit over it (:func:`fit_damping`) returns a rate
+    between σ0 and the smaller one of its largest amplitudes. Here the cycle-to-cycle
+    growth rates ln(A_k+1/A_k)/(t_k+1 - t_k) and angular frequencies of
+    :func:`cycle_peaks` are fitted by straight lines in A_k A_k+1; their intercepts are
+    the zero-amplitude (linear) σ0 and ω0, exact for the Stuart–Landau oscillator up to
+    the cycle-to-cycle differencing.
+
+    t (n,) s; y (n,). The first ``skip_cycles`` cycles are left out (what a disturbance or
+    a speed step leaves in other modes); the record must then hold at least five cycles
+    and its last cycle amplitude must exceed ``min_growth`` times the first one used, or
+    PostprocessError is raised: a record that does not grow has no saturation to remove.
+    """
+    skip = int(_positive("skip_cycles", skip_cycles, integer=True, allow_zero=True))
+    growth = float(_positive("min_growth", min_growth))
+    if growth <= 1.0:
+        raise PostprocessError(f"min_growth must be > 1: got {min_growth!r}")
+    peaks = cycle_peaks(t, y)
+    a, tc = peaks.amplitude, peaks.time
+    if a.size < skip + 5:
+        raise PostprocessError(f"{a.size} complete cycles: {skip + 5} needed "
+                               f"(skip_cycles = {skip} plus 5)")
+    a, tc, period = a[skip:], tc[skip:], peaks.period[skip:]
+    if not a[-1] >= growth * a[0]:
+        raise PostprocessError(f"the amplitude goes from {a[0]:.3g} to {a[-1]:.3g}: it "
+                               f"does not grow by min_growth = {growth:g}")
+    a2 = a[1:] * a[:-1]
+    rate = np.log(a[1:] / a[:-1]) / np.diff(tc)
+    slope, sigma0 = np.polyfit(a2, rate, 1)
+    omega = 2.0 * np.pi / (0.5 * (period[1:] + period[:-1]))
+    omega0 = float(np.polyfit(a2, omega, 1)[1])
+    return LandauFit(damping_ratio=float(-sigma0 / np.hypot(sigma0, omega0)),
+                     frequency_hz=omega0 / (2.0 * np.pi), growth_rate=float(sigma0),
+                     saturation=float(-slope),
+                     saturated_fraction=float(-slope * a2.max() / sigma0),
+                     amplitudes=(float(a[0]), float(a[-1])), n_cycles=int(rate.size))
 
 
 # --------------------------------------------------------------------------- flutter onset
@@ -1026,10 +1068,19 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
       ``frequency_hz`` over the last ``n_cycles`` cycles (:func:`harmonic_amplitudes`),
       limit cycles only; the first is the LCO's own 16 Hz motion, the peak amplitude
       adds what rides on it;
-    - ``damping_ratio``: matrix-pencil fit of the tip deflection over the part of the
-      dwell before its amplitude reaches 0.2 of its maximum for a limit cycle
-      (:func:`growth_window`), over the whole dwell otherwise; the pole of
-      :func:`critical_pole`; None when no lightly damped oscillatory mode is found.
+    - ``damping_ratio``: for a dwell whose tip deflection grows by half or more toward a
+      limit cycle, the zero-amplitude limit of its growth (:func:`landau_fit`), and its
+      frequency ``frequency_hz`` unless it ends in a limit cycle; otherwise the
+      matrix-pencil fit of the tip deflection over the part of the dwell before its
+      amplitude reaches 0.2 of its maximum for a limit cycle (:func:`growth_window`),
+      over the whole dwell otherwise; the pole of :func:`critical_pole`; None when no
+      lightly damped oscillatory mode is found;
+    - ``damping_from``: "landau" or "pencil", which of the two gave ``damping_ratio``
+      (None without one);
+    - ``damping_amplitude`` (m): the mean cycle amplitude of u_z over the samples the
+      pencil fitted (None otherwise): a finite-amplitude damping departs from the linear
+      one by about l·A²/ω, with l the Landau saturation of a growing hold;
+    - ``landau_saturation`` (1/(m² s)): that l, for a Landau fit (None otherwise).
 
     A value that cannot be found is None, and the reason is logged at INFO level.
     """
@@ -1048,16 +1099,29 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
         mean_uz = float(np.mean(uz[t >= t[0] + 0.5 * (t[-1] - t[0])]))
     # for a response that has settled into a limit cycle, only its small-amplitude growth
     # is linear; a decay, or a growth still on its way, is fitted whole
-    window = growth_window(t, uz, max_fraction=0.2) if state.verdict == LCO else slice(None)
-    fit = _or_none("damping fit", fit_damping, t[window], uz[window])
-    mode = None if fit is None else critical_pole(fit)
+    # (a dwell that starts at a finite amplitude, or saturates, is not one exponential:
+    # the zero-amplitude limit of its growth is)
+    mode = landau = amplitude = None
+    if state.verdict in (LCO, TRANSIENT):
+        mode = landau = _or_none("zero-amplitude growth", landau_fit, t, uz)
+    damping_from = "landau" if mode is not None else None
+    if mode is None:
+        window = growth_window(t, uz, max_fraction=0.2) if state.verdict == LCO else slice(None)
+        fit = _or_none("damping fit", fit_damping, t[window], uz[window])
+        mode = None if fit is None else critical_pole(fit)
+        damping_from = None if mode is None else "pencil"
+        cycles = peaks_uz.amplitude[(peaks_uz.time >= t[window][0])
+                                    & (peaks_uz.time <= t[window][-1])]
+        amplitude = float(np.mean(cycles)) if mode is not None and cycles.size else None
     point = {"verdict": state.verdict, "steady_reason": state.reason,
              "mean_tip_uz": mean_uz, "tip_vz_amplitude": None,
              "tip_uz_amplitude_over_h": None,
              "frequency_hz": mode.frequency_hz if mode else None,
              "inplane_frequency_hz": None, "inplane_component": None,
              "tip_vz_harmonics": None,
-             "damping_ratio": mode.damping_ratio if mode else None}
+             "damping_ratio": mode.damping_ratio if mode else None,
+             "damping_from": damping_from, "damping_amplitude": amplitude,
+             "landau_saturation": None if landau is None else landau.saturation}
     if state.verdict != LCO:
         return point
     v_amp = _or_none("tip v_z amplitude", lco_amplitude, t, vz, n_cycles=n_cycles)

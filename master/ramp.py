@@ -133,8 +133,9 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
                     t_start: float, options: RampOptions, iterations: np.ndarray,
                     rejections: np.ndarray) -> dict:
     """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
-    ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``, ``t_start``
-    and ``t_end``).
+    ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``,
+    ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start`` and
+    ``t_end``).
 
     The samples after the disturbance pulse are resampled onto the base step first:
     rejected steps leave a record with halved steps in places.
@@ -142,7 +143,8 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
     point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
              "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
              "frequency_hz": None, "inplane_frequency_hz": None, "inplane_component": None,
-             "tip_vz_harmonics": None, "damping_ratio": None,
+             "tip_vz_harmonics": None, "damping_ratio": None, "damping_from": None,
+             "damping_amplitude": None, "landau_saturation": None,
              "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
              "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
              "t_end": float(t[-1]) if len(t) else t_start}
@@ -213,19 +215,25 @@ def flutter_onsets(points: list[dict]) -> dict:
     The damping crossing uses the speeds whose hold started near rest: a hold that starts
     inside the LCO of the speed before measures how the motion settles onto the new limit
     cycle, not the linear damping (the von Karman ``springs`` wing at 2 deg on the reduced
-    mesh shows +0.016 there). Where those speeds do not cross zero but the last of them is
-    already an LCO, the onset lies below it: the damping of its last two speeds is
-    extrapolated to zero, accepted up to the next speed of the ramp.
+    mesh shows +0.016 there) -- unless its damping is the zero-amplitude limit of its
+    growth (``damping_from`` "landau", :func:`master.postprocess.landau_fit`), which
+    counts whatever amplitude the hold started at. With such a hold the others' damping
+    ratios are taken to zero amplitude as well, by the Landau law of that growth: a hold
+    fitted at the cycle amplitude A (``damping_amplitude``) has ζ - l A²/ω with l its
+    ``landau_saturation`` (a near-neutral hold in a small LCO then reads its linear
+    damping, not the damping its own amplitude adds). Where the counted speeds do not
+    cross zero but the last of them is already an LCO, the onset lies below it: the
+    damping of its last two speeds is extrapolated to zero, accepted up to the next speed
+    of the ramp.
     """
     up = [p for p in points if p["branch"] == "up"]
     linear = len(up)
     for i in range(1, len(up)):
         if up[i - 1].get("state") == "lco":
-            linear = i
+            linear = i + (up[i].get("damping_from") == "landau")
             break
     U = np.array([p["U"] for p in up[:linear]])
-    zeta = np.array([np.nan if p["damping_ratio"] is None else p["damping_ratio"]
-                     for p in up[:linear]])
+    zeta = np.array([_zero_amplitude_damping(p, up[:linear]) for p in up[:linear]])
     freq = np.array([np.nan if p["frequency_hz"] is None else p["frequency_hz"]
                      for p in up[:linear]])
     result = {"flutter_speed": None, "flutter_frequency_hz": None,
@@ -247,6 +255,20 @@ def flutter_onsets(points: list[dict]) -> dict:
         if fit is not None and fit.speed is not None:
             result["flutter_speed_from_amplitude"] = float(fit.speed)
     return result
+
+
+def _zero_amplitude_damping(point: dict, counted: list[dict]) -> float:
+    """The point's damping ratio (NaN without one), for a pencil fit at a cycle amplitude
+    A less l A²/ω, l the Landau saturation of the first growing hold among ``counted``."""
+    zeta = point["damping_ratio"]
+    if zeta is None:
+        return np.nan
+    saturation = next((p.get("landau_saturation") for p in counted
+                       if p.get("landau_saturation") is not None), None)
+    amplitude, f = point.get("damping_amplitude"), point.get("frequency_hz")
+    if point.get("damping_from") != "pencil" or None in (saturation, amplitude, f):
+        return zeta
+    return zeta - saturation * amplitude ** 2 / (2.0 * np.pi * f)
 
 
 def _extrapolated_crossing(U, zeta, freq, limit: float):

@@ -377,6 +377,55 @@ def test_fit_damping_on_the_growth_toward_a_limit_cycle():
     assert fit.frequency_hz == pytest.approx(SL["omega"] / (2 * np.pi), rel=1e-4)
 
 
+def test_landau_fit_recovers_the_linear_growth_of_a_hold_that_starts_at_a_finite_amplitude():
+    """A Stuart–Landau record from 0.3 of its limit-cycle amplitude, saturated to 96 % at
+    its end (a ramp hold that starts inside the motion of the speed before): the
+    zero-amplitude extrapolation gives the linear damping to 0.4 %, its frequency to
+    2e-4 and the saturation constant to 0.3 % (measured: -0.39 %, -1.7e-4, -0.28 %; the
+    cycle-to-cycle differencing), where one exponential fitted to the record errs by half."""
+    dt = 5e-4
+    t = np.arange(0.0, 2.0, dt)
+    y = stuart_landau(t, 0.3 * SL_R, offset=0.3 * SL_R)
+    fit = pp.landau_fit(t, y)
+    assert fit.damping_ratio == pytest.approx(SL_ZETA, rel=5e-3)
+    assert fit.frequency_hz == pytest.approx(SL["omega"] / (2 * np.pi), rel=3e-4)
+    assert fit.saturation == pytest.approx(SL["l"], rel=5e-3)
+    assert 0.9 < fit.saturated_fraction < 1.0
+    assert fit.amplitudes[1] > 2.0 * fit.amplitudes[0]
+    assert abs(pp.fit_damping(t, y).damping_ratio / SL_ZETA - 1.0) > 0.3
+
+
+def test_landau_fit_of_an_exponential_growth_is_its_damping_and_refuses_a_decay():
+    dt, f, zeta = 5e-4, 12.0, -0.02
+    t = np.arange(0.0, 1.5, dt)
+    fit = pp.landau_fit(t, 1e-3 * damped(t, f, zeta))
+    assert fit.damping_ratio == pytest.approx(zeta, rel=2e-3)
+    assert abs(fit.saturated_fraction) < 2e-3
+    with pytest.raises(PostprocessError, match="does not grow"):
+        pp.landau_fit(t, damped(t, f, 0.02))
+    with pytest.raises(PostprocessError, match="complete cycles"):
+        pp.landau_fit(t[:400], damped(t[:400], f, zeta))
+
+
+def test_speed_point_of_a_growing_hold_takes_the_zero_amplitude_damping():
+    """A dwell growing from 0.3 of its LCO amplitude (transient at its end): the point's
+    damping is the Landau intercept (damping_from "landau"); a decay keeps the pencil's."""
+    dt, h = 5e-4, 1.6e-3
+    t = np.arange(0.0, 1.0, dt)
+    uz = 0.004 + stuart_landau(t, 0.3 * SL_R)
+    vz = np.gradient(uz, dt, edge_order=2)
+    p = pp.speed_point(t, uz, vz, 0.0 * t, 0.0 * t, h, vz_floor=1e-4, lco_change=1e-3)
+    assert p["verdict"] == "transient" and p["damping_from"] == "landau"
+    assert p["damping_ratio"] == pytest.approx(SL_ZETA, rel=5e-3)
+    assert p["landau_saturation"] == pytest.approx(SL["l"], rel=5e-3)
+    assert p["damping_amplitude"] is None
+    uz = 0.004 + 1e-3 * damped(t, 12.0, 0.03)
+    p = pp.speed_point(t, uz, np.gradient(uz, dt, edge_order=2), 0.0 * t, 0.0 * t, h,
+                       vz_floor=1e-4, lco_change=1e-3)
+    assert p["damping_from"] == "pencil" and p["landau_saturation"] is None
+    assert 0.1e-3 < p["damping_amplitude"] < 1e-3       # the decaying cycles' mean
+
+
 def test_growth_window_keeps_a_decay_whole():
     t = np.arange(0.0, 2.0, 1e-3)
     assert pp.growth_window(t, damped(t, 10.0, 0.02)) == slice(0, t.size)
@@ -659,6 +708,21 @@ def test_ramp_onset_ignores_the_damping_of_holds_that_start_inside_an_lco():
     points[4]["damping_ratio"] = 0.3
     onset = flutter_onsets(points)
     w = 0.01170 / (0.01170 + 0.004)
+    assert onset["flutter_speed"] == pytest.approx(21.21 + w * (22.73 - 21.21), abs=1e-9)
+    # a hold after the LCO whose damping is the zero-amplitude limit of its growth counts
+    points[3]["damping_ratio"], points[3]["state"] = 0.00015, "lco"
+    points[4]["damping_ratio"], points[4]["damping_from"] = -0.02, "landau"
+    onset = flutter_onsets(points)
+    w = 0.00015 / (0.00015 + 0.02)
+    assert onset["flutter_speed"] == pytest.approx(22.73 + w * (24.24 - 22.73), abs=1e-9)
+    # ... and takes the near-neutral hold's pencil damping to zero amplitude by its
+    # saturation: zeta - l A^2 / omega
+    points[3]["damping_from"], points[3]["damping_amplitude"] = "pencil", 1e-3
+    points[4]["landau_saturation"] = 2e4
+    zeta3 = 0.00015 - 2e4 * 1e-6 / (2 * np.pi * 15.59)
+    assert zeta3 < 0.0
+    onset = flutter_onsets(points)
+    w = 0.01170 / (0.01170 - zeta3)
     assert onset["flutter_speed"] == pytest.approx(21.21 + w * (22.73 - 21.21), abs=1e-9)
     # an extrapolation beyond the next speed of the ramp is refused
     far = _ramp_points([(18.0, 0.0200, 16.0, "decayed", None),
