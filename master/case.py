@@ -78,15 +78,17 @@ def open_case(config: Config, case: Case, U0: float, *, fmus: dict | None = None
     """Instantiate and initialise both FMUs for ``case`` at speed ``U0`` (m/s).
 
     ``fmus`` maps ``shell_structure``/``vlm_aero`` to FMU files (default: the build cache
-    for ``config``). ``start`` with ``p`` and ``uz`` (n_nodes,) starts from that static
+    for ``config``, each FMU extracted once beside it: :func:`fmu_cache.extracted`). ``start`` with ``p`` and ``uz`` (n_nodes,) starts from that static
     equilibrium; without it both start at rest, undeformed, with an empty-circulation
     wake. Raises :class:`FmuError` naming the file when an FMU cannot be loaded or is not
     the one expected. ``newton_tol`` overrides the configuration's Newton tolerance of
     the structure (the coupling sets it below its own tolerance).
     """
+    unzip = {}
     if fmus is None:
-        from .fmu_cache import cached_fmus
+        from .fmu_cache import cached_fmus, extracted
         fmus = cached_fmus(config)
+        unzip = {model_id: extracted(path) for model_id, path in fmus.items()}
     paths = {k: Path(v) for k, v in fmus.items()}
     for model_id in ("shell_structure", "vlm_aero"):
         path = paths.get(model_id)
@@ -95,9 +97,11 @@ def open_case(config: Config, case: Case, U0: float, *, fmus: dict | None = None
                            f"'aefmu build')")
     structure_handle = aero_handle = None
     try:
-        structure_handle = FmuHandle(paths["shell_structure"], "structure", log_fmi=log_fmi)
+        structure_handle = FmuHandle(paths["shell_structure"], "structure",
+                                     unzip.get("shell_structure"), log_fmi=log_fmi)
         _expect(structure_handle, "shell_structure")
-        aero_handle = FmuHandle(paths["vlm_aero"], "aero", log_fmi=log_fmi)
+        aero_handle = FmuHandle(paths["vlm_aero"], "aero", unzip.get("vlm_aero"),
+                                log_fmi=log_fmi)
         _expect(aero_handle, "vlm_aero")
         n = int(structure_handle.get("n_nodes"))
         if aero_handle.array_size("p") != n:

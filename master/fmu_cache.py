@@ -4,7 +4,8 @@ built by :func:`master.build.build_fmus` when missing or stale.
 The cache key hashes the configuration and every source file that goes into an FMU (the
 cores, the adapters, the builder, pythonfmu's version), so editing any of them, or
 changing the wing, builds afresh. The folder is ``$AEFMU_CACHE`` or
-``~/.cache/aefmu/fmus``; each key gets its own sub-folder.
+``~/.cache/aefmu/fmus``; each key gets its own sub-folder, which also keeps each FMU
+extracted once (:func:`extracted`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import hashlib
 import json
 import logging
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from .config import Config
@@ -55,3 +58,29 @@ def cached_fmus(config: Config, root: str | Path | None = None) -> dict[str, Pat
         return paths
     log.info("building the FMUs for this configuration into %s", folder)
     return build_fmus(config, folder)
+
+
+def extracted(fmu: str | Path) -> Path:
+    """The folder ``<fmu>.unzipped`` beside a cached FMU, extracted from it once.
+
+    Every run of a cached build then loads the same files, so what the FMU's code caches
+    beside itself lasts: the shell's compiled kernels (numba compiles them once per build
+    and machine, some 8 s, instead of at every run). The extraction goes to a temporary
+    folder first and is renamed into place, so a folder that exists is complete; of two
+    processes extracting at once, one rename wins and the other's copy is removed.
+    """
+    from fmpy import extract
+
+    fmu = Path(fmu)
+    target = fmu.with_name(fmu.name + ".unzipped")
+    if target.is_dir():
+        return target
+    staging = Path(tempfile.mkdtemp(prefix=f".{fmu.stem}_", dir=fmu.parent))
+    extract(str(fmu), str(staging))
+    try:
+        os.rename(staging, target)
+    except OSError:                       # another process put its copy there first
+        shutil.rmtree(staging, ignore_errors=True)
+        if not target.is_dir():
+            raise
+    return target
