@@ -282,6 +282,9 @@ def test_a_failing_case_is_reported_and_the_others_finish(tmp_path):
     assert by_name["corotational-fixed-a0"]["error"] is None
     readme = (tmp_path / "README.md").read_text()
     assert "failed: RuntimeError: the coupling diverged at t = 1.25 s" in readme
+    regenerate = next(line for line in readme.splitlines() if line.startswith("Regenerate:"))
+    assert f"--out {tmp_path}`" in regenerate and f"`{tmp_path}/cases/<name>/`" in regenerate
+    assert "docs/study" not in regenerate          # the report's own folder, not the default
     not_run = next(line for line in readme.splitlines() if line.startswith("Not run yet: "))
     assert not_run.startswith("Not run yet: corotational-fixed-a3, corotational-fixed-a4, ")
     assert "von_karman-fixed-a3" in not_run and "corotational-fixed-a0" not in not_run
