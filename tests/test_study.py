@@ -689,10 +689,11 @@ def test_the_regenerate_command_has_the_settings_of_the_widest_run():
         "config_path": "configs/study_reduced.toml", "n_speeds": 7, "dwell": 1.5,
         "down": False, "tol": 1e-6, "modes": 16}}
     narrow = {"ran": ["c"], "skipped": [], "settings": {"n_speeds": 7, "down": True}}
-    assert _rerun({"runs": [wide, narrow]}) == (
+    assert _rerun({"runs": [wide, narrow], "out": "docs/study/reduced_mesh"}) == (
         "aefmu study --config configs/study_reduced.toml --n-speeds 7 --dwell 1.5 "
-        "--out docs/study")
-    assert _rerun({"runs": [{"ran": ["a"]}]}) == "aefmu study --out docs/study"
+        "--out docs/study/reduced_mesh")
+    assert _rerun({"runs": [{"ran": ["a"]}], "out": "docs/study"}) == \
+        "aefmu study --out docs/study"
 
 
 def test_the_flat_plate_in_plane_ratio_is_listed_not_judged():
