@@ -16,7 +16,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .corotational import _C13, _C24, _HESS_AB, _SIGN_G, DOF_GROUPS, compile_loop, numba
+from .corotational import (
+    _C13,
+    _C24,
+    _HESS_AB,
+    _SIGN_G,
+    DOF_GROUPS,
+    _deformational_rotation,
+    _element_frame,
+    compile_loop,
+    numba,
+)
 from .errors import ShellError
 
 
@@ -100,30 +110,10 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
         J = J_out[e]
         K = k_geo_out[e]
         # ---------------------------------------------------------------- frames
+        nn, pgn, e3g = _element_frame(x, weights, e, R, c, pg)
         for i in range(3):
-            c[i] = (weights[e, 0] * x[e, 0, i] + weights[e, 1] * x[e, 1, i]
-                    + weights[e, 2] * x[e, 2, i] + weights[e, 3] * x[e, 3, i])
             d13[i] = x[e, 2, i] - x[e, 0, i]
             d24[i] = x[e, 3, i] - x[e, 1, i]
-        n0 = d13[1] * d24[2] - d13[2] * d24[1]
-        n1 = d13[2] * d24[0] - d13[0] * d24[2]
-        n2 = d13[0] * d24[1] - d13[1] * d24[0]
-        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-        R[0, 2] = n0 / nn
-        R[1, 2] = n1 / nn
-        R[2, 2] = n2 / nn
-        e3g = 0.0
-        for i in range(3):
-            pg[i] = x[e, 1, i] + x[e, 2, i] - x[e, 0, i] - x[e, 3, i]       # g
-            e3g += R[i, 2] * pg[i]
-        for i in range(3):
-            pg[i] -= e3g * R[i, 2]
-        pgn = np.sqrt(pg[0] * pg[0] + pg[1] * pg[1] + pg[2] * pg[2])
-        for i in range(3):
-            R[i, 0] = pg[i] / pgn
-        R[0, 1] = R[1, 2] * R[2, 0] - R[2, 2] * R[1, 0]                    # e2 = e3 x e1
-        R[1, 1] = R[2, 2] * R[0, 0] - R[0, 2] * R[2, 0]
-        R[2, 1] = R[0, 2] * R[1, 0] - R[1, 2] * R[0, 0]
         gamma = e3g / (nn * pgn)
         # Dn: d n / d x_a = c13_a (-spin(d24)) + c24_a spin(d13)
         _spin_into(d13, s13)
@@ -150,14 +140,7 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
             for k in range(3):
                 r_loc[a, k] = R[0, k] * r[a, 0] + R[1, k] * r[a, 1] + R[2, k] * r[a, 2]
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
-            for i in range(3):
-                for j in range(3):
-                    T[i, j] = (R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j]
-                               + R[2, i] * Rn[e, a, 2, j])
-            for i in range(3):
-                for j in range(3):
-                    Rd[a, i, j] = (T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j]
-                                   + T[i, 2] * R0[e, 2, j])
+            _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
             theta[a, 0] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
             theta[a, 1] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
             theta[a, 2] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])

@@ -368,6 +368,53 @@ def _frame_spin_derivative(fr: Frames, Q: np.ndarray) -> np.ndarray:
 # or the von Karman local element) the numpy functions above are used, which the loop is
 # tested against.
 
+def _element_frame(x, weights, e, R, c, pg):
+    """The frame of element ``e`` as :func:`frames` forms it, in loops for the compiled
+    kernels: R (3, 3) gets the columns e1, e2, e3 and c (3,) the centroid, pg (3,) is
+    scratch; returns (|n|, |pg|, e3 . g)."""
+    for i in range(3):
+        c[i] = (weights[e, 0] * x[e, 0, i] + weights[e, 1] * x[e, 1, i]
+                + weights[e, 2] * x[e, 2, i] + weights[e, 3] * x[e, 3, i])
+    d13_0 = x[e, 2, 0] - x[e, 0, 0]
+    d13_1 = x[e, 2, 1] - x[e, 0, 1]
+    d13_2 = x[e, 2, 2] - x[e, 0, 2]
+    d24_0 = x[e, 3, 0] - x[e, 1, 0]
+    d24_1 = x[e, 3, 1] - x[e, 1, 1]
+    d24_2 = x[e, 3, 2] - x[e, 1, 2]
+    n_0 = d13_1 * d24_2 - d13_2 * d24_1
+    n_1 = d13_2 * d24_0 - d13_0 * d24_2
+    n_2 = d13_0 * d24_1 - d13_1 * d24_0
+    n_norm = np.sqrt(n_0 * n_0 + n_1 * n_1 + n_2 * n_2)
+    R[0, 2] = n_0 / n_norm
+    R[1, 2] = n_1 / n_norm
+    R[2, 2] = n_2 / n_norm
+    e3g = 0.0
+    for i in range(3):
+        pg[i] = x[e, 1, i] + x[e, 2, i] - x[e, 0, i] - x[e, 3, i]      # g
+        e3g += R[i, 2] * pg[i]
+    for i in range(3):
+        pg[i] -= e3g * R[i, 2]
+    pg_norm = np.sqrt(pg[0] * pg[0] + pg[1] * pg[1] + pg[2] * pg[2])
+    for i in range(3):
+        R[i, 0] = pg[i] / pg_norm
+    R[0, 1] = R[1, 2] * R[2, 0] - R[2, 2] * R[1, 0]                  # e2 = e3 x e1
+    R[1, 1] = R[2, 2] * R[0, 0] - R[0, 2] * R[2, 0]
+    R[2, 1] = R[0, 2] * R[1, 0] - R[1, 2] * R[0, 0]
+    return n_norm, pg_norm, e3g
+
+
+def _deformational_rotation(R, Rn, R0, e, a, T, Rd_a):
+    """Rd_a = R^T Rn[e, a] R0[e] (3, 3) in loops, T (3, 3) scratch (see
+    :func:`kinematics`)."""
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = (R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j]
+                       + R[2, i] * Rn[e, a, 2, j])
+    for i in range(3):
+        for j in range(3):
+            Rd_a[i, j] = T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j] + T[i, 2] * R0[e, 2, j]
+
+
 def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     """The residual path of :func:`frames`, :func:`kinematics` (no Jacobian), K_loc d_loc
     and :func:`apply_JT` (no resultants) in one loop over the elements, the same formulas
@@ -376,7 +423,6 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     the global element forces."""
     R = np.empty((3, 3))            # current frame, columns e1, e2, e3
     c = np.empty(3)
-    n = np.empty(3)
     pg = np.empty(3)
     r_loc = np.empty((4, 3))        # R^T (x_a - c)
     Rd = np.empty((4, 3, 3))        # R^T Rn_a R0
@@ -389,46 +435,14 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     f_sum = np.empty(3)
     for e in range(x.shape[0]):
         # frame: e3 along d13 x d24, e1 along the in-plane part of g
-        for i in range(3):
-            c[i] = (weights[e, 0] * x[e, 0, i] + weights[e, 1] * x[e, 1, i]
-                    + weights[e, 2] * x[e, 2, i] + weights[e, 3] * x[e, 3, i])
-        d13_0 = x[e, 2, 0] - x[e, 0, 0]
-        d13_1 = x[e, 2, 1] - x[e, 0, 1]
-        d13_2 = x[e, 2, 2] - x[e, 0, 2]
-        d24_0 = x[e, 3, 0] - x[e, 1, 0]
-        d24_1 = x[e, 3, 1] - x[e, 1, 1]
-        d24_2 = x[e, 3, 2] - x[e, 1, 2]
-        n[0] = d13_1 * d24_2 - d13_2 * d24_1
-        n[1] = d13_2 * d24_0 - d13_0 * d24_2
-        n[2] = d13_0 * d24_1 - d13_1 * d24_0
-        n_norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-        e3g = 0.0
-        for i in range(3):
-            R[i, 2] = n[i] / n_norm
-            pg[i] = x[e, 1, i] + x[e, 2, i] - x[e, 0, i] - x[e, 3, i]      # g
-            e3g += R[i, 2] * pg[i]
-        for i in range(3):
-            pg[i] -= e3g * R[i, 2]
-        pg_norm = np.sqrt(pg[0] * pg[0] + pg[1] * pg[1] + pg[2] * pg[2])
-        for i in range(3):
-            R[i, 0] = pg[i] / pg_norm
-        R[0, 1] = R[1, 2] * R[2, 0] - R[2, 2] * R[1, 0]                  # e2 = e3 x e1
-        R[1, 1] = R[2, 2] * R[0, 0] - R[0, 2] * R[2, 0]
-        R[2, 1] = R[0, 2] * R[1, 0] - R[1, 2] * R[0, 0]
+        n_norm, pg_norm, e3g = _element_frame(x, weights, e, R, c, pg)
         # deformational displacements and rotations
         for a in range(4):
             for k in range(3):
                 r_loc[a, k] = (R[0, k] * (x[e, a, 0] - c[0]) + R[1, k] * (x[e, a, 1] - c[1])
                                + R[2, k] * (x[e, a, 2] - c[2]))
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
-            for i in range(3):
-                for j in range(3):
-                    T[i, j] = (R[0, i] * Rn[e, a, 0, j] + R[1, i] * Rn[e, a, 1, j]
-                               + R[2, i] * Rn[e, a, 2, j])
-            for i in range(3):
-                for j in range(3):
-                    Rd[a, i, j] = (T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j]
-                                   + T[i, 2] * R0[e, 2, j])
+            _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
             d[6 * a + 3] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
             d[6 * a + 4] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
             d[6 * a + 5] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
@@ -495,6 +509,9 @@ def compile_loop(function):
         return numba.njit(function)
 
 
+if numba is not None:
+    _element_frame = compile_loop(_element_frame)
+    _deformational_rotation = compile_loop(_deformational_rotation)
 _compiled_loop = None if numba is None else compile_loop(_linear_residual_loop)
 
 
