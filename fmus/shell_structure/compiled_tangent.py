@@ -24,6 +24,7 @@ from .corotational import (
     DOF_GROUPS,
     _deformational_rotation,
     _element_frame,
+    _local_force,
     compile_loop,
     numba,
 )
@@ -180,12 +181,7 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
                 for j in range(3):
                     J[6 * a + 3 + i, 6 * a + 3 + j] = HRt[a, i, j]
         # ---------------------------------------------------------------- f_loc = K_loc d
-        for g in range(2):
-            for i in range(12):
-                acc = 0.0
-                for j in range(12):
-                    acc += K_blocks[e, g, i, j] * d[groups[g, j]]
-                f[groups[g, i]] = acc
+        _local_force(K_blocks, groups, e, d, f)
         for i in range(24):
             f_loc_out[e, i] = f[i]
         # ---------------------------------------------------------------- resultants

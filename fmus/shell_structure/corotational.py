@@ -415,6 +415,17 @@ def _deformational_rotation(R, Rn, R0, e, a, T, Rd_a):
             Rd_a[i, j] = T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j] + T[i, 2] * R0[e, 2, j]
 
 
+def _local_force(K_blocks, groups, e, d, f):
+    """f = K_loc d (24,) of element ``e`` from K_loc's blocks on the two dof groups
+    (:func:`local_stiffness_blocks`), in loops."""
+    for b in range(2):
+        for i in range(12):
+            acc = 0.0
+            for j in range(12):
+                acc += K_blocks[e, b, i, j] * d[groups[b, j]]
+            f[groups[b, i]] = acc
+
+
 def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     """The residual path of :func:`frames`, :func:`kinematics` (no Jacobian), K_loc d_loc
     and :func:`apply_JT` (no resultants) in one loop over the elements, the same formulas
@@ -448,12 +459,7 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
             d[6 * a + 5] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
         # f_loc = K_loc d on the two uncoupled dof groups of the flat local element (half
         # of K_loc's entries; reading K_loc bounds this loop)
-        for b in range(2):
-            for i in range(12):
-                acc = 0.0
-                for j in range(12):
-                    acc += K_blocks[e, b, i, j] * d[groups[b, j]]
-                f[groups[b, i]] = acc
+        _local_force(K_blocks, groups, e, d, f)
         # pull-back J^T f_loc: moments m = H^T f_theta with H = half_trace I - Rd / 2, the
         # frame moment q = R^T Q = sum(f_x x r_loc - m) and its nodal forces
         for k in range(3):
@@ -512,6 +518,7 @@ def compile_loop(function):
 if numba is not None:
     _element_frame = compile_loop(_element_frame)
     _deformational_rotation = compile_loop(_deformational_rotation)
+    _local_force = compile_loop(_local_force)
 _compiled_loop = None if numba is None else compile_loop(_linear_residual_loop)
 
 
