@@ -233,7 +233,9 @@ def flutter_onsets(points: list[dict]) -> dict:
             linear = i + (up[i].get("damping_from") == "landau")
             break
     U = np.array([p["U"] for p in up[:linear]])
-    zeta = np.array([_zero_amplitude_damping(p, up[:linear]) for p in up[:linear]])
+    saturation = next((p["landau_saturation"] for p in up[:linear]
+                       if p.get("landau_saturation") is not None), None)
+    zeta = np.array([_zero_amplitude_damping(p, saturation) for p in up[:linear]])
     freq = np.array([np.nan if p["frequency_hz"] is None else p["frequency_hz"]
                      for p in up[:linear]])
     result = {"flutter_speed": None, "flutter_frequency_hz": None,
@@ -257,14 +259,13 @@ def flutter_onsets(points: list[dict]) -> dict:
     return result
 
 
-def _zero_amplitude_damping(point: dict, counted: list[dict]) -> float:
+def _zero_amplitude_damping(point: dict, saturation: float | None) -> float:
     """The point's damping ratio (NaN without one), for a pencil fit at a cycle amplitude
-    A less l A²/ω, l the Landau saturation of the first growing hold among ``counted``."""
+    A less l A²/ω, l = ``saturation``, the Landau saturation of the first growing hold
+    counted (None: no correction)."""
     zeta = point["damping_ratio"]
     if zeta is None:
         return np.nan
-    saturation = next((p.get("landau_saturation") for p in counted
-                       if p.get("landau_saturation") is not None), None)
     amplitude, f = point.get("damping_amplitude"), point.get("frequency_hz")
     if point.get("damping_from") != "pencil" or None in (saturation, amplitude, f):
         return zeta
