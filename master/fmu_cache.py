@@ -63,9 +63,9 @@ def cached_fmus(config: Config, root: str | Path | None = None) -> dict[str, Pat
 def extracted(fmu: str | Path) -> Path:
     """The folder ``<fmu>.unzipped`` beside a cached FMU, extracted from it once.
 
-    Every run of a cached build then loads the same files, so what the FMU's code caches
-    beside itself lasts: the shell's compiled kernels (numba compiles them once per build
-    and machine, some 8 s, instead of at every run). The extraction goes to a temporary
+    Every run of a cached build then loads the same files and skips the unzipping (the
+    shell's compiled kernels persist anyway, by the core's content:
+    ``fmus/shell_structure/kernel_cache.py``). The extraction goes to a temporary
     folder first and is renamed into place, so a folder that exists is complete; of two
     processes extracting at once, one rename wins and the other's copy is removed.
     """

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernel_cache
 from .errors import ShellError
 from .rotations import cross, dot, spin
 
@@ -508,7 +509,9 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
 
 
 def compile_loop(function):
-    """numba's njit of ``function``, cached on disk where numba finds a place for it."""
+    """numba's njit of ``function``, cached on disk: in the core's kernel folder
+    (:mod:`.kernel_cache`), else where numba finds a place for it."""
+    kernel_cache.install()
     try:
         return numba.njit(cache=True)(function)
     except RuntimeError:             # no cache location (e.g. a read-only install)

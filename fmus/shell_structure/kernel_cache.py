@@ -1,0 +1,99 @@
+"""Where numba keeps this core's compiled kernels: a folder named by the core's content.
+
+numba caches a ``cache=True`` function next to its source file (``__pycache__``) or in a
+folder derived from the source file's *path*. An FMU host extracts the FMU into a new
+temporary folder on every run (fmpy's ``simulate_fmu`` does), so both places are new each
+time and every run compiled the kernels again (about 8 s). :class:`CoreCacheLocator`
+puts the kernels of the files of this package in ``<root>/shell-core-<digest>`` instead,
+the digest a hash of every module of the package: the same core code finds its kernels
+wherever it was extracted, and any change of the code (a kernel, or a global it freezes)
+gives a new folder. numba's own index key (its version, the Python version, the CPU)
+still decides whether a cached kernel is loaded.
+
+``<root>`` is numba's ``NUMBA_CACHE_DIR`` where set, else ``$XDG_CACHE_HOME/aefmu/numba``
+or ``~/.cache/aefmu/numba``. Where that folder cannot be written the locator steps aside
+and numba falls back to its own locators (as before). The locator is registered in numba
+once per core module (:func:`install`), and it only answers for this package's files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+try:
+    from numba.core import caching as _caching
+    # the list of locator classes numba tries in turn: CacheImpl's in recent numba (0.68),
+    # _CacheImpl's in older ones; a numba without either keeps its own locators only
+    _IMPL = getattr(_caching, "CacheImpl", None) or _caching._CacheImpl
+    _caching._CacheLocator, _IMPL._locator_classes            # noqa: B018 - both needed
+except (ImportError, AttributeError):  # pragma: no cover - depends on the environment
+    _caching = None
+
+CORE_DIR = Path(__file__).resolve().parent
+_digest: str | None = None
+
+
+def core_digest() -> str:
+    """16 hex digits of the SHA-256 of this package's modules (names and bytes)."""
+    global _digest
+    if _digest is None:
+        h = hashlib.sha256()
+        for f in sorted(CORE_DIR.glob("*.py")):
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+        _digest = h.hexdigest()[:16]
+    return _digest
+
+
+def cache_folder() -> Path:
+    """The folder of this core's compiled kernels (see the module docstring)."""
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    if root:
+        base = Path(root)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        base = (Path(xdg) if xdg else Path.home() / ".cache") / "aefmu" / "numba"
+    return base / f"shell-core-{core_digest()}"
+
+
+if _caching is not None:
+    class CoreCacheLocator(_caching._CacheLocator):
+        """numba cache locator of the functions defined in this package's files."""
+
+        def __init__(self, py_func, py_file):
+            self._lineno = py_func.__code__.co_firstlineno
+            self._path = str(cache_folder())
+
+        def get_cache_path(self):
+            return self._path
+
+        def get_source_stamp(self):
+            # the folder is already the core's content; the stamp repeats it so that an
+            # index written by another core (a hash collision of 64 bits) is not trusted
+            return core_digest()
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            try:
+                if Path(py_file).resolve().parent != CORE_DIR:
+                    return None
+                locator = cls(py_func, py_file)
+                locator.ensure_cache_path()
+            except OSError:                    # no writable cache folder: numba's own
+                return None
+            return locator
+else:                                  # pragma: no cover - depends on the environment
+    CoreCacheLocator = None
+
+
+def install() -> None:
+    """Register :class:`CoreCacheLocator` first among numba's locators (idempotent)."""
+    if CoreCacheLocator is None:
+        return
+    classes = _IMPL._locator_classes
+    if CoreCacheLocator not in classes:
+        classes.insert(0, CoreCacheLocator)

@@ -1,0 +1,74 @@
+"""The shell core's compiled kernels are cached by the core's content, not by its path.
+
+An FMU host extracts the FMU to a new folder on each run; the kernels compiled by one
+extraction must be loaded, not compiled again, by the next one, and a changed core must
+not load them. Each case imports a copy of the core in a fresh interpreter (numba's
+dispatcher statistics say whether a kernel was compiled or loaded).
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("numba")
+
+CORE = Path(__file__).resolve().parent.parent / "fmus" / "shell_structure"
+
+PROBE = """
+import importlib, json, sys
+sys.path.insert(0, sys.argv[1])
+cr = importlib.import_module("core_copy.corotational")
+cr.prepare_compiled_residual()
+stats = cr._compiled_loop.stats
+print(json.dumps({"path": stats.cache_path, "hits": sum(stats.cache_hits.values()),
+                  "misses": sum(stats.cache_misses.values())}))
+"""
+
+
+def copy_core(where: Path) -> Path:
+    shutil.copytree(CORE, where / "core_copy", ignore=shutil.ignore_patterns("__pycache__"))
+    return where
+
+
+def probe(folder: Path, cache_dir) -> dict:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), PYTHONDONTWRITEBYTECODE="1")
+    out = subprocess.run([sys.executable, "-c", PROBE, str(folder)], env=env, check=True,
+                         capture_output=True, text=True, timeout=300)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_kernels_compiled_in_one_folder_are_loaded_from_another(tmp_path):
+    cache = tmp_path / "cache"
+    first = probe(copy_core(tmp_path / "run1"), cache)
+    second = probe(copy_core(tmp_path / "run2"), cache)
+    assert (first["misses"], first["hits"]) == (1, 0)
+    assert (second["misses"], second["hits"]) == (0, 1)
+    assert first["path"] == second["path"]
+    assert Path(first["path"]).parent == cache
+    assert Path(first["path"]).name.startswith("shell-core-")
+    # nothing written beside the extracted sources
+    assert not list((tmp_path / "run2" / "core_copy").glob("__pycache__/*.nbi"))
+
+
+def test_a_changed_core_compiles_into_its_own_folder(tmp_path):
+    cache = tmp_path / "cache"
+    first = probe(copy_core(tmp_path / "run1"), cache)
+    changed = copy_core(tmp_path / "run2")
+    rotations = changed / "core_copy" / "rotations.py"
+    rotations.write_text(rotations.read_text() + "\n# a change elsewhere in the core\n")
+    second = probe(changed, cache)
+    assert second["misses"] == 1 and second["hits"] == 0
+    assert second["path"] != first["path"]
+
+
+def test_an_unwritable_cache_root_falls_back_to_numba(tmp_path):
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")
+    result = probe(copy_core(tmp_path / "run"), blocker)
+    assert result["misses"] == 1
+    assert not result["path"].startswith(str(blocker))
