@@ -575,8 +575,17 @@ class FlutterAnalysis:
         # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
         self._solved: list[tuple[StaticSolution, ModalStructure]] = []
 
-    def system(self, U: float) -> tuple[AeroelasticSystem, StaticSolution]:
-        """The linear system about the equilibrium at speed U (m/s)."""
+    def system(self, U: float, near: SpeedPoint | None = None
+               ) -> tuple[AeroelasticSystem, StaticSolution]:
+        """The linear system about the equilibrium at speed U (m/s).
+
+        At alpha != 0 the equilibrium starts from, and the deformed-state basis follows,
+        ``near``: the point the branches are followed from. Without it, the nearest speed
+        solved so far. (Not the nearest always: after a speed step too large for the
+        branches, that is the failed attempt at the far speed, or the very speed retried,
+        whose basis may hold another mode near its top; the retry from a point halfway
+        then repeated the failure, as at 14.66 m/s on soft springs.)
+        """
         c = self.cores
         if self.alpha_deg == 0.0:
             # the flat plate at every speed: one structure serves the whole sweep
@@ -586,17 +595,20 @@ class FlutterAnalysis:
                                             slope_source=self.slope_source)
             structure = self._flat
         else:
-            near = min(self._solved, key=lambda s: abs(s[0].U - U), default=None)
+            if near is None:
+                base = min(self._solved, key=lambda s: abs(s[0].U - U), default=None)
+            else:
+                base = (near.static, near.structure)
             static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
-                                        u0=None if near is None else near[0].u)
+                                        u0=None if base is None else base[0].u)
             structure = wing_structure(c, static, self.n_modes,
-                                       reference=None if near is None else near[1].shapes,
+                                       reference=None if base is None else base[1].shapes,
                                        slope_source=self.slope_source)
             self._solved.append((static, structure))
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 
     def point(self, U: float, previous: SpeedPoint | None, guess=None) -> SpeedPoint:
-        system, static = self.system(U)
+        system, static = self.system(U, previous)
         if previous is None:
             z, x, shapes, res = initial_branches(system)
         else:

@@ -398,3 +398,28 @@ def test_branch_tracking_accepts_an_isolated_branch_whose_shape_changed():
     system = _StandInSystem(solutions)
     assert _solve_branches(system, close, previous) is None
     assert system.failure == "branch 2 changed shape (MAC 0.000 < 0.6)"
+
+
+def test_a_retried_speed_follows_the_basis_of_the_point_it_starts_from(coarse, monkeypatch):
+    """After a speed step too large for the branches, the step is halved and the far speed
+    retried from the point halfway. Its deformed-state basis must follow that point's
+    basis, not the basis of the failed attempt at the same speed (which would make the
+    retry repeat the failure: the soft-spring wing at 14.66 m/s did)."""
+    analysis = fl.FlutterAnalysis(coarse, 3.0, n_modes=6)
+    start = analysis.point(10.0, None)
+    failed_attempt, _ = analysis.system(14.0)            # solved, then given up on
+    halfway = analysis.point(12.0, start)
+    references = []
+    real = fl.wing_structure
+
+    def spy(cores, static, n_modes, reference=None, **kwargs):
+        references.append(reference)
+        return real(cores, static, n_modes, reference=reference, **kwargs)
+
+    monkeypatch.setattr(fl, "wing_structure", spy)
+    retry = analysis.point(14.0, halfway)
+    assert references[0] is halfway.structure.shapes
+    assert references[0] is not failed_attempt.s.shapes
+    # the retry's static equilibrium equals the cold one to its tolerance
+    np.testing.assert_allclose(retry.static.u, analysis.system(14.0)[1].u, rtol=0,
+                               atol=1e-6 * np.abs(retry.static.u).max())
