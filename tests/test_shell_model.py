@@ -143,7 +143,7 @@ def test_cantilever_strip_rolls_into_circle_under_end_moment(level):
     """Second-order convergence to the exact circle, and close to it at 48 elements.
 
     The element-level error is O(phi_e^2) (phi_e = phi / n the rotation across one
-    element: the arc's chord shortening and the sine rotation measure), hence the ratio 4.
+    element: the arc's chord shortening and the rotation measure), hence the ratio 4.
     """
     coarse = _strip_under_end_moment(level, 24)
     fine = _strip_under_end_moment(level, 48)
@@ -459,3 +459,27 @@ def test_root_springs_act_on_the_rotation_of_the_end_of_the_step():
     assert np.abs(r).max() < 1e-7 * scale
     clamp = mesh.node_sets["root_clamp"]
     assert np.abs(state.u[clamp, 5]).max() > 0              # the rz springs are loaded
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_node_turned_towards_half_a_turn_costs_ever_more_energy(axis):
+    """One node of one flat element turned by phi about a local axis, nothing else moved:
+    the deformational rotation is 2 tan(phi/2) about that axis (the tangent-scaled
+    measure), so the strain energy grows as tan^2(phi/2) and has no second zero at
+    phi = pi. (The sine measure, sin(phi), gave a node turned half way round zero energy
+    and no stiffness: the apex of a coarse delta wing fell into that state in a large LCO.)
+    """
+    mesh = rectangle_mesh(0.1, 0.1, 1, 1)
+    model = ShellModel(mesh.nodes, mesh.elements, theory="corotational", **PLEXIGLAS)
+    node = int(mesh.elements[0, 2])
+
+    def energy(phi):
+        u = np.zeros((model.n_nodes, 6))
+        u[node, 3 + axis] = phi
+        return model.strain_energy(u)
+
+    phis = np.array([0.1, 0.5, 1.0, 2.0, 2.8, 3.1])
+    energies = np.array([energy(p) for p in phis])
+    expected = energies[0] * np.tan(phis / 2) ** 2 / np.tan(phis[0] / 2) ** 2
+    np.testing.assert_allclose(energies, expected, rtol=1e-9)
+    assert energies[-1] > 1e3 * energies[0]

@@ -73,6 +73,7 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
     H = np.empty((4, 3, 3))
     HRt = np.empty((4, 3, 3))
     theta = np.empty((4, 3))
+    scale = np.empty(4)             # c of the rotation measure
     S = np.empty((6, 3))            # the rows of J that multiply G, node a
     e_i = np.empty(3)
     d = np.empty(24)
@@ -85,6 +86,7 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
     F_sum = np.empty(3)
     s_f = np.empty((3, 3))
     L = np.empty((3, 3))
+    HTf = np.empty(3)               # H^T f_theta of one node
     LRt = np.empty((3, 3))
     M = np.empty((4, 3, 3))
     dF = np.empty((4, 3, 12))
@@ -142,15 +144,18 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
                 r_loc[a, k] = R[0, k] * r[a, 0] + R[1, k] * r[a, 1] + R[2, k] * r[a, 2]
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
             _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
-            theta[a, 0] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
-            theta[a, 1] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
-            theta[a, 2] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
+            # theta = c vee(skew(Rd)), c = 4 / (1 + tr Rd);
+            # H = c (half_trace I - Rd / 2) + theta theta^T / 2
             half_trace = 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2])
+            scale[a] = 2.0 / (0.5 + half_trace)
+            theta[a, 0] = 0.5 * scale[a] * (Rd[a, 2, 1] - Rd[a, 1, 2])
+            theta[a, 1] = 0.5 * scale[a] * (Rd[a, 0, 2] - Rd[a, 2, 0])
+            theta[a, 2] = 0.5 * scale[a] * (Rd[a, 1, 0] - Rd[a, 0, 1])
             for i in range(3):
                 d[6 * a + 3 + i] = theta[a, i]
                 for j in range(3):
-                    H[a, i, j] = -0.5 * Rd[a, i, j]
-                H[a, i, i] += half_trace
+                    H[a, i, j] = -0.5 * scale[a] * Rd[a, i, j] + 0.5 * theta[a, i] * theta[a, j]
+                H[a, i, i] += scale[a] * half_trace
             for i in range(3):
                 for j in range(3):
                     HRt[a, i, j] = H[a, i, 0] * R[j, 0] + H[a, i, 1] * R[j, 1] + H[a, i, 2] * R[j, 2]
@@ -208,13 +213,23 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
             for j in range(3):
                 P[i, j] = 0.0
         for a in range(4):
-            # M_a = R L_a R^T, L_a = -f_theta theta^T - 1/2 Rd^T spin(f_theta)
+            # M_a = R L_a R^T, L_a = -f theta^T - c Rd^T spin(f) / 2 + (c H_s^T f) theta^T / 2
+            #   + (theta (H^T f)^T + (theta . f) H) / 2, c H_s^T f = H^T f - theta (theta . f) / 2
+            # (corotational.geometric_stiffness), f = f_theta
             _spin_into(f[6 * a + 3:6 * a + 6], s_f)
+            tf = (theta[a, 0] * f[6 * a + 3] + theta[a, 1] * f[6 * a + 4]
+                  + theta[a, 2] * f[6 * a + 5])
+            for j in range(3):
+                HTf[j] = (H[a, 0, j] * f[6 * a + 3] + H[a, 1, j] * f[6 * a + 4]
+                          + H[a, 2, j] * f[6 * a + 5])
             for i in range(3):
                 for j in range(3):
                     L[i, j] = (-f[6 * a + 3 + i] * theta[a, j]
-                               - 0.5 * (Rd[a, 0, i] * s_f[0, j] + Rd[a, 1, i] * s_f[1, j]
-                                        + Rd[a, 2, i] * s_f[2, j]))
+                               - 0.5 * scale[a] * (Rd[a, 0, i] * s_f[0, j]
+                                                   + Rd[a, 1, i] * s_f[1, j]
+                                                   + Rd[a, 2, i] * s_f[2, j])
+                               + 0.5 * (HTf[i] - 0.5 * tf * theta[a, i]) * theta[a, j]
+                               + 0.5 * theta[a, i] * HTf[j] + 0.5 * tf * H[a, i, j])
             for i in range(3):
                 for j in range(3):
                     LRt[i, j] = L[i, 0] * R[j, 0] + L[i, 1] * R[j, 1] + L[i, 2] * R[j, 2]

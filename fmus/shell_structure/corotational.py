@@ -5,11 +5,17 @@ e3 along the cross product of the diagonals n = (x3 - x1) x (x4 - x2), e1 along 
 in-plane part of g = x2 + x3 - x1 - x4 (for a triangle, x4 = x3, so n is its normal and g
 its first edge). The deformational displacements in that frame are
 
-    u_a = R^T (x_a - c) - X_a,      theta_a = vee(skew(R^T R_a R0)),
+    u_a = R^T (x_a - c) - X_a,      theta_a = 4 vee(skew(Rd_a)) / (1 + tr Rd_a),
 
-with c the centroid, X_a the initial local coordinates, R_a the nodal rotation and R0 the
-initial frame (theta is the "sine" rotation measure, adequate for the small deformational
-rotations this formulation assumes). The local element is linear, f_loc = K_loc d_loc,
+with Rd_a = R^T R_a R0, c the centroid, X_a the initial local coordinates, R_a the nodal
+rotation and R0 the initial frame. theta is the "tangent-scaled" rotation measure,
+2 tan(phi/2) n for a rotation by phi about n (Felippa & Haugen 2005, sec. 5): phi to
+second order, like the "sine" measure vee(skew(Rd)) = sin(phi) n, but without its
+spurious zero-energy states: the sine measure vanishes at phi = pi about any axis, so a
+node flipped by pi relative to its element costs no energy and has no bending stiffness
+left there. A weakly held node (the apex of the delta wing, tied by one triangle, whose
+drilling spring is 1e-3 of the membrane) fell into that state in large limit cycles on a
+16-element mesh; the tangent-scaled measure grows without bound towards pi. The local element is linear, f_loc = K_loc d_loc,
 and the global force is its pull-back f = J^T f_loc with J = d(d_loc)/d(q), where the
 global increments q are nodal translations and nodal spins (delta R_a = spin(w_a) R_a).
 
@@ -136,9 +142,10 @@ class Kinematics:
     J: np.ndarray          # (n_el, 24, 24) d d_loc / d q
     r: np.ndarray          # (n_el, 4, 3) x_a - c (global components)
     Rd: np.ndarray         # (n_el, 4, 3, 3) deformational nodal rotations
-    theta: np.ndarray      # (n_el, 4, 3) rotation measure
+    theta: np.ndarray      # (n_el, 4, 3) rotation measure (tangent-scaled)
     H: np.ndarray          # (n_el, 4, 3, 3) d theta / d psi
     r_loc: np.ndarray      # (n_el, 4, 3) R^T (x_a - c), element-frame components
+    scale: np.ndarray      # (n_el, 4) c = 4 / (1 + tr Rd): theta = c vee(skew(Rd))
 
 
 def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
@@ -161,17 +168,23 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     Rn_cols = Rn.transpose(0, 2, 1, 3).reshape(n_el, 3, 12)
     Rd = ((Rt @ Rn_cols).reshape(n_el, 12, 3) @ R0).reshape(n_el, 3, 4, 3)
     Rd = np.ascontiguousarray(Rd.transpose(0, 2, 1, 3))
-    theta = 0.5 * np.stack([Rd[..., 2, 1] - Rd[..., 1, 2], Rd[..., 0, 2] - Rd[..., 2, 0],
-                            Rd[..., 1, 0] - Rd[..., 0, 1]], axis=-1)
+    # the sine measure s = vee(skew(Rd)) and its derivative ds/dpsi = (tr(Rd) I - Rd) / 2
+    # (delta Rd = spin(delta psi) Rd, so that d tr(Rd) = -2 s . delta psi); the measure
+    # theta = c s, c = 4 / (1 + tr Rd), has d theta = (c ds/dpsi + theta theta^T / 2) dpsi
+    sine = 0.5 * np.stack([Rd[..., 2, 1] - Rd[..., 1, 2], Rd[..., 0, 2] - Rd[..., 2, 0],
+                           Rd[..., 1, 0] - Rd[..., 0, 1]], axis=-1)
     half_trace = 0.5 * (Rd[..., 0, 0] + Rd[..., 1, 1] + Rd[..., 2, 2])
-    H = -0.5 * Rd
+    scale = 2.0 / (0.5 + half_trace)
+    theta = scale[..., None] * sine
+    H = (-0.5 * scale)[..., None, None] * Rd
     for i in range(3):
-        H[..., i, i] += half_trace
+        H[..., i, i] += scale * half_trace
+    H += 0.5 * theta[..., :, None] * theta[..., None, :]
     r_loc = r @ R
     # subtracted apart from d_loc: on the strided d_loc[..., :3] it is 5 x slower
     d_loc = np.concatenate([r_loc - X_loc, theta], axis=2).reshape(n_el, 24)
     if not jacobian:
-        return Kinematics(fr, d_loc, None, r, Rd, theta, H, r_loc)
+        return Kinematics(fr, d_loc, None, r, Rd, theta, H, r_loc, scale)
 
     # translation rows: R^T [ (delta_ab - w_b) I + spin(r_a) G_b ]
     # rotation rows: H_a R^T (delta w_a - G delta x)
@@ -186,7 +199,7 @@ def kinematics(x: np.ndarray, Rn: np.ndarray, X_loc: np.ndarray, R0: np.ndarray,
     J5[:, :, :3, :, :3] += eye_minus_w[:, :, None, :, None] * Rt[:, None, :, None, :]
     idx = np.arange(4)
     J5[:, idx, 3:, idx, 3:] = HRt.transpose(1, 0, 2, 3)
-    return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H, r_loc)
+    return Kinematics(fr, d_loc, J.reshape(n_el, 24, 24), r, Rd, theta, H, r_loc, scale)
 
 
 def apply_J(kin: Kinematics, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -269,10 +282,21 @@ def geometric_stiffness(kin: Kinematics, f_loc: np.ndarray, weights: np.ndarray,
     Gt = G.transpose(0, 2, 1)
     G1 = G[:, None]                                                       # (e, 1, 3, 12)
 
-    # d(H^T f)/d psi = L psi with L = -f theta^T - 1/2 Rd^T spin(f)
+    # d(H^T f)/d psi = L psi. For the sine measure's H_s = (tr(Rd) I - Rd) / 2 it is
+    # L_s = -f s^T - Rd^T spin(f) / 2; with H = c H_s + theta theta^T / 2 (kinematics),
+    # dc = c theta^T dpsi / 2 and d theta = H dpsi,
+    #   L = c L_s + (c H_s^T f) theta^T / 2 + (theta f^T + (theta . f) I) H / 2,
+    # where c H_s^T f = H^T f - theta (theta . f) / 2 and c s = theta
     f_rot = f_loc.reshape(n_el, 4, 6)[:, :, 3:]
-    L = (-f_rot[..., :, None] * kin.theta[..., None, :]
-         - 0.5 * (kin.Rd.transpose(0, 1, 3, 2) @ spin(f_rot)))
+    theta, H, c = kin.theta, kin.H, kin.scale
+    tf = np.einsum("eai,eai->ea", theta, f_rot)                         # theta . f
+    HTf = np.einsum("eaij,eai->eaj", H, f_rot)                          # H^T f
+    cHsTf = HTf - 0.5 * tf[..., None] * theta
+    L = (-f_rot[..., :, None] * theta[..., None, :]
+         - (0.5 * c)[..., None, None] * (kin.Rd.transpose(0, 1, 3, 2) @ spin(f_rot))
+         + 0.5 * cHsTf[..., :, None] * theta[..., None, :]
+         + 0.5 * theta[..., :, None] * HTf[..., None, :]                # f^T H = (H^T f)^T
+         + 0.5 * tf[..., None, None] * H)
     M = R[:, None] @ L @ R.transpose(0, 2, 1)[:, None]                   # R L R^T
 
     K = np.zeros((n_el, 4, 6, 4, 6))
@@ -438,6 +462,7 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
     pg = np.empty(3)
     r_loc = np.empty((4, 3))        # R^T (x_a - c)
     Rd = np.empty((4, 3, 3))        # R^T Rn_a R0
+    scale = np.empty(4)             # c of the rotation measure
     T = np.empty((3, 3))
     d = np.empty(24)                # d_loc, node-major [u (3), theta (3)]
     f = np.empty(24)                # f_loc
@@ -455,23 +480,28 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
                                + R[2, k] * (x[e, a, 2] - c[2]))
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
             _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
-            d[6 * a + 3] = 0.5 * (Rd[a, 2, 1] - Rd[a, 1, 2])
-            d[6 * a + 4] = 0.5 * (Rd[a, 0, 2] - Rd[a, 2, 0])
-            d[6 * a + 5] = 0.5 * (Rd[a, 1, 0] - Rd[a, 0, 1])
+            # theta = c vee(skew(Rd)), c = 4 / (1 + tr Rd)
+            scale[a] = 2.0 / (0.5 + 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2]))
+            d[6 * a + 3] = 0.5 * scale[a] * (Rd[a, 2, 1] - Rd[a, 1, 2])
+            d[6 * a + 4] = 0.5 * scale[a] * (Rd[a, 0, 2] - Rd[a, 2, 0])
+            d[6 * a + 5] = 0.5 * scale[a] * (Rd[a, 1, 0] - Rd[a, 0, 1])
         # f_loc = K_loc d on the two uncoupled dof groups of the flat local element (half
         # of K_loc's entries; reading K_loc bounds this loop)
         _local_force(K_blocks, groups, e, d, f)
-        # pull-back J^T f_loc: moments m = H^T f_theta with H = half_trace I - Rd / 2, the
-        # frame moment q = R^T Q = sum(f_x x r_loc - m) and its nodal forces
+        # pull-back J^T f_loc: moments m = H^T f_theta with
+        # H = c (half_trace I - Rd / 2) + theta theta^T / 2, the frame moment
+        # q = R^T Q = sum(f_x x r_loc - m) and its nodal forces
         for k in range(3):
             q[k] = 0.0
             f_sum[k] = 0.0
         for a in range(4):
             half_trace = 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2])
+            tf = 0.5 * (d[6 * a + 3] * f[6 * a + 3] + d[6 * a + 4] * f[6 * a + 4]
+                        + d[6 * a + 5] * f[6 * a + 5])
             for j in range(3):
-                m_loc[a, j] = half_trace * f[6 * a + 3 + j] - 0.5 * (
+                m_loc[a, j] = scale[a] * (half_trace * f[6 * a + 3 + j] - 0.5 * (
                     f[6 * a + 3] * Rd[a, 0, j] + f[6 * a + 4] * Rd[a, 1, j]
-                    + f[6 * a + 5] * Rd[a, 2, j])
+                    + f[6 * a + 5] * Rd[a, 2, j])) + tf * d[6 * a + 3 + j]
             q[0] += f[6 * a + 1] * r_loc[a, 2] - f[6 * a + 2] * r_loc[a, 1] - m_loc[a, 0]
             q[1] += f[6 * a + 2] * r_loc[a, 0] - f[6 * a] * r_loc[a, 2] - m_loc[a, 1]
             q[2] += f[6 * a] * r_loc[a, 1] - f[6 * a + 1] * r_loc[a, 0] - m_loc[a, 2]
