@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
+import scipy.sparse.linalg
 
 from fmus.shell_structure import (ConvergenceError, ShellInputError, ShellModel,
                                   delta_wing_mesh, delta_wing_model, rectangle_mesh,
@@ -483,3 +485,32 @@ def test_a_node_turned_towards_half_a_turn_costs_ever_more_energy(axis):
     expected = energies[0] * np.tan(phis / 2) ** 2 / np.tan(phis[0] / 2) ** 2
     np.testing.assert_allclose(energies, expected, rtol=1e-9)
     assert energies[-1] > 1e3 * energies[0]
+
+
+def test_a_predictor_thrown_off_by_unresolved_modes_is_replaced():
+    """A state carrying the kind of acceleration the average-acceleration rule leaves in
+    modes far above 1/dt (here 1e4 m/s^2 of in-plane noise at rest): the unchanged-
+    acceleration predictor moves the nodes by dt^2/2 a = 1.25 mm in-plane, a membrane
+    residual far above the load. The step starts from the unchanged velocity or position
+    instead (the smallest residual) and converges in a few iterations, to the state the
+    noise's inertia alone produces."""
+    mesh, model = delta_wing_model(n_chord_elements=8)
+    rng = np.random.default_rng(3)
+    state = model.initial_state()
+    noise = np.zeros((model.n_nodes, 6))
+    noise[:, :2] = 1e4 * rng.standard_normal((model.n_nodes, 2))
+    noise.reshape(-1)[model.fixed] = 0.0
+    state = dataclasses.replace(state, a=noise)
+    new, info = model.step(state, np.zeros(model.n_nodes), 5e-4, tol=1e-8, max_iterations=4)
+    assert info.converged and info.newton_iterations <= 4
+    # small motion, so the linear answer to first order in the largest rotation:
+    # a = c_a u - a_n, (K + c_a M) u = M a_n
+    c_a = 4.0 / 5e-4**2
+    free = model.assembler.free_ids
+    K = model.tangent_matrix(np.zeros((model.n_nodes, 6)), None, np.zeros(model.n_nodes),
+                             mass_coef=c_a)
+    u_lin = scipy.sparse.linalg.spsolve(K.tocsc(), model.mass[free] * noise.ravel()[free])
+    u = new.u.ravel()[free]
+    largest_rotation = np.abs(new.u[:, 3:]).max()
+    assert largest_rotation < 1e-2
+    assert np.abs(u - u_lin).max() <= 2 * largest_rotation * np.abs(u_lin).max()

@@ -698,6 +698,9 @@ class ShellModel:
         """One time step (:attr:`integrator`; Newmark beta = 1/4, gamma = 1/2 by default)
         -> (new_state, StepInfo).
 
+        Newton starts from the unchanged-(pseudo-)acceleration predictor, or, where that
+        predictor's relative residual exceeds 1, from the unchanged velocity or the
+        unchanged position if either has a smaller residual (see the predictor below).
         Modified Newton with Anderson mixing of the corrections (:class:`_AndersonMixing`):
         the iteration matrix of the state is reused while the residual contracts by at least
         0.3 per iteration once three corrections are mixed, and rebuilt at the current
@@ -757,6 +760,39 @@ class ShellModel:
             v_known = v_n + (1.0 - gamma) * dt * ah_n
 
         corotational = self.theory == "corotational"
+
+        def end_state(delta):
+            """(a, v, u, a_hat) at the step's end for the increment delta (the
+            integrator's update; u's rotation vectors are left at u_n's for the
+            corotational theory, which carries the rotations in R; a_hat None for the
+            average acceleration)."""
+            a_hat = None
+            if average:
+                a = c_a * (delta - dt * v_n) - a_n
+                v = v_n + 0.5 * dt * (a_n + a)
+            else:
+                a_hat = (delta - ah_known) / (beta_n * dt**2)
+                a = ((1.0 - alpha_m) * a_hat + alpha_m * ah_n - alpha_f * a_n) / (1.0 - alpha_f)
+                v = v_known + gamma * dt * a_hat
+            if corotational:
+                u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
+            else:
+                u = u_n + delta
+            return a, v, u, a_hat
+
+        def residual(a, v, u, R):
+            """(free-dof residual, its norm relative to max(|load|, |inertia|, floor))."""
+            if corotational:
+                f_int, _, _ = self.internal_forces(u, v, R=R)
+            else:
+                f_int, _, _ = self.internal_forces(u, v)
+            f_p, _ = self.pressure_forces(u, p)
+            inertia = self.mass * a.ravel()
+            r = (inertia + f_int - f_p)[free]
+            scale = max(np.abs(f_p[free]).max(), np.abs(inertia[free]).max(), self._force_scale())
+            return r, np.abs(r).max() / scale
+
+        first = None                    # the first iterate's residual, where already known
         if guess is None:
             # predictor: unchanged (pseudo-)acceleration
             delta = dt * v_n + 0.5 * dt**2 * (a_n if average else ah_n)
@@ -766,6 +802,22 @@ class ShellModel:
                 # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
                 # of the step's incremental rotation R R_n^T
                 R = rotation_matrix(delta[:, 3:]) @ R_n
+            first = residual(*end_state(delta)[:3], R if corotational else None)
+            if first[1] > 1.0:
+                # the predictor's residual exceeds the load and inertia themselves: the
+                # unchanged acceleration carries the undamped high-frequency content the
+                # average acceleration keeps (membrane and drilling modes far above 1/dt,
+                # in a large LCO). Also try the unchanged velocity and the unchanged
+                # position, and start from the smallest residual of the three (on the
+                # 16-element wing in its LCO at 28 m/s: 3e3, then about 1; the first
+                # Newton pass's iterations 13.7 -> 7.2, refactorizations 3.7 -> 1.3, no
+                # discarded steps instead of one in 18)
+                for candidate in (dt * v_n, np.zeros_like(v_n)):
+                    candidate.reshape(-1)[self.fixed] = 0.0
+                    R_c = rotation_matrix(candidate[:, 3:]) @ R_n if corotational else None
+                    trial = residual(*end_state(candidate)[:3], R_c)
+                    if trial[1] < first[1]:
+                        delta, R, first = candidate, R_c, trial
             if state.tangent_dt == dt:
                 ref = (state.tangent_u, state.tangent_v, state.tangent_p)
             else:
@@ -784,31 +836,15 @@ class ShellModel:
         last_correction = last_newton_correction = None
         anderson = _AndersonMixing(self._correction_weights())
         while True:
-            if average:
-                a = c_a * (delta - dt * v_n) - a_n
-                v = v_n + 0.5 * dt * (a_n + a)
-            else:
-                a_hat = (delta - ah_known) / (beta_n * dt**2)
-                a = ((1.0 - alpha_m) * a_hat + alpha_m * ah_n - alpha_f * a_n) / (1.0 - alpha_f)
-                v = v_known + gamma * dt * a_hat
-            if corotational:
-                # the rotation vectors of u are only needed for the new state (below)
-                u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
-            else:
-                u = u_n + delta
+            a, v, u, a_hat = end_state(delta)
             if (self._small_correction(last_correction, delta, tol)
                     and self._small_correction(last_newton_correction, delta, tol)):
                 # accepted whatever its residual, so that residual is not evaluated
                 break
-            if corotational:
-                f_int, _, _ = self.internal_forces(u, v, R=R)
+            if first is not None:
+                (r, norm), first = first, None
             else:
-                f_int, _, _ = self.internal_forces(u, v)
-            f_p, _ = self.pressure_forces(u, p)
-            inertia = self.mass * a.ravel()
-            r = (inertia + f_int - f_p)[free]
-            scale = max(np.abs(f_p[free]).max(), np.abs(inertia[free]).max(), self._force_scale())
-            norm = np.abs(r).max() / scale
+                r, norm = residual(a, v, u, R if corotational else None)
             if not np.isfinite(norm):
                 raise ConvergenceError(f"step at t = {state.t:.6g} s: residual is not finite",
                                        iterations=iterations)
