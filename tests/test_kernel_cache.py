@@ -22,7 +22,7 @@ CORE = Path(__file__).resolve().parent.parent / "fmus" / "shell_structure"
 PROBE = """
 import importlib, json, sys
 sys.path.insert(0, sys.argv[1])
-cr = importlib.import_module("core_copy.corotational")
+cr = importlib.import_module(sys.argv[2] + ".corotational")
 cr.prepare_compiled_residual()
 stats = cr._compiled_loop.stats
 print(json.dumps({"path": stats.cache_path, "hits": sum(stats.cache_hits.values()),
@@ -30,15 +30,15 @@ print(json.dumps({"path": stats.cache_path, "hits": sum(stats.cache_hits.values(
 """
 
 
-def copy_core(where: Path) -> Path:
-    shutil.copytree(CORE, where / "core_copy", ignore=shutil.ignore_patterns("__pycache__"))
+def copy_core(where: Path, name: str = "core_copy") -> Path:
+    shutil.copytree(CORE, where / name, ignore=shutil.ignore_patterns("__pycache__"))
     return where
 
 
-def probe(folder: Path, cache_dir) -> dict:
+def probe(folder: Path, cache_dir, name: str = "core_copy") -> dict:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), PYTHONDONTWRITEBYTECODE="1")
-    out = subprocess.run([sys.executable, "-c", PROBE, str(folder)], env=env, check=True,
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", PROBE, str(folder), name], env=env,
+                         check=True, capture_output=True, text=True, timeout=300)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -64,6 +64,18 @@ def test_a_changed_core_compiles_into_its_own_folder(tmp_path):
     second = probe(changed, cache)
     assert second["misses"] == 1 and second["hits"] == 0
     assert second["path"] != first["path"]
+
+
+def test_the_same_core_under_another_import_name_compiles_its_own(tmp_path):
+    """A cached kernel refers to its module by name: the same code imported under another
+    name (an FMU whose bundled modules carry another tag) must not load it (it would try
+    to import the first name, and fail)."""
+    cache = tmp_path / "cache"
+    first = probe(copy_core(tmp_path / "run1", "core_one"), cache, "core_one")
+    second = probe(copy_core(tmp_path / "run2", "core_two"), cache, "core_two")
+    again = probe(copy_core(tmp_path / "run3", "core_two"), cache, "core_two")
+    assert (first["misses"], second["misses"], again["misses"]) == (1, 1, 0)
+    assert first["path"] != second["path"] == again["path"]
 
 
 def test_an_unwritable_cache_root_falls_back_to_numba(tmp_path):

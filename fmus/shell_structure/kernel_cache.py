@@ -5,9 +5,9 @@ folder derived from the source file's *path*. An FMU host extracts the FMU into 
 temporary folder on every run (fmpy's ``simulate_fmu`` does), so both places are new each
 time and every run compiled the kernels again (about 8 s). :class:`CoreCacheLocator`
 puts the kernels of the files of this package in ``<root>/shell-core-<digest>`` instead,
-the digest a hash of every module of the package: the same core code finds its kernels
-wherever it was extracted, and any change of the code (a kernel, or a global it freezes)
-gives a new folder. numba's own index key (its version, the Python version, the CPU)
+the digest a hash of the package's import name and of every module of the package: the
+same core code finds its kernels wherever it was extracted, and any change of the code (a
+kernel, or a global it freezes) or of the name it is imported under gives a new folder. numba's own index key (its version, the Python version, the CPU)
 still decides whether a cached kernel is loaded.
 
 ``<root>`` is numba's ``NUMBA_CACHE_DIR`` where set, else ``$XDG_CACHE_HOME/aefmu/numba``
@@ -36,10 +36,13 @@ _digest: str | None = None
 
 
 def core_digest() -> str:
-    """16 hex digits of the SHA-256 of this package's modules (names and bytes)."""
+    """16 hex digits of the SHA-256 of this package's import name and its modules (names
+    and bytes). The import name counts because a cached kernel refers to its module by
+    name: loaded under another one (an FMU whose bundled modules carry another tag, the
+    same core code) it fails to load that module."""
     global _digest
     if _digest is None:
-        h = hashlib.sha256()
+        h = hashlib.sha256((__package__ or "").encode() + b"\0")
         for f in sorted(CORE_DIR.glob("*.py")):
             h.update(f.name.encode() + b"\0" + f.read_bytes())
         _digest = h.hexdigest()[:16]
