@@ -25,6 +25,7 @@ from .corotational import (
     _deformational_rotation,
     _element_frame,
     _local_force,
+    _rotation_measure,
     compile_loop,
     numba,
 )
@@ -144,13 +145,8 @@ def _tangent_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, sign_g, c13, c24,
                 r_loc[a, k] = R[0, k] * r[a, 0] + R[1, k] * r[a, 1] + R[2, k] * r[a, 2]
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
             _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
-            # theta = c vee(skew(Rd)), c = 4 / (1 + tr Rd);
             # H = c (half_trace I - Rd / 2) + theta theta^T / 2
-            half_trace = 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2])
-            scale[a] = 2.0 / (0.5 + half_trace)
-            theta[a, 0] = 0.5 * scale[a] * (Rd[a, 2, 1] - Rd[a, 1, 2])
-            theta[a, 1] = 0.5 * scale[a] * (Rd[a, 0, 2] - Rd[a, 2, 0])
-            theta[a, 2] = 0.5 * scale[a] * (Rd[a, 1, 0] - Rd[a, 0, 1])
+            scale[a], half_trace = _rotation_measure(Rd[a], theta[a])
             for i in range(3):
                 d[6 * a + 3 + i] = theta[a, i]
                 for j in range(3):

@@ -15,7 +15,9 @@ spurious zero-energy states: the sine measure vanishes at phi = pi about any axi
 node flipped by pi relative to its element costs no energy and has no bending stiffness
 left there. A weakly held node (the apex of the delta wing, tied by one triangle, whose
 drilling spring is 1e-3 of the membrane) fell into that state in large limit cycles on a
-16-element mesh; the tangent-scaled measure grows without bound towards pi. The local element is linear, f_loc = K_loc d_loc,
+16-element mesh; the tangent-scaled measure grows without bound towards pi.
+
+The local element is linear, f_loc = K_loc d_loc,
 and the global force is its pull-back f = J^T f_loc with J = d(d_loc)/d(q), where the
 global increments q are nodal translations and nodal spins (delta R_a = spin(w_a) R_a).
 
@@ -440,6 +442,17 @@ def _deformational_rotation(R, Rn, R0, e, a, T, Rd_a):
             Rd_a[i, j] = T[i, 0] * R0[e, 0, j] + T[i, 1] * R0[e, 1, j] + T[i, 2] * R0[e, 2, j]
 
 
+def _rotation_measure(Rd_a, theta):
+    """theta (3,) = c vee(skew(Rd_a)), the tangent-scaled measure of :func:`kinematics`,
+    in loops; returns (c, half_trace), c = 4 / (1 + tr Rd_a)."""
+    half_trace = 0.5 * (Rd_a[0, 0] + Rd_a[1, 1] + Rd_a[2, 2])
+    c = 2.0 / (0.5 + half_trace)
+    theta[0] = 0.5 * c * (Rd_a[2, 1] - Rd_a[1, 2])
+    theta[1] = 0.5 * c * (Rd_a[0, 2] - Rd_a[2, 0])
+    theta[2] = 0.5 * c * (Rd_a[1, 0] - Rd_a[0, 1])
+    return c, half_trace
+
+
 def _local_force(K_blocks, groups, e, d, f):
     """f = K_loc d (24,) of element ``e`` from K_loc's blocks on the two dof groups
     (:func:`local_stiffness_blocks`), in loops."""
@@ -480,11 +493,7 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
                                + R[2, k] * (x[e, a, 2] - c[2]))
                 d[6 * a + k] = r_loc[a, k] - X_loc[e, a, k]
             _deformational_rotation(R, Rn, R0, e, a, T, Rd[a])
-            # theta = c vee(skew(Rd)), c = 4 / (1 + tr Rd)
-            scale[a] = 2.0 / (0.5 + 0.5 * (Rd[a, 0, 0] + Rd[a, 1, 1] + Rd[a, 2, 2]))
-            d[6 * a + 3] = 0.5 * scale[a] * (Rd[a, 2, 1] - Rd[a, 1, 2])
-            d[6 * a + 4] = 0.5 * scale[a] * (Rd[a, 0, 2] - Rd[a, 2, 0])
-            d[6 * a + 5] = 0.5 * scale[a] * (Rd[a, 1, 0] - Rd[a, 0, 1])
+            scale[a], _ = _rotation_measure(Rd[a], d[6 * a + 3:6 * a + 6])
         # f_loc = K_loc d on the two uncoupled dof groups of the flat local element (half
         # of K_loc's entries; reading K_loc bounds this loop)
         _local_force(K_blocks, groups, e, d, f)
@@ -551,6 +560,7 @@ def compile_loop(function):
 if numba is not None:
     _element_frame = compile_loop(_element_frame)
     _deformational_rotation = compile_loop(_deformational_rotation)
+    _rotation_measure = compile_loop(_rotation_measure)
     _local_force = compile_loop(_local_force)
 _compiled_loop = None if numba is None else compile_loop(_linear_residual_loop)
 
