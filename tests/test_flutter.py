@@ -211,11 +211,15 @@ def _coupled_run(analysis, system, static, z, x, n_steps, eps):
     history = [modal(s_state)]
     for _ in range(n_steps):
         guess = np.concatenate([s_state.u[:, 2] + dt * s_state.v[:, 2], s_state.v[:, 2]])
-        previous_residual, omega = None, 0.5
+        previous_residual, omega, new_s = None, 0.5, None
         for it in range(60):
             uz, vz = np.split(guess, 2)
             new_a, out = vl.step(a_state, iface.step_inputs(U, rho, alpha, uz, vz), dt)
-            new_s, _ = model.step(s_state, iface.P @ out.dp, dt, tol=1e-7)
+            # warm-started from the previous subiteration, as the shell FMU is after a
+            # rollback: a cold Newton whose residual hovers at tol on some steps flips
+            # its iteration count between guesses, and the map then jumps by more than
+            # the coupling tolerance below
+            new_s, _ = model.step(s_state, iface.P @ out.dp, dt, tol=1e-7, guess=new_s)
             result = np.concatenate([new_s.u[:, 2], new_s.v[:, 2]])
             residual = result - guess
             scale = np.abs(result[:model.n_nodes] - u0[:, 2]).max() + 1e-30
