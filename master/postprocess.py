@@ -814,6 +814,35 @@ def landau_fit(t, y, *, skip_cycles: int = 2, min_growth: float = 1.5) -> Landau
                      amplitudes=(float(a[0]), float(a[-1])), n_cycles=int(rate.size))
 
 
+def linear_growth(t, y, *, zeta_tol: float = 1e-3, zeta_rel: float = 0.1,
+                  frequency_rel: float = 0.01) -> bool:
+    """Whether a growing record is a linear transient: the critical poles
+    (:func:`critical_pole`) of matrix-pencil fits over its first and its second half agree,
+    |ζ1 - ζ2| <= zeta_tol + zeta_rel·max(|ζ1|, |ζ2|) and |f1 - f2| <= frequency_rel·f1.
+
+    A saturating record fails this by far: its second half is closer to the limit cycle
+    (ζ -0.056 over the first half, -0.004 over the second, at the paper's wing, 24 m/s,
+    a 7.7 mm limit cycle on its way). A linear one passes where the Landau fit does not
+    apply: a pulse that excites modes beside the critical one (a lightly damped one near
+    three times its frequency, a heavily damped one below it) makes the cycle peaks grow
+    ever more slowly as those modes die away, which the cycle-to-cycle growth rates read
+    as saturation (ζ -0.014 from the Landau fit of a 22 m/s hold growing linearly at
+    -0.0049, 0.1 to 0.16 mm). False where a half has no lightly damped mode to fit.
+    """
+    t, y = _signal(t, y, min_samples=24)
+    mid = t.size // 2
+    poles = []
+    for part in (slice(None, mid), slice(mid, None)):
+        fit = _or_none("half-record damping fit", fit_damping, t[part], y[part])
+        pole = None if fit is None else critical_pole(fit)
+        if pole is None:
+            return False
+        poles.append(pole)
+    (z1, f1), (z2, f2) = ((p.damping_ratio, p.frequency_hz) for p in poles)
+    return (abs(z1 - z2) <= zeta_tol + zeta_rel * max(abs(z1), abs(z2))
+            and abs(f1 - f2) <= frequency_rel * f1)
+
+
 # --------------------------------------------------------------------------- flutter onset
 
 @dataclass(frozen=True)
@@ -1070,10 +1099,11 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
       adds what rides on it;
     - ``damping_ratio``: for a dwell whose tip deflection grows by half or more toward a
       limit cycle, the zero-amplitude limit of its growth (:func:`landau_fit`), and its
-      frequency ``frequency_hz`` unless it ends in a limit cycle; otherwise the
+      frequency ``frequency_hz`` unless it ends in a limit cycle, except where that growth
+      is linear over both halves of the dwell (:func:`linear_growth`); otherwise the
       matrix-pencil fit of the tip deflection over the part of the dwell before its
-      amplitude reaches 0.2 of its maximum for a limit cycle (:func:`growth_window`),
-      over the whole dwell otherwise; the pole of :func:`critical_pole`; None when no
+      amplitude reaches 0.2 of its maximum for a limit cycle whose growth is not linear
+      (:func:`growth_window`), over the whole dwell otherwise; the pole of :func:`critical_pole`; None when no
       lightly damped oscillatory mode is found;
     - ``damping_from``: "landau" or "pencil", which of the two gave ``damping_ratio``
       (None without one);
@@ -1101,12 +1131,21 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
     # is linear; a decay, or a growth still on its way, is fitted whole
     # (a dwell that starts at a finite amplitude, or saturates, is not one exponential:
     # the zero-amplitude limit of its growth is)
+    # (and a growth that the pencil finds linear over both halves is fitted whole: what
+    # slows it is the decay of the other modes a pulse excites, not saturation)
     mode = landau = amplitude = None
+    linear = False
     if state.verdict in (LCO, TRANSIENT):
-        mode = landau = _or_none("zero-amplitude growth", landau_fit, t, uz)
+        landau = _or_none("zero-amplitude growth", landau_fit, t, uz)
+        if landau is not None and linear_growth(t, uz):
+            log.info("the growth is linear over both halves of the dwell (the Landau "
+                     "fit's damping %.4f set aside)", landau.damping_ratio)
+            landau, linear = None, True
+        mode = landau
     damping_from = "landau" if mode is not None else None
     if mode is None:
-        window = growth_window(t, uz, max_fraction=0.2) if state.verdict == LCO else slice(None)
+        window = (growth_window(t, uz, max_fraction=0.2) if state.verdict == LCO
+                  and not linear else slice(None))
         fit = _or_none("damping fit", fit_damping, t[window], uz[window])
         mode = None if fit is None else critical_pole(fit)
         damping_from = None if mode is None else "pencil"

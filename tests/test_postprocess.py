@@ -426,6 +426,35 @@ def test_speed_point_of_a_growing_hold_takes_the_zero_amplitude_damping():
     assert 0.1e-3 < p["damping_amplitude"] < 1e-3       # the decaying cycles' mean
 
 
+def test_speed_point_of_a_linear_growth_behind_a_pulse_keeps_the_pencil():
+    """A hold of the paper's wing just above its flutter speed (the poles the pencil fits
+    to the 22 m/s dwell of the default ramp): the critical mode grows linearly at
+    zeta = -0.0049 beside the heavily damped 8 Hz mode, a 22 Hz one and a lightly damped
+    one near three times the frequency, all excited by the pulse. Its cycle peaks do not
+    grow as one exponential, and the Landau fit misreads that as an amplitude dependence
+    (here zeta -0.0026); the fits over both halves agree, so the point keeps the pencil's
+    zeta, exact."""
+    dt, h = 5e-4, 1e-3
+    t = np.arange(0.0, 1.5, dt)
+    modes = [(15.05, -0.0049, 1.0e-4, 0.0), (8.13, 0.346, 3.7e-4, 1.0),
+             (22.44, 0.0743, 6.8e-5, 2.0), (44.17, 0.0044, 1.7e-5, 3.0)]
+    y = sum(damped(t, f, zeta, a, phase) for f, zeta, a, phase in modes)
+    assert abs(pp.landau_fit(t, y).damping_ratio / -0.0049 - 1.0) > 0.2
+    assert pp.linear_growth(t, y)
+    uz = 0.004 + y
+    p = pp.speed_point(t, uz, np.gradient(uz, dt, edge_order=2), 0.0 * t, 0.0 * t, h,
+                       vz_floor=1e-4, lco_change=1e-3)
+    assert p["verdict"] == "transient" and p["damping_from"] == "pencil"
+    assert p["damping_ratio"] == pytest.approx(-0.0049, rel=1e-9)
+    assert p["landau_saturation"] is None
+
+
+def test_a_saturating_growth_is_not_linear():
+    t = np.arange(0.0, 1.0, 5e-4)
+    assert not pp.linear_growth(t, stuart_landau(t, 0.3 * SL_R))
+    assert pp.linear_growth(t, 1e-3 * damped(t, 12.0, -0.02))
+
+
 def test_growth_window_keeps_a_decay_whole():
     t = np.arange(0.0, 2.0, 1e-3)
     assert pp.growth_window(t, damped(t, 10.0, 0.02)) == slice(0, t.size)
