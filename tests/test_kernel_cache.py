@@ -84,3 +84,34 @@ def test_an_unwritable_cache_root_falls_back_to_numba(tmp_path):
     result = probe(copy_core(tmp_path / "run"), blocker)
     assert result["misses"] == 1
     assert not result["path"].startswith(str(blocker))
+
+
+def _aged(folder: Path, days: float) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "kernel.nbi").write_text("")
+    stamp = folder.stat().st_mtime - days * 86400.0
+    os.utime(folder, (stamp, stamp))
+    return folder
+
+
+def test_kernel_folders_unused_for_the_keep_days_are_removed(tmp_path, monkeypatch):
+    """mark_and_prune marks this core's folder and removes the other core folders whose
+    last use is older than $AEFMU_CACHE_DAYS (a marker's time, else the folder's);
+    anything that is not a core folder stays."""
+    from fmus.shell_structure import kernel_cache as kc
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("AEFMU_CACHE_DAYS", "30")
+    old = _aged(tmp_path / "shell-core-0000000000000001", 31)
+    recent = _aged(tmp_path / "shell-core-0000000000000002", 29)
+    used = _aged(tmp_path / "shell-core-0000000000000003", 90)
+    (used / ".last_used").touch()                      # used today, made long ago
+    other = _aged(tmp_path / "someone-else", 400)
+    assert kc.mark_and_prune() == [old]
+    assert not old.exists() and recent.is_dir() and used.is_dir() and other.is_dir()
+    assert (kc.cache_folder() / ".last_used").is_file()
+    # 0 (and a value that is not a number, which the master reports) keeps them all
+    for days in ("0", "soon"):
+        monkeypatch.setenv("AEFMU_CACHE_DAYS", days)
+        assert kc.mark_and_prune(now=recent.stat().st_mtime + 1e9) == []
+    assert recent.is_dir()

@@ -14,12 +14,20 @@ still decides whether a cached kernel is loaded.
 or ``~/.cache/aefmu/numba``. Where that folder cannot be written the locator steps aside
 and numba falls back to its own locators (as before). The locator is registered in numba
 once per core module (:func:`install`), and it only answers for this package's files.
+
+:func:`install` also marks this core's folder as used (``.last_used``) and removes the
+``shell-core-*`` folders beside it unused for ``$AEFMU_CACHE_DAYS`` days (default 60;
+0 keeps them all; a value that is not a number >= 0 keeps them too, and the master,
+which reads the same variable, reports it).
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
+import shutil
+import time
 from pathlib import Path
 
 try:
@@ -32,7 +40,9 @@ except (ImportError, AttributeError):  # pragma: no cover - depends on the envir
     _caching = None
 
 CORE_DIR = Path(__file__).resolve().parent
+KEEP_DAYS = 60.0
 _digest: str | None = None
+_marked = False
 
 
 def core_digest() -> str:
@@ -94,9 +104,46 @@ else:                                  # pragma: no cover - depends on the envir
 
 
 def install() -> None:
-    """Register :class:`CoreCacheLocator` first among numba's locators (idempotent)."""
+    """Register :class:`CoreCacheLocator` first among numba's locators (idempotent), and
+    mark and prune the kernel folders once per process (:func:`mark_and_prune`)."""
     if CoreCacheLocator is None:
         return
     classes = _IMPL._locator_classes
     if CoreCacheLocator not in classes:
         classes.insert(0, CoreCacheLocator)
+    global _marked
+    if not _marked:
+        _marked = True
+        mark_and_prune()
+
+
+def mark_and_prune(now: float | None = None) -> list[Path]:
+    """Touch ``.last_used`` in this core's kernel folder and remove the other
+    ``shell-core-*`` folders beside it last used more than ``$AEFMU_CACHE_DAYS`` days
+    before ``now`` (default: the time); returns the removed folders. Never raises: an
+    unwritable cache is left as it is."""
+    folder = cache_folder()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / ".last_used").touch()
+    except OSError:
+        return []
+    raw = os.environ.get("AEFMU_CACHE_DAYS", "").strip()
+    try:
+        days = float(raw) if raw else KEEP_DAYS
+    except ValueError:
+        return []
+    if not (math.isfinite(days) and days > 0.0):
+        return []
+    cutoff = (time.time() if now is None else now) - days * 86400.0
+    removed = []
+    for other in folder.parent.glob("shell-core-*"):
+        marker = other / ".last_used"
+        try:
+            stale = other != folder and (marker if marker.exists() else other).stat().st_mtime < cutoff
+        except OSError:
+            continue
+        if stale and other.is_dir():
+            shutil.rmtree(other, ignore_errors=True)
+            removed.append(other)
+    return removed
