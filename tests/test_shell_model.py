@@ -308,6 +308,24 @@ def test_step_is_pure_and_repeatable_bitwise():
         np.testing.assert_array_equal(value, state_to_arrays(b)[name])
 
 
+@pytest.mark.parametrize("n_chord_elements", [8, 16])
+def test_a_tolerance_below_round_off_ends_at_the_floor(n_chord_elements):
+    """From the static solution under 5 Pa (the tip deflected by 3.4 h: large membrane
+    forces), a step of the same load asked for tol = 1e-14 stops at the residual's
+    round-off floor, where the correction falls below 16 eps times the element size,
+    instead of iterating to its limit and failing; it agrees with the step at the
+    default tolerance to round-off."""
+    mesh, model = delta_wing_model(n_chord_elements=n_chord_elements)
+    p = np.full(model.n_nodes, 5.0)
+    state = model.initial_state(u0=model.static(pressure=p, steps=2))
+    tight, info = model.step(state, p, 5e-4, tol=1e-14, max_iterations=25)
+    assert info.converged and info.newton_iterations <= 8
+    assert info.residual > 1e-14                     # the floor, not the tolerance
+    default, _ = model.step(state, p, 5e-4)
+    scale = np.abs(state.u[:, 2]).max()
+    np.testing.assert_allclose(tight.u[:, :3], default.u[:, :3], rtol=0, atol=1e-12 * scale)
+
+
 def test_constant_pressure_with_damping_settles_to_static_solution():
     mesh, model = delta_wing_model(n_chord_elements=8, beta=2e-2)
     p = np.full(model.n_nodes, 20.0)

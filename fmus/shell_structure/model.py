@@ -65,6 +65,10 @@ class ShellState:
     a_hat: np.ndarray | None = None
 
 
+#: corrections below this many times eps times the element size are round-off
+#: (:meth:`ShellModel._small_correction`)
+ROUND_OFF_CORRECTION = 16.0
+
 STATE_FIELDS = ("t", "u", "v", "a", "tangent_u", "tangent_v", "tangent_p", "tangent_dt")
 
 
@@ -629,13 +633,22 @@ class ShellModel:
         demanding round-off-level corrections of a structure at rest. Needed besides the
         force criterion because a thin plate's membrane stiffness turns round-off in the
         positions into residual forces far above small applied loads.
+
+        A correction below :data:`ROUND_OFF_CORRECTION` times the round-off of an
+        element's own coordinates (eps times the element size) is accepted whatever tol
+        asks: the residual cannot resolve anything finer. That round-off times the
+        membrane stiffness is the residual's floor, measured on the delta wing loaded at
+        alpha = 2 deg, 11 m/s: 1.3 E h eps times the element size on 8, 16 and 33
+        elements (relative to the load: 2e-9 to 1.2e-8, the last on the paper's mesh,
+        where the default Newton tolerance is 1e-8); below it Newton iterated to its limit
+        and failed the step.
         """
         if correction is None:
             return False
         scale = self._element_size
         size = max(np.abs(u[:, :3]).max(), scale * np.abs(u[:, 3:]).max(), 1e-6 * self.thickness)
         step = max(np.abs(correction[:, :3]).max(), scale * np.abs(correction[:, 3:]).max())
-        return step <= tol * size
+        return step <= max(tol * size, ROUND_OFF_CORRECTION * np.finfo(float).eps * scale)
 
     # ------------------------------------------------------------------ dynamics
     def initial_state(self, u0: np.ndarray | None = None, v0: np.ndarray | None = None,
