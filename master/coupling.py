@@ -395,6 +395,7 @@ class CoupledRun:
         """Advance one accepted step at speed U (rejecting and halving as needed)."""
         grid, coupling = self.grid, self.coupling
         rejections = 0
+        first = None                  # (h, why) of the first rejected attempt
         while True:
             t, h = grid.t, grid.h
             accepted, k, norms, outputs = coupling.try_step(t, h, U)
@@ -411,13 +412,20 @@ class CoupledRun:
                     self.after_step(record)
                 return record
             rejections += 1
+            why = norms.get("reason", "failed")
+            if first is None:
+                first = (h, why)
             if not grid.halve():
                 saved = self.on_failure(t, norms) if self.on_failure else None
                 fields = ", ".join(f"{f} {norms[f]:.3g}" for f in FIELDS if f in norms)
+                # the first failure is the cause where the smaller steps fail otherwise
+                # (a lattice limit, say, that only the halving ran into)
+                cause = (f"; the first attempt (h = {first[0]:.3g} s) failed because "
+                         f"{first[1]}" if first[1] != why else "")
                 raise CouplingError(
                     f"coupled step at t = {t:.9g} s cannot be completed: the step was "
                     f"halved {grid.max_halvings} times to {h:.3g} s and still "
-                    f"{norms.get('reason', 'failed')}; last residuals: {fields or 'none'}; "
+                    f"{why}{cause}; last residuals: {fields or 'none'}; "
                     f"last accepted state saved in {saved or '(not saved)'}")
             log.info("t = %.6g s: retrying with h = %.3g s", t, grid.h)
 

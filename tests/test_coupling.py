@@ -169,6 +169,23 @@ def test_below_the_minimum_step_the_run_stops_with_the_state_saved(tmp_path):
     assert loop.t == pytest.approx(0.03)
 
 
+def test_a_step_that_fails_otherwise_when_halved_reports_its_first_failure():
+    """The structure refuses every step from t = 0.03 s, and the aero refuses the
+    smallest steps for a reason of its own: the error gives both, the first as the
+    cause."""
+    aero, structure = make_participants(discard=lambda t, h: t >= 0.03 - 1e-12)
+    small = FunctionParticipant(
+        "aero", lambda s, i, t, h: None if h < H / 3 else aero_step(s, i, t, h), {},
+        {"p": forcing(0.0), "lift": 0.0, "CL": 0.0})
+    coupling = Coupling(small, structure, N, CouplingSettings(max_halvings=3))
+    coupling.start()
+    loop = CoupledRun(coupling, h0=H)
+    with pytest.raises(CouplingError, match=r"and still aero discarded the step: .*; the first "
+                       r"attempt \(h = 0\.01 s\) failed because structure discarded"):
+        for _ in range(10):
+            loop.step(20.0)
+
+
 def test_non_convergence_triggers_rejection():
     # two subiterations cannot meet 1e-12 with constant relaxation: the step is halved
     # until max_halvings and the run stops with every field's residual named
