@@ -173,7 +173,7 @@ def test_a_step_that_fails_otherwise_when_halved_reports_its_first_failure():
     """The structure refuses every step from t = 0.03 s, and the aero refuses the
     smallest steps for a reason of its own: the error gives both, the first as the
     cause."""
-    aero, structure = make_participants(discard=lambda t, h: t >= 0.03 - 1e-12)
+    _, structure = make_participants(discard=lambda t, h: t >= 0.03 - 1e-12)
     small = FunctionParticipant(
         "aero", lambda s, i, t, h: None if h < H / 3 else aero_step(s, i, t, h), {},
         {"p": forcing(0.0), "lift": 0.0, "CL": 0.0})
