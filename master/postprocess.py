@@ -1103,8 +1103,8 @@ def speed_point(t, tip_uz, tip_vz, tip_ux, tip_uy, thickness: float, *,
       is linear over both halves of the dwell (:func:`linear_growth`); otherwise the
       matrix-pencil fit of the tip deflection over the part of the dwell before its
       amplitude reaches 0.2 of its maximum for a limit cycle whose growth is not linear
-      (:func:`growth_window`), over the whole dwell otherwise; the pole of :func:`critical_pole`; None when no
-      lightly damped oscillatory mode is found;
+      (:func:`growth_window`), over the whole dwell otherwise; the pole of
+      :func:`critical_pole`; None when no lightly damped oscillatory mode is found;
     - ``damping_from``: "landau" or "pencil", which of the two gave ``damping_ratio``
       (None without one);
     - ``damping_amplitude`` (m): the mean cycle amplitude of u_z over the samples the

@@ -140,9 +140,10 @@ def mark_and_prune(now: float | None = None) -> list[Path]:
     for other in folder.parent.glob("shell-core-*"):
         marker = other / ".last_used"
         try:
-            stale = other != folder and (marker if marker.exists() else other).stat().st_mtime < cutoff
+            used = (marker if marker.exists() else other).stat().st_mtime
         except OSError:
             continue
+        stale = other != folder and used < cutoff
         if stale and other.is_dir():
             shutil.rmtree(other, ignore_errors=True)
             removed.append(other)
