@@ -419,9 +419,11 @@ class CoupledRun:
                 saved = self.on_failure(t, norms) if self.on_failure else None
                 fields = ", ".join(f"{f} {norms[f]:.3g}" for f in FIELDS if f in norms)
                 # the first failure is the cause where the smaller steps fail otherwise
-                # (a lattice limit, say, that only the halving ran into)
+                # (a lattice limit, say, that only the halving ran into): another
+                # participant or kind of failure, the text before its first colon
+                other = first[1].split(":", 1)[0] != why.split(":", 1)[0]
                 cause = (f"; the first attempt (h = {first[0]:.3g} s) failed because "
-                         f"{first[1]}" if first[1] != why else "")
+                         f"{first[1]}" if other else "")
                 raise CouplingError(
                     f"coupled step at t = {t:.9g} s cannot be completed: the step was "
                     f"halved {grid.max_halvings} times to {h:.3g} s and still "

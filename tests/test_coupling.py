@@ -162,9 +162,10 @@ def test_below_the_minimum_step_the_run_stops_with_the_state_saved(tmp_path):
         return str(saved)
 
     loop = CoupledRun(coupling, h0=H, on_failure=on_failure)
-    with pytest.raises(CouplingError, match=r"t = 0\.03 s.*halved 3 times.*" + str(saved)):
+    with pytest.raises(CouplingError, match=r"t = 0\.03 s.*halved 3 times.*" + str(saved)) as err:
         for _ in range(10):
             loop.step(20.0)
+    assert "first attempt" not in str(err.value)         # the same failure at every size
     assert saved.is_file()
     assert loop.t == pytest.approx(0.03)
 
