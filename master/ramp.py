@@ -17,9 +17,14 @@ is held until the response is steady, then the speed steps to the next one:
   (default 8) cycles with a tip velocity amplitude of at least ``lco_floor_vz`` (default
   5 cm/s), or after ``dwell`` seconds (default 2 s); near the onset, where the flutter
   mode's damping is below 0.005 and the response stays small, the hold runs to ``dwell``;
-  no verdict is taken before ``min_dwell`` (default 0.3 s);
+  no verdict is taken before ``min_dwell`` (default 0.3 s), and then one every
+  ``check_interval`` (default 0.02 s, about a third of a cycle: a verdict costs 5–30 ms
+  of post-processing, against 1–2 s of wall time for 0.02 s simulated on the paper's
+  mesh);
 * with ``down`` the speeds are run again from the highest back to the lowest (the
-  ``down`` branch), to find LCO hysteresis as wind-tunnel tests do.
+  ``down`` branch), to find LCO hysteresis as wind-tunnel tests do. The down branch ends
+  at the first speed where its motion has decayed (or is damped): from there on the wing
+  starts every lower speed at rest, as the way up did, so no hysteresis is left to find.
 
 At each speed the summary point has the mean tip deflection, the LCO amplitudes of tip
 velocity and deflection (over h), the dominant out-of-plane and in-plane frequencies, and
@@ -56,6 +61,10 @@ from .recorder import (History, load_checkpoint, save_checkpoint, write_history,
 log = logging.getLogger(__name__)
 
 BRANCHES = ("up", "down")
+#: the states of a hold whose motion has died out
+AT_REST = ("decayed", "damped")
+#: simulated seconds between two progress lines of a hold (and one at its end)
+PROGRESS_INTERVAL = 0.1
 
 
 @dataclass(frozen=True)
@@ -73,7 +82,7 @@ class RampOptions:
     damped_zeta: float | None = 0.005
     disturbance_pa: float = 2.0
     disturbance_s: float = 0.01
-    check_interval: float = 0.1
+    check_interval: float = 0.02
     vtu: bool = False
     vtu_interval: float = 0.01
 
@@ -438,6 +447,12 @@ class Ramp:
                 U, branch = schedule[self.index]
                 self._hold(U, branch)
                 self.index += 1
+                if branch == "down" and self.points[-1]["state"] in AT_REST:
+                    if self.index < len(schedule):
+                        log.info("down branch at rest at %.2f m/s: the %d lower speed(s) "
+                                 "start at rest as on the way up and are not run", U,
+                                 len(schedule) - self.index)
+                    self.index = len(schedule)
                 write_history(self.out, self.history)
                 self._checkpoint(self.out / "checkpoint")
                 write_json(self.out / "summary.json", self.summary())
@@ -471,6 +486,7 @@ class Ramp:
         branch_id = BRANCHES.index(branch)
         verdict = "transient"
         next_check = t_start + max(o.min_dwell, o.check_interval)
+        next_report = t_start + PROGRESS_INTERVAL
         while True:
             run.run_until(min(next_check, t_start + o.dwell), lambda t: U)
             for record in run.records:
@@ -481,12 +497,14 @@ class Ramp:
             if elapsed >= o.min_dwell - 1e-12:
                 verdict = self._verdict(t, h.array("tip_vz", first),
                                         h.array("tip_uz", first), t_start)
-            if self.progress:
+            done = verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12
+            if self.progress and (done or run.t >= next_report - 1e-12):
+                next_report = run.t + PROGRESS_INTERVAL
                 it = h.array("iterations", first)
                 self.progress.report(run.t, U, branch, float(np.mean(it)) if len(it) else 0.0,
                                      self._done_sim(), note=verdict if verdict != "transient"
                                      else "")
-            if verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12:
+            if done:
                 break
             next_check += o.check_interval
         coupling.external_pressure = None

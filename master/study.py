@@ -13,9 +13,10 @@ High-Fidelity Structural Model", Journal of Aircraft, §III):
   steps of 1.5 m/s.
 
 Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
-``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 9) evenly spaced speeds from
-20 % below to 20 % above that onset. Where the analysis finds no flutter (or fails) the
-span is centred on a nominal onset instead: the paper's value where it states one
+``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
+20 % below to 20 % above that onset, each held for at most ``DWELL`` (1.5 s), coupled to
+the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``:
+all of them). Where the analysis finds no flutter (or fails) the span is centred on a nominal onset instead: the paper's value where it states one
 (36 m/s and 57 m/s for von Kármán, ``fixed``, α = 1° and 2°), else 27 m/s, the onset
 Fig. 18's caption implies for α = 4°.
 
@@ -73,8 +74,15 @@ from .errors import AefmuError
 log = logging.getLogger(__name__)
 
 #: ramp speeds per case, and the ramp's span about the onset (fraction below and above)
-N_SPEEDS = 9
+N_SPEEDS = 7
 SPAN = 0.2
+#: the longest hold at one speed, s: the LCO holds of the paper's wing settle in 0.6–1.4 s
+DWELL = 1.5
+#: the coupling tolerance of the study's ramps: their onsets and LCO amplitudes are those
+#: of 1e-6 (docs/study, "Coupling tolerance"), at 25–40 % fewer subiterations
+TOL = 1e-4
+#: the cases ramped back down as well by default (whether an LCO branch is subcritical)
+DOWN_CASES = ("corotational-fixed-a0", "corotational-fixed-a2")
 #: the speeds (m/s) of the time-history case of Figs. 18–20
 TIME_HISTORY_SPEEDS = (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
 #: the onset (m/s) a ramp is centred on when the flutter analysis finds none
@@ -113,9 +121,9 @@ class CaseSpec:
     speeds: tuple[float, ...] = ()
     flutter_speeds: str = FLUTTER_SPEEDS
     config_path: str | None = None
-    dwell: float = 2.0
+    dwell: float = DWELL
     down: bool = False
-    tol: float = 1e-6
+    tol: float = TOL
     method: str = "iqn-ils"
     modes: int = 16
     damped_zeta: float | None = 0.005
@@ -135,7 +143,9 @@ class CaseSpec:
 
 def case_grid(**options) -> list[CaseSpec]:
     """The study's cases in a fixed order; ``options`` are CaseSpec fields common to all
-    (``config_path``, ``dwell``, ``down``, ``tol``, ``method``, ``modes``)."""
+    (``config_path``, ``dwell``, ``down``, ``tol``, ``method``, ``modes``); ``down`` False
+    (the default) still ramps the ``DOWN_CASES`` back down, True every ramp case."""
+    down = bool(options.pop("down", False))
     rows = [("corotational", bc, a) for bc in ("fixed", "springs") for a in (0, 1, 2, 3, 4)]
     rows += [("von_karman", "springs", a) for a in (0, 2, 4)]
     rows += [("von_karman", "fixed", a) for a in (1, 2)]
@@ -143,13 +153,14 @@ def case_grid(**options) -> list[CaseSpec]:
     for theory, bc, alpha in rows:
         speeds = FLUTTER_SPEEDS_VK_FIXED if (theory, bc) == ("von_karman", "fixed") \
             else FLUTTER_SPEEDS
-        grid.append(CaseSpec(f"{theory}-{bc}-a{alpha}", "ramp", float(alpha), bc, theory,
-                             flutter_speeds=speeds, **options))
+        name = f"{theory}-{bc}-a{alpha}"
+        grid.append(CaseSpec(name, "ramp", float(alpha), bc, theory, flutter_speeds=speeds,
+                             down=down or name in DOWN_CASES, **options))
     for alpha in (3, 4):
         grid.append(CaseSpec(f"von_karman-fixed-a{alpha}", "flutter", float(alpha), "fixed",
                              "von_karman", flutter_speeds=FLUTTER_SPEEDS_ABOVE_100, **options))
     grid.append(CaseSpec("corotational-fixed-a4-time-history", "time_history", 4.0, "fixed",
-                         "corotational", speeds=TIME_HISTORY_SPEEDS,
+                         "corotational", speeds=TIME_HISTORY_SPEEDS, down=down,
                          onset_source="Figs. 18-20", **options))
     return grid
 
@@ -615,11 +626,11 @@ def command_line(settings: dict, out: str = "docs/study") -> str:
         words.append(f"--config {settings['config_path']}")
     if settings.get("n_speeds", N_SPEEDS) != N_SPEEDS:
         words.append(f"--n-speeds {settings['n_speeds']}")
-    if settings.get("dwell", 2.0) != 2.0:
+    if settings.get("dwell", DWELL) != DWELL:
         words.append(f"--dwell {settings['dwell']:g}")
     if settings.get("down"):
         words.append("--down")
-    if settings.get("tol", 1e-6) != 1e-6:
+    if settings.get("tol", TOL) != TOL:
         words.append(f"--tol {settings['tol']:g}")
     if settings.get("modes", 16) != 16:
         words.append(f"--modes {settings['modes']}")
@@ -797,12 +808,13 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p.add_argument("--n-speeds", type=arguments.positive_int, default=N_SPEEDS,
                    help=f"ramp speeds per case, over +-{SPAN * 100:.0f} %% of the onset "
                         f"(default {N_SPEEDS})")
-    p.add_argument("--dwell", type=arguments.positive_float, default=2.0, metavar="S",
-                   help="longest hold at one speed, s (default 2)")
+    p.add_argument("--dwell", type=arguments.positive_float, default=DWELL, metavar="S",
+                   help=f"longest hold at one speed, s (default {DWELL:g})")
     p.add_argument("--down", action="store_true",
-                   help="ramp every case back down too (LCO hysteresis)")
-    p.add_argument("--tol", type=arguments.tolerance, default=1e-6,
-                   help="coupling tolerance (default 1e-6)")
+                   help=f"ramp every case back down too (LCO hysteresis; without it "
+                        f"{' and '.join(DOWN_CASES)} are)")
+    p.add_argument("--tol", type=arguments.tolerance, default=TOL,
+                   help=f"coupling tolerance of the ramps (default {TOL:g})")
     p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
                    help=f"speed grid of every linearised flutter analysis, m/s (default "
                         f"{FLUTTER_SPEEDS}; {FLUTTER_SPEEDS_VK_FIXED} for von Kármán fixed; "

@@ -188,9 +188,9 @@ def test_unknown_case_is_refused_with_the_valid_names(tmp_path):
 
 def test_ramp_speeds_span_twenty_percent_about_the_onset():
     speeds = ramp_speeds(30.0)
-    assert len(speeds) == study.N_SPEEDS == 9
-    assert speeds[0] == 24.0 and speeds[-1] == 36.0 and speeds[4] == 30.0
-    assert np.allclose(np.diff(speeds), 1.5)
+    assert len(speeds) == study.N_SPEEDS == 7
+    assert speeds[0] == 24.0 and speeds[-1] == 36.0 and speeds[3] == 30.0
+    assert np.allclose(np.diff(speeds), 2.0)
     spec = case_grid()[0]
     assert with_speeds(spec, {"flutter_speed": 30.0}).speeds == speeds
     # a weak branch crossing first does not move the ramp off the primary instability
@@ -269,7 +269,7 @@ def test_a_failing_case_is_reported_and_the_others_finish(tmp_path):
     assert set(result.cases) == {"corotational-fixed-a0", "corotational-fixed-a2"}
     assert "diverged at t = 1.25 s" in result.errors["corotational-fixed-a1"]
     lines = stream.getvalue().splitlines()
-    assert "study:  started corotational-fixed-a1: 9 speeds 20.4..30.6 m/s" in lines
+    assert "study:  started corotational-fixed-a1: 7 speeds 20.4..30.6 m/s" in lines
     assert any(line.startswith("study:   failed corotational-fixed-a1: after ") and
                line.endswith("RuntimeError: the coupling diverged at t = 1.25 s")
                for line in lines)
@@ -677,10 +677,10 @@ def test_lco_points_follow_the_ramps_verdicts_where_known(full_study, tmp_path):
     expected = sorted(p["U"] for p in summary["points"]
                       if p["U"] >= 27.5 and p["branch"] == "up")
     assert [p["U"] for p in numbers.lco_points(numbers.ramp(name))] == expected == \
-        [27.5, 28.75, 30.0]
+        [28.33, 30.0]
     # without verdicts: the points above the onset (25 m/s)
     assert [p["U"] for p in numbers.lco_points(numbers.ramp("corotational-fixed-a0"))] == \
-        [26.25, 27.5, 28.75, 30.0]
+        [26.67, 28.33, 30.0]
 
 
 def test_the_regenerate_command_has_the_settings_of_the_widest_run():
@@ -690,7 +690,7 @@ def test_the_regenerate_command_has_the_settings_of_the_widest_run():
         "down": False, "tol": 1e-6, "modes": 16}}
     narrow = {"ran": ["c"], "skipped": [], "settings": {"n_speeds": 7, "down": True}}
     assert _rerun({"runs": [wide, narrow], "out": "docs/study/reduced_mesh"}) == (
-        "aefmu study --config configs/study_reduced.toml --n-speeds 7 --dwell 1.5 "
+        "aefmu study --config configs/study_reduced.toml --tol 1e-06 "
         "--out docs/study/reduced_mesh")
     assert _rerun({"runs": [{"ran": ["a"]}], "out": "docs/study"}) == \
         "aefmu study --out docs/study"
@@ -770,7 +770,8 @@ def test_a_second_study_on_the_same_folder_is_refused_and_a_stale_lock_taken_ove
 
 
 def test_a_case_ramped_up_and_down_is_kept_by_a_study_of_the_way_up(tmp_path):
-    cases = _grid_named("corotational-fixed-a0")
+    # (a case the default grid ramps down already: made an up-only one here)
+    cases = [dataclasses.replace(c, down=False) for c in _grid_named("corotational-fixed-a0")]
     both = [dataclasses.replace(c, down=True) for c in cases]
     first = _run(both, tmp_path, run_case=recording_ramp)
     assert first.ran == ["corotational-fixed-a0"]

@@ -126,13 +126,53 @@ class StepInfo:
 
 
 class _SinglePrecisionLU:
-    """A float32 SuperLU factor that solves float64 right-hand sides (n,) -> (n,)."""
+    """A float32 SuperLU factor that solves float64 right-hand sides (n,) -> (n,); with
+    ``order`` the factor is of the symmetrically permuted K[order][:, order]."""
 
-    def __init__(self, lu):
-        self.lu = lu
+    def __init__(self, lu, order: np.ndarray | None = None):
+        self.lu, self.order = lu, order
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        return self.lu.solve(rhs.astype(np.float32)).astype(np.float64)
+        if self.order is None:
+            return self.lu.solve(rhs.astype(np.float32)).astype(np.float64)
+        x = np.empty(len(rhs))
+        x[self.order] = self.lu.solve(rhs[self.order].astype(np.float32))
+        return x
+
+
+class _PatternOrdering:
+    """The fill-reducing ordering of one sparsity pattern, found once.
+
+    SuperLU computes its minimum-degree ordering on A + A^T at every factorization: about
+    a sixth of the 12 ms a float32 factor of the paper's wing takes. The iteration matrix
+    keeps one pattern for the whole run, so the ordering SuperLU chose the first time is
+    kept, K is permuted with it (a gather of its data through a precomputed index) and
+    factored in its natural order: the same fill, 2 ms less per factorization.
+    """
+
+    def __init__(self, K: sp.csc_matrix, lu) -> None:
+        n = K.shape[0]
+        self.order = np.argsort(lu.perm_c)
+        # where each entry of the permuted matrix comes from in K.data
+        tagged = sp.csc_matrix((np.arange(1, K.nnz + 1, dtype=np.float64), K.indices,
+                                K.indptr), shape=(n, n))
+        permuted = tagged[self.order][:, self.order].tocsc()
+        permuted.sort_indices()
+        self.indices, self.indptr = permuted.indices, permuted.indptr
+        self.source = permuted.data.astype(np.int64) - 1
+
+    def permute(self, K: sp.csc_matrix) -> sp.csc_matrix:
+        n = K.shape[0]
+        return sp.csc_matrix((K.data[self.source].astype(np.float32), self.indices,
+                              self.indptr), shape=(n, n))
+
+
+#: orderings of the patterns seen (a model's iteration matrices share one): key -> ordering
+_ORDERINGS: OrderedDict = OrderedDict()
+
+
+def _pattern_key(K: sp.csc_matrix) -> tuple:
+    return (K.shape, K.nnz, hash(K.indptr.tobytes()), hash(K.indices.tobytes()))
 
 
 #: largest relative error (max norm) of a single-precision solve, estimated by one step of
@@ -143,10 +183,23 @@ SINGLE_PRECISION_ERROR = 1e-4
 def _single_precision_factor(K: sp.csc_matrix) -> _SinglePrecisionLU | None:
     """Float32 LU of K (symmetric mode), or None where it is too inaccurate or fails."""
     probe = np.cos(0.7 * np.arange(K.shape[0])) + 1.5     # deterministic, of one sign
+    options = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    key = _pattern_key(K) if K.has_sorted_indices else None
+    ordering = _ORDERINGS.get(key) if key is not None else None
     try:
-        lu = _SinglePrecisionLU(spla.splu(K.astype(np.float32), permc_spec="MMD_AT_PLUS_A",
-                                          diag_pivot_thresh=0.0,
-                                          options=dict(SymmetricMode=True)))
+        if ordering is None:
+            lu = _SinglePrecisionLU(spla.splu(K.astype(np.float32),
+                                              permc_spec="MMD_AT_PLUS_A", **options))
+            if key is not None:
+                # the first factor of a pattern only finds its ordering: every factor is
+                # then formed alike, so a step gives the same bits whether or not the
+                # process has factored this pattern before (a resumed run repeats)
+                ordering = _ORDERINGS[key] = _PatternOrdering(K, lu.lu)
+                while len(_ORDERINGS) > 4:
+                    _ORDERINGS.popitem(last=False)
+        if ordering is not None:
+            lu = _SinglePrecisionLU(spla.splu(ordering.permute(K), permc_spec="NATURAL",
+                                              **options), ordering.order)
     except RuntimeError:
         return None
     x = lu.solve(probe)
