@@ -23,12 +23,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import machine_info  # noqa: E402
 
 
-def run_scheme(config, case, method: str, U: float, sim_time: float, start) -> dict:
+def run_scheme(config, case, method: str, U: float, sim_time: float, start,
+               tol: float = 1e-6, tips: list | None = None) -> dict:
+    """One coupled run from ``start``; with ``tips`` (a list) each step's (t, tip_uz,
+    tip_vz) is appended to it."""
     from master.case import NEWTON_TOL_FACTOR, open_case
     from master.coupling import CoupledRun, Coupling, CouplingSettings, reference_scales
     from master.ramp import _pulse
 
-    tol = 1e-6
     oc = open_case(config, case, U, start=start,
                    newton_tol=min(config.structure.newton_tol, NEWTON_TOL_FACTOR * tol))
     try:
@@ -41,7 +43,10 @@ def run_scheme(config, case, method: str, U: float, sim_time: float, start) -> d
         t0 = time.perf_counter()
         iterations = []
         while loop.t < sim_time - 1e-12:
-            iterations.append(loop.step(U).iterations)
+            record = loop.step(U)
+            iterations.append(record.iterations)
+            if tips is not None:
+                tips.append((record.t, record.tips["tip_uz"], record.tips["tip_vz"]))
         wall = time.perf_counter() - t0
         tip = oc.structure.get("tip_uz") / oc.thickness
     finally:

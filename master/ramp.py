@@ -12,10 +12,12 @@ is held until the response is steady, then the speed steps to the next one:
   m/s), or is **damped**: every mode fitted on the tip deflection has a damping ratio of
   at least ``damped_zeta`` (default 0.005), over the whole hold and over its second half,
   and the tip velocity's amplitude falls (:func:`master.postprocess.damped_response`;
-  None switches this off), or has settled into an **LCO** whose amplitude changes by
-  less than ``lco_change`` (default 0.5 %) per cycle over the last ``lco_cycles``
-  (default 8) cycles with a tip velocity amplitude of at least ``lco_floor_vz`` (default
-  5 cm/s), or after ``dwell`` seconds (default 2 s); near the onset, where the flutter
+  None switches this off; not for a hold that starts in the LCO of the speed before,
+  whose amplitude falls toward a smaller limit cycle as a damped response's falls toward
+  rest, seen over a few cycles: it ends as decayed, LCO or at the dwell), or has settled
+  into an **LCO** whose amplitude changes by less than ``lco_change`` (default 0.5 %) per
+  cycle over the last ``lco_cycles`` (default 8) cycles with a tip velocity amplitude of
+  at least ``lco_floor_vz`` (default 5 cm/s), or after ``dwell`` seconds (default 2 s); near the onset, where the flutter
   mode's damping is below 0.005 and the response stays small, the hold runs to ``dwell``;
   no verdict is taken before ``min_dwell`` (default 0.3 s), and then one every
   ``check_interval`` (default 0.02 s, about a third of a cycle: a verdict costs 5–30 ms
@@ -140,14 +142,16 @@ class Progress:
 
 def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness: float,
                     t_start: float, options: RampOptions, iterations: np.ndarray,
-                    rejections: np.ndarray) -> dict:
+                    rejections: np.ndarray, from_lco: bool = False) -> dict:
     """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
     ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``,
     ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start`` and
     ``t_end``).
 
     The samples after the disturbance pulse are resampled onto the base step first:
-    rejected steps leave a record with halved steps in places.
+    rejected steps leave a record with halved steps in places. ``from_lco``: the hold
+    started in the LCO of the speed before (the previous point's state), so it is not
+    called damped (see the module docstring).
     """
     point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
              "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
@@ -175,7 +179,7 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         return point
     point["state"] = numbers.pop("verdict")
     point.update(numbers)
-    if point["state"] == "transient":
+    if point["state"] == "transient" and not from_lco:
         damped = _damped(ta_u, channels["tip_uz"], channels["tip_vz"], options)
         if damped is not None and damped.damped:
             point["state"], point["steady_reason"] = "damped", damped.reason
@@ -484,6 +488,7 @@ class Ramp:
         if o.disturbance_pa > 0:
             coupling.external_pressure = _pulse(t_start, o.disturbance_pa, o.disturbance_s)
         branch_id = BRANCHES.index(branch)
+        from_lco = bool(self.points) and self.points[-1]["state"] == "lco"
         verdict = "transient"
         next_check = t_start + max(o.min_dwell, o.check_interval)
         next_report = t_start + PROGRESS_INTERVAL
@@ -496,7 +501,7 @@ class Ramp:
             elapsed = run.t - t_start
             if elapsed >= o.min_dwell - 1e-12:
                 verdict = self._verdict(t, h.array("tip_vz", first),
-                                        h.array("tip_uz", first), t_start)
+                                        h.array("tip_uz", first), t_start, from_lco)
             done = verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12
             if self.progress and (done or run.t >= next_report - 1e-12):
                 next_report = run.t + PROGRESS_INTERVAL
@@ -511,13 +516,15 @@ class Ramp:
         tips = {k: h.array(k, first) for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         point = summarize_point(h.array("t", first), tips, U, branch,
                                 self._open.thickness, t_start, o,
-                                h.array("iterations", first), h.array("rejections", first))
+                                h.array("iterations", first), h.array("rejections", first),
+                                from_lco)
         self.points.append(point)
 
     def _done_sim(self) -> float:
         return float(self.history.columns["t"][-1]) if len(self.history) else 0.0
 
-    def _verdict(self, t: np.ndarray, vz: np.ndarray, uz: np.ndarray, t_start: float) -> str:
+    def _verdict(self, t: np.ndarray, vz: np.ndarray, uz: np.ndarray, t_start: float,
+                 from_lco: bool = False) -> str:
         o = self.options
         after = t >= t_start + o.disturbance_s - 1e-12
         if after.sum() < 32:
@@ -526,7 +533,7 @@ class Ramp:
                        lco_change=o.lco_change, min_cycles=o.lco_cycles)
         if result is None:
             return "transient"
-        if result.verdict == "transient" and o.damped_zeta is not None:
+        if result.verdict == "transient" and o.damped_zeta is not None and not from_lco:
             # as summarize_point judges it: on the records resampled onto the base step
             ta, uz_u = pp.resample_uniform(t[after], uz[after])
             damped = _damped(ta, uz_u, pp.resample_uniform(t[after], vz[after])[1], o)
@@ -593,7 +600,8 @@ def reanalyse(out: Path) -> dict:
         m = (t > p["t_start"] + 1e-12) & (t <= p["t_end"] + 1e-12)
         tips = {k: h[k][m] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         q = summarize_point(t[m], tips, p["U"], p["branch"], thickness, p["t_start"],
-                            options, h["iterations"][m], h["rejections"][m])
+                            options, h["iterations"][m], h["rejections"][m],
+                            from_lco=bool(points) and points[-1]["state"] == "lco")
         q["reanalysed"] = True
         points.append(q)
     keys = ("U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",

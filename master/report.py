@@ -23,6 +23,10 @@ time of every study invocation that wrote into the folder.
 ``load_transfer``, or any other) to ``{"parameter": str, "rows": [{"value": ...,
 "flutter_speed": m/s, "flutter_frequency_hz": Hz, "lco_amplitude": m/s}, ...],
 "note": str}``, rows ordered from coarse to fine.
+
+``tolerance_reference.json`` (optional) holds ``{"tol": ..., "cases": [...]}``, the ramp
+summaries of an earlier run of the same grid at another coupling tolerance; the report
+then compares every case's onsets, LCO amplitudes and frequencies with it, speed by speed.
 """
 
 from __future__ import annotations
@@ -789,6 +793,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += _companions(Path(data.get("out", ".")), results)
     L += ["", "## Convergence and sensitivities", ""]
     L += _convergence(results["convergence"])
+    L += _tolerance(_read(Path(data.get("out", ".")) / "tolerance_reference.json"), results)
     L += ["", "## A second, weaker instability", ""]
     second = second_instabilities(results)
     L += [f"- {s}" for s in second] if second else [
@@ -991,6 +996,92 @@ def _convergence(conv: dict) -> list[str]:
             L += ["", str(study["note"])]
         L += [""]
     return L
+
+
+def _relative(a, b) -> float | None:
+    """|a - b| / |b|, None where either is missing or b is 0."""
+    if a is None or b is None or not b:
+        return None
+    return abs(float(a) - float(b)) / abs(float(b))
+
+
+def tolerance_rows(reference: dict, results: dict) -> list[dict]:
+    """One row per case finished both here and in ``reference`` (see the module
+    docstring): the onsets, the largest relative change of the LCO amplitude and
+    frequency over the speeds both ran (same speed within 0.005 m/s and branch, an LCO in
+    both), the mean subiterations per step and the wall time of each."""
+    old = {c.get("name"): c for c in reference.get("cases", []) if not c.get("error")}
+    rows = []
+    for case in results["cases"]:
+        ref = old.get(case.get("name"))
+        if case.get("error") or ref is None:
+            continue
+        pairs = [(p, q) for p in case.get("points", []) for q in ref.get("points", [])
+                 if abs(p["U"] - q["U"]) < 0.005 and p.get("branch") == q.get("branch")]
+        lco = [(p, q) for p, q in pairs if p.get("tip_vz_amplitude") is not None
+               and q.get("tip_vz_amplitude") is not None]
+        amp = [_relative(p["tip_vz_amplitude"], q["tip_vz_amplitude"]) for p, q in lco]
+        freq = [_relative(p.get("frequency_hz"), q.get("frequency_hz")) for p, q in lco]
+        freq = [f for f in freq if f is not None]
+
+        def subit(c):
+            values = [p["subiterations_mean"] for p in c.get("points", [])
+                      if p.get("subiterations_mean") is not None]
+            return float(np.mean(values)) if values else None
+
+        rows.append({"name": case["name"], "onset": case.get("flutter_speed"),
+                     "onset_ref": ref.get("flutter_speed"),
+                     "amplitude_onset": case.get("flutter_speed_from_amplitude"),
+                     "amplitude_onset_ref": ref.get("flutter_speed_from_amplitude"),
+                     "lco_speeds": len(lco), "amplitude_change": max(amp) if amp else None,
+                     "frequency_change": max(freq) if freq else None,
+                     "subiterations": subit(case), "subiterations_ref": subit(ref),
+                     "wall": case.get("wall_seconds"), "wall_ref": ref.get("wall_seconds")})
+    return rows
+
+
+def _tolerance(reference, results: dict) -> list[str]:
+    if not isinstance(reference, dict) or not reference.get("cases"):
+        return []
+    rows = tolerance_rows(reference, results)
+    tols = sorted({c.get("tol") for c in results["cases"] if c.get("tol") is not None})
+    now = ", ".join(f"{t:g}" for t in tols) or "?"
+    L = ["### Coupling tolerance", "",
+         f"The cases above ran at the coupling tolerance {now}; the same grid ran before at "
+         f"{reference.get('tol', '?'):g} (`tolerance_reference.json`). LCO columns: the "
+         f"largest relative change over the speeds that reached an LCO in both runs.", ""]
+    if not rows:
+        return L + [NOT_COMPUTED + " (no case finished in both runs).", ""]
+
+    def pair(a, b, digits=4):
+        return f"{_fmt(a, digits=digits)} / {_fmt(b, digits=digits)}"
+
+    def pct(x):
+        return "—" if x is None else f"{100 * x:.2g} %"
+
+    L += _table(("case", "onset, damping (m/s): now / before", "A² fit (m/s)",
+                 "LCO speeds", "LCO amplitude", "LCO frequency", "subiterations per step",
+                 "wall (s)"),
+                [(r["name"], pair(r["onset"], r["onset_ref"]),
+                  pair(r["amplitude_onset"], r["amplitude_onset_ref"]), r["lco_speeds"],
+                  pct(r["amplitude_change"]), pct(r["frequency_change"]),
+                  pair(r["subiterations"], r["subiterations_ref"], 3),
+                  pair(r["wall"], r["wall_ref"], 3)) for r in rows])
+    onset = [abs(r["onset"] - r["onset_ref"]) for r in rows
+             if r["onset"] is not None and r["onset_ref"] is not None]
+    amp = [r["amplitude_change"] for r in rows if r["amplitude_change"] is not None]
+    wall = [(r["wall"], r["wall_ref"]) for r in rows if r["wall"] and r["wall_ref"]]
+    summary = []
+    if onset:
+        summary.append(f"damping-crossing onsets within {max(onset):.3g} m/s")
+    if amp:
+        summary.append(f"LCO amplitudes within {pct(max(amp))}")
+    if wall:
+        summary.append(f"the ramps' wall time {sum(w for w, _ in wall):.0f} s against "
+                       f"{sum(w for _, w in wall):.0f} s")
+    if summary:
+        L += ["", "Over all cases: " + "; ".join(summary) + "."]
+    return L + [""]
 
 
 def _wall(data: dict, results: dict) -> list[str]:

@@ -15,10 +15,12 @@ High-Fidelity Structural Model", Journal of Aircraft, §III):
 Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
 ``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
 20 % below to 20 % above that onset, each held for at most ``DWELL`` (1.5 s), coupled to
-the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``:
-all of them). Where the analysis finds no flutter (or fails) the span is centred on a nominal onset instead: the paper's value where it states one
-(36 m/s and 57 m/s for von Kármán, ``fixed``, α = 1° and 2°), else 27 m/s, the onset
-Fig. 18's caption implies for α = 4°.
+the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``: all
+of them). Where the analysis finds no flutter (or fails) the span is centred on a nominal
+onset instead: the paper's value where it states one (36 m/s and 57 m/s for von Kármán,
+``fixed``, α = 1° and 2°), else 27 m/s, the onset Fig. 18's caption implies for α = 4°.
+
+The flutter analyses run first, then the ramps, the dearest first (:func:`expected_cost`).
 
 Execution: local processes (``ProcessPoolExecutor``, spawn context) with ``--workers N``
 (default: the cores), each limited to cores // N BLAS threads; or, with ``--scheduler``,
@@ -202,6 +204,22 @@ def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> Case
         onset = PAPER_ONSETS.get((spec.theory, spec.bc, spec.alpha_deg), NOMINAL_ONSET)
         source = f"nominal {onset:g} m/s (no onset from the flutter analysis)"
     return dataclasses.replace(spec, speeds=ramp_speeds(float(onset), n), onset_source=source)
+
+
+#: the cost of a hold at or above the onset (a growing response or an LCO: held longer,
+#: and each step dearer) against one below it, for ordering the ramps
+ABOVE_ONSET_COST = 3.0
+
+
+def expected_cost(spec: CaseSpec, flutter: dict | None) -> float:
+    """A ramp's cost in units of a hold below the onset: every hold of its schedule, those
+    at or above the linearised onset (``ABOVE_ONSET_COST``) dearer. The ramps start the
+    dearest first, so that the last to finish is a short one (longest processing time
+    first: the workers then finish within about one short case of each other)."""
+    onset = None if flutter is None else primary_onset(flutter)[0]
+    onset = onset if onset is not None and math.isfinite(onset) else math.inf
+    holds = list(spec.speeds) + (list(spec.speeds[:-1]) if spec.down else [])
+    return sum(ABOVE_ONSET_COST if U >= onset else 1.0 for U in holds)
 
 
 def primary_onset(flutter: dict) -> tuple[float | None, float | None]:
@@ -752,7 +770,10 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
         resumed = " (resumed from its checkpoint if these FMU builds saved it)"
         note = (f"{len(spec.speeds)} speeds {spec.speeds[0]:g}..{spec.speeds[-1]:g} m/s"
                 f"{resumed if resume else ''}")
-        tasks.append((spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
+        cost = expected_cost(spec, result.flutter.get(spec.flutter_key))
+        tasks.append((cost, spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
+    # the dearest first (a stable sort: equal costs keep the grid's order)
+    tasks = [t[1:] for t in sorted(tasks, key=lambda t: -t[0])]
 
     def done(name, r):
         result.task_walls[name] = r["wall"]

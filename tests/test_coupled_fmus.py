@@ -156,6 +156,25 @@ def test_resume_gives_the_same_numbers(fmus, tmp_path):
     assert again["points"] == resumed["points"]
 
 
+def test_the_way_down_ends_once_the_motion_has_died_out(fmus, tmp_path):
+    """Below the first speed the way down comes to rest at, the wing starts at rest as it
+    did on the way up: those speeds are not run again."""
+    options = RampOptions(speeds=(10.0, 11.0, 12.0), down=True, dwell=0.5, min_dwell=0.1)
+    ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-6),
+                tmp_path / "ramp", fmus=fmus)
+    summary = ramp.run()
+    assert [(p["U"], p["branch"]) for p in summary["points"]] == [
+        (10.0, "up"), (11.0, "up"), (12.0, "up"), (11.0, "down")]
+    assert ramp.points[-1]["state"] in ("decayed", "damped")
+    # verdicts every check_interval (0.02 s) after min_dwell: a hold ends on that grid
+    durations = [p["t_end"] - p["t_start"] for p in ramp.points]
+    assert sum(d < 0.5 - 1e-9 for d in durations) >= 3           # not all at the dwell
+    for d in durations:
+        n = (d - 0.1) / 0.02
+        assert n == pytest.approx(round(n), abs=1e-6)
+    assert any(abs(d / 0.1 - round(d / 0.1)) > 1e-6 for d in durations)   # finer than 0.1 s
+
+
 CONTRACT_KEYS = {"alpha_deg", "bc", "theory", "tol", "method", "flutter_speed",
                  "flutter_frequency_hz", "flutter_speed_from_amplitude", "points",
                  "wall_seconds", "simulated_seconds", "out"}
@@ -290,3 +309,32 @@ def test_ctrl_c_inside_an_fmu_reaches_the_master_as_keyboard_interrupt(fmus, mon
             oc.close()
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_hold_settling_from_a_larger_lco_is_not_called_damped():
+    """The paper's wing at α = 0, `fixed`, stepped down from its LCO at 25.99 m/s to 24.54 m/s
+    (a recorded hold, the first 0.3 s): the amplitude falls toward the smaller LCO of the
+    new speed, and every mode a short fit finds decays, as after a pulse below flutter. A
+    hold that starts in an LCO is therefore not judged damped."""
+    from pathlib import Path
+
+    from master.ramp import summarize_point
+
+    with np.load(Path(__file__).parent / "data" / "hold_stepping_down_from_an_lco.npz") as d:
+        record = {k: d[k] for k in d.files}
+    tips = {k: record[k] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
+    options = RampOptions(speeds=(24.54, 25.99), dwell=1.5)
+
+    def state(from_lco):
+        return summarize_point(record["t"], tips, 24.54, "down", 1.6e-3, 0.0, options,
+                               record["iterations"], record["rejections"],
+                               from_lco=from_lco)["state"]
+
+    assert state(from_lco=False) == "damped"            # what a pulse response would be
+    assert state(from_lco=True) == "transient"          # held on instead
+    ramp = Ramp.__new__(Ramp)                           # the hold's own check, alike
+    ramp.options = options
+    verdict = [ramp._verdict(record["t"], tips["tip_vz"], tips["tip_uz"], 0.0, from_lco=f)
+               for f in (False, True)]
+    assert verdict == ["damped", "transient"]
+    assert np.abs(tips["tip_vz"][-100:]).max() > 1.0    # still in a large oscillation

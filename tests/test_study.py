@@ -295,7 +295,8 @@ def test_a_failing_case_is_reported_and_the_others_finish(tmp_path):
 
 
 def test_resume_skips_finished_cases_and_resumes_the_interrupted_one(tmp_path):
-    cases = _grid_named("corotational-fixed-a[0-2]")
+    # up only, so that the three cost alike and start in the grid's order
+    cases = [dataclasses.replace(c, down=False) for c in _grid_named("corotational-fixed-a[0-2]")]
     with pytest.raises(KeyboardInterrupt):
         _run(cases, tmp_path, run_case=interrupting_ramp)
     progress = Quiet()
@@ -789,3 +790,48 @@ def test_a_lock_being_created_is_not_taken_for_a_stale_one(tmp_path):
     (tmp_path / study.LOCK_NAME).write_text("")      # created, its pid not yet written
     with pytest.raises(StudyError, match="another aefmu study \\(starting\\)"):
         _run(_grid_named("corotational-fixed-a0"), tmp_path)
+
+
+def test_the_coupling_tolerance_table_compares_speed_by_speed():
+    from master.report import _tolerance, tolerance_rows
+
+    def pt(U, branch, amplitude, f, subit):
+        return {"U": U, "branch": branch, "tip_vz_amplitude": amplitude, "frequency_hz": f,
+                "subiterations_mean": subit}
+
+    now = {"cases": [{"name": "c", "tol": 1e-4, "flutter_speed": 22.01,
+                      "flutter_speed_from_amplitude": 23.0, "wall_seconds": 400.0,
+                      "points": [pt(20.0, "up", None, 17.0, 2.0), pt(24.0, "up", 1.01, 16.0, 3.0),
+                                 pt(26.0, "up", 2.0, 16.2, 3.0),
+                                 pt(24.0, "down", 1.0, 16.0, 3.0)]},
+                     {"name": "failed", "error": "boom", "points": []}]}
+    before = {"tol": 1e-6, "cases": [
+        {"name": "c", "flutter_speed": 22.0, "flutter_speed_from_amplitude": 23.1,
+         "wall_seconds": 500.0,
+         "points": [pt(20.0, "up", None, 17.0, 3.0), pt(24.001, "up", 1.0, 16.16, 4.0),
+                    pt(26.0, "up", None, 16.0, 4.0)]},
+        {"name": "failed", "points": []}]}
+    [row] = tolerance_rows(before, now)
+    assert row["lco_speeds"] == 1                  # 26 m/s: no LCO before; no down before
+    assert row["amplitude_change"] == pytest.approx(0.01)
+    assert row["frequency_change"] == pytest.approx(0.16 / 16.16)
+    assert row["subiterations"] == pytest.approx(2.75)
+    assert row["subiterations_ref"] == pytest.approx(11 / 3)
+    text = "\n".join(_tolerance(before, now))
+    assert "coupling tolerance 0.0001" in text and "before at 1e-06" in text
+    assert "onsets within 0.01 m/s" in text and "LCO amplitudes within 1 %" in text
+    assert "400 s against 500 s" in text
+    assert _tolerance(None, now) == []
+
+
+def test_the_dearest_ramps_start_first():
+    grid = {c.name: c for c in case_grid()}
+    flutter = {"flutter_speed": 23.0}
+    th = grid["corotational-fixed-a4-time-history"]             # 21..28.5: 4 of 6 above
+    down = with_speeds(grid["corotational-fixed-a0"], flutter)   # 7 up + 6 down
+    plain = with_speeds(grid["corotational-fixed-a1"], flutter)  # 7 up, 4 at or above 23
+    assert down.down and not plain.down
+    assert study.expected_cost(plain, flutter) == 3 * 1.0 + 4 * 3.0
+    assert study.expected_cost(down, flutter) == 15.0 + 3 * 1.0 + 3 * 3.0
+    assert study.expected_cost(th, flutter) == 2 * 1.0 + 4 * 3.0
+    assert study.expected_cost(plain, None) == 7.0              # no onset: all below
