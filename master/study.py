@@ -543,17 +543,30 @@ def _read_json(path: Path):
 
 
 def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
-    """The case's summary if it is complete: it is this case's, with one point per entry
-    of the schedule; else None."""
+    """The case's summary if it is complete: it is this case's, with one point per speed
+    of the way up and, for a case ramped down, per speed of the way down until it came to
+    rest (the ramp ends the way down there: the state of its last point in
+    ``points.json`` is decayed or damped); else None."""
+    from .ramp import AT_REST
+
     summary = _read_json(case_dir / "summary.json")
     if not isinstance(summary, dict) or not isinstance(summary.get("points"), list):
         return None
     same = (summary.get("alpha_deg") == spec.alpha_deg and summary.get("bc") == spec.bc
             and summary.get("theory") == spec.theory)
-    speeds = [p.get("U") for p in summary["points"] if p.get("branch", "up") == "up"]
-    if not same or len(summary["points"]) != spec.schedule_length or \
-            any(abs(a - b) > 1e-9 for a, b in zip(speeds, spec.speeds)):
+    up = [p.get("U") for p in summary["points"] if p.get("branch", "up") == "up"]
+    down = [p.get("U") for p in summary["points"] if p.get("branch") == "down"]
+    down_schedule = list(reversed(spec.speeds[:-1])) if spec.down else []
+    if not same or len(up) != len(spec.speeds) or len(down) > len(down_schedule) or \
+            len(up) + len(down) != len(summary["points"]) or \
+            any(abs(a - b) > 1e-9 for a, b in zip(up + down, list(spec.speeds) + down_schedule)):
         return None
+    if len(down) < len(down_schedule):
+        points = _read_json(case_dir / "points.json")
+        last = points[-1] if isinstance(points, list) and len(points) == len(
+            summary["points"]) and points else {}
+        if not down or last.get("branch") != "down" or last.get("state") not in AT_REST:
+            return None
     return summary
 
 

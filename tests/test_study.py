@@ -835,3 +835,32 @@ def test_the_dearest_ramps_start_first():
     assert study.expected_cost(down, flutter) == 15.0 + 3 * 1.0 + 3 * 3.0
     assert study.expected_cost(th, flutter) == 2 * 1.0 + 4 * 3.0
     assert study.expected_cost(plain, None) == 7.0              # no onset: all below
+
+
+def test_a_way_down_that_ended_at_rest_is_a_finished_case(tmp_path):
+    spec = dataclasses.replace(_grid_named("corotational-fixed-a0")[0],
+                               speeds=(20.0, 22.0, 24.0, 26.0), down=True)
+    schedule = [(u, "up") for u in spec.speeds] + [(24.0, "down"), (22.0, "down")]
+    summary = {"alpha_deg": 0.0, "bc": "fixed", "theory": "corotational",
+               "points": [{"U": u, "branch": b} for u, b in schedule]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+
+    def states(last):
+        points = [{"U": u, "branch": b, "state": "lco"} for u, b in schedule]
+        points[-1]["state"] = last
+        (tmp_path / "points.json").write_text(json.dumps(points))
+
+    states("damped")
+    assert study.finished_summary(spec, tmp_path) == summary
+    states("decayed")
+    assert study.finished_summary(spec, tmp_path) == summary
+    states("lco")                                  # stopped while still moving: not done
+    assert study.finished_summary(spec, tmp_path) is None
+    (tmp_path / "points.json").unlink()
+    assert study.finished_summary(spec, tmp_path) is None
+    up_only = dataclasses.replace(spec, down=False)
+    assert study.finished_summary(up_only, tmp_path) is None        # down points extra
+    summary["points"] = summary["points"][:4]
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert study.finished_summary(up_only, tmp_path) == summary
+    assert study.finished_summary(spec, tmp_path) is None           # no way down at all
