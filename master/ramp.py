@@ -17,9 +17,10 @@ is held until the response is steady, then the speed steps to the next one:
   rest, seen over a few cycles: it ends as decayed, LCO or at the dwell), or has settled
   into an **LCO** whose amplitude changes by less than ``lco_change`` (default 0.5 %) per
   cycle over the last ``lco_cycles`` (default 8) cycles with a tip velocity amplitude of
-  at least ``lco_floor_vz`` (default 5 cm/s), or after ``dwell`` seconds (default 2 s); near the onset, where the flutter
-  mode's damping is below 0.005 and the response stays small, the hold runs to ``dwell``;
-  no verdict is taken before ``min_dwell`` (default 0.3 s), and then one every
+  at least ``lco_floor_vz`` (default 5 cm/s), or after ``dwell`` seconds (default 2 s);
+  near the onset, where the flutter mode's damping is below 0.005 and the response stays
+  small, the hold runs to ``dwell``; no verdict is taken before ``min_dwell`` (default
+  0.3 s), and then one every
   ``check_interval`` (default 0.02 s, about a third of a cycle: a verdict costs 5–30 ms
   of post-processing, against 1–2 s of wall time for 0.02 s simulated on the paper's
   mesh);
@@ -194,6 +195,11 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
         point["tip_vz_amplitude"] = point["tip_uz_amplitude_over_h"] = None
         point["tip_vz_harmonics"] = None
     return point
+
+
+def _starts_in_lco(points: list[dict]) -> bool:
+    """Whether the next hold starts in a limit cycle: the last hold's state."""
+    return bool(points) and points[-1]["state"] == "lco"
 
 
 def _damped(t: np.ndarray, uz: np.ndarray, vz: np.ndarray,
@@ -488,7 +494,7 @@ class Ramp:
         if o.disturbance_pa > 0:
             coupling.external_pressure = _pulse(t_start, o.disturbance_pa, o.disturbance_s)
         branch_id = BRANCHES.index(branch)
-        from_lco = bool(self.points) and self.points[-1]["state"] == "lco"
+        from_lco = _starts_in_lco(self.points)
         verdict = "transient"
         next_check = t_start + max(o.min_dwell, o.check_interval)
         next_report = t_start + PROGRESS_INTERVAL
@@ -601,7 +607,7 @@ def reanalyse(out: Path) -> dict:
         tips = {k: h[k][m] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         q = summarize_point(t[m], tips, p["U"], p["branch"], thickness, p["t_start"],
                             options, h["iterations"][m], h["rejections"][m],
-                            from_lco=bool(points) and points[-1]["state"] == "lco")
+                            from_lco=_starts_in_lco(points))
         q["reanalysed"] = True
         points.append(q)
     keys = ("U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",

@@ -559,7 +559,8 @@ def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
     down_schedule = list(reversed(spec.speeds[:-1])) if spec.down else []
     if not same or len(up) != len(spec.speeds) or len(down) > len(down_schedule) or \
             len(up) + len(down) != len(summary["points"]) or \
-            any(abs(a - b) > 1e-9 for a, b in zip(up + down, list(spec.speeds) + down_schedule)):
+            any(abs(a - b) > 1e-9
+                for a, b in zip(up + down, list(spec.speeds) + down_schedule)):
         return None
     if len(down) < len(down_schedule):
         points = _read_json(case_dir / "points.json")
