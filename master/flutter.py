@@ -72,6 +72,8 @@ from .errors import AefmuError, ConfigError
 log = logging.getLogger(__name__)
 
 MAX_ALPHA_DEG = 15.0
+#: modes above the basis among which the basis at a new speed is matched (MAC) to the last
+TRACKING_EXTRA = 4
 
 
 class FlutterError(AefmuError):
@@ -126,9 +128,35 @@ def pressure_force_matrix(model, u: np.ndarray) -> np.ndarray:
     return F
 
 
+@dataclass(frozen=True)
+class DeformedState:
+    """The structure about one equilibrium, before the choice of a basis: its lowest modes
+    (``frequencies_hz`` (k,), ``shapes`` (k, n_nodes, 6)), the tangent ``K_t`` and the
+    damping ``C`` (sparse, free dofs; C None without damping) and ``F`` (n_free, n_nodes),
+    the nodal forces per unit nodal pressure."""
+
+    frequencies_hz: np.ndarray
+    shapes: np.ndarray
+    K_t: sp.spmatrix
+    C: sp.spmatrix | None
+    F: np.ndarray
+
+
+def deformed_state(cores: CorePieces, static: StaticSolution, n: int) -> DeformedState:
+    """The :class:`DeformedState` about ``static`` with its n lowest modes."""
+    model = cores.model
+    free = model.assembler.free_ids
+    u0, p0 = static.u, static.p
+    f_hz, shapes = model.modes(n, u0, p0)
+    K_t = model.tangent_matrix(u0, None, p0)
+    C = (model.tangent_matrix(u0, None, p0, damping_coef=1.0) - K_t) if model.beta else None
+    return DeformedState(f_hz, shapes, K_t, C, pressure_force_matrix(model, u0)[free])
+
+
 def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
-                   reference: np.ndarray | None = None, extra: int = 4,
-                   slope_source: str = "spline") -> ModalStructure:
+                   reference: np.ndarray | None = None, extra: int = TRACKING_EXTRA,
+                   slope_source: str = "spline",
+                   deformed: DeformedState | None = None) -> ModalStructure:
     """The wing's :class:`ModalStructure` about the equilibrium ``static``.
 
     Without ``reference`` the basis is the n_modes lowest modes of the deformed state.
@@ -148,11 +176,16 @@ def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
 
     model, iface = cores.model, cores.iface
     free = model.assembler.free_ids
-    u0, p0 = static.u, static.p
+    wanted = n_modes if reference is None else n_modes + extra
+    if deformed is None:
+        deformed = deformed_state(cores, static, wanted)
+    if len(deformed.frequencies_hz) < wanted:
+        raise FlutterError(f"the deformed state holds {len(deformed.frequencies_hz)} modes: "
+                           f"{wanted} wanted")
     if reference is None:
-        f_hz, shapes = model.modes(n_modes, u0, p0)
+        f_hz, shapes = deformed.frequencies_hz[:n_modes], deformed.shapes[:n_modes]
     else:
-        f_all, all_shapes = model.modes(n_modes + extra, u0, p0)
+        f_all, all_shapes = deformed.frequencies_hz[:wanted], deformed.shapes[:wanted]
         a = all_shapes.reshape(len(f_all), -1)
         b = reference.reshape(n_modes, -1)
         overlap = (a @ b.T) ** 2 / np.outer((a * a).sum(1), (b * b).sum(1))
@@ -166,17 +199,11 @@ def wing_structure(cores: CorePieces, static: StaticSolution, n_modes: int,
         keep = np.sort(chosen)
         f_hz, shapes = f_all[keep], all_shapes[keep]
     phi = shapes.reshape(n_modes, -1)[:, free].T                     # (n_free, n_m)
-    K_t = model.tangent_matrix(u0, None, p0)
-    K = phi.T @ (K_t @ phi)
+    K = phi.T @ (deformed.K_t @ phi)
     M = phi.T @ (model.mass[free][:, None] * phi)
-    if model.beta:
-        C_full = model.tangent_matrix(u0, None, p0, damping_coef=1.0) - K_t
-        C = phi.T @ (C_full @ phi)
-    else:
-        C = np.zeros_like(K)
-    F = pressure_force_matrix(model, u0)[free]                        # (n_free, n_nodes)
+    C = np.zeros_like(K) if deformed.C is None else phi.T @ (deformed.C @ phi)
     P = sp.csr_matrix(iface.P)
-    force = np.asarray((P.T @ (F.T @ phi)).T)                         # (n_m, n_p)
+    force = np.asarray((P.T @ (deformed.F.T @ phi)).T)                # (n_m, n_p)
     uz = shapes[:, :, 2].T                                            # (n_nodes, n_m)
     slope = (iface.E_slope @ uz if slope_source == "spline"
              else -(iface.E_value @ shapes[:, :, 4].T))                # theta_y = -w,x
@@ -574,6 +601,10 @@ class FlutterAnalysis:
         self._flat: ModalStructure | None = None
         # (equilibrium, basis) at the speeds solved so far: warm starts and basis tracking
         self._solved: list[tuple[StaticSolution, ModalStructure]] = []
+        # U -> (equilibrium, DeformedState): a speed step halved after a failed branch
+        # continuation comes back to its far speed, whose equilibrium and modes do not
+        # depend on the path (only the basis chosen from them does)
+        self._deformed: dict[float, tuple[StaticSolution, DeformedState]] = {}
 
     def system(self, U: float, near: SpeedPoint | None = None
                ) -> tuple[AeroelasticSystem, StaticSolution]:
@@ -599,11 +630,17 @@ class FlutterAnalysis:
                 base = min(self._solved, key=lambda s: abs(s[0].U - U), default=None)
             else:
                 base = (near.static, near.structure)
-            static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
-                                        u0=None if base is None else base[0].u)
+            solved = self._deformed.get(float(U))
+            if solved is None:
+                static = static_aeroelastic(self.config, self.alpha_deg, U, cores=c,
+                                            u0=None if base is None else base[0].u)
+                solved = (static, deformed_state(c, static, self.n_modes + TRACKING_EXTRA))
+                self._deformed[float(U)] = solved
+            static = solved[0]
             structure = wing_structure(c, static, self.n_modes,
                                        reference=None if base is None else base[1].shapes,
-                                       slope_source=self.slope_source)
+                                       extra=TRACKING_EXTRA, slope_source=self.slope_source,
+                                       deformed=solved[1])
             self._solved.append((static, structure))
         return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
 
@@ -714,7 +751,8 @@ class FlutterAnalysis:
 
     def _refine(self, a: SpeedPoint, b: SpeedPoint, k: int, U: float,
                 tol: float = 1e-3) -> tuple[float, float]:
-        """Regula falsi (Illinois) on the branch's growth rate in [a.U, b.U]."""
+        """Regula falsi (Illinois) on the branch's growth rate in [a.U, b.U], to ``tol``
+        m/s: the bracket's width, or a tenth of it for the last step."""
         lo, hi = a, b
         g_lo, g_hi = lo.growth[k], hi.growth[k]
         side = 0
@@ -740,6 +778,10 @@ class FlutterAnalysis:
                     g_lo *= 0.5
                 side = 1
             U = lo.U + g_lo / (g_lo - g_hi) * (hi.U - lo.U)
+            if abs(U - p.U) < 0.1 * tol:
+                # the next estimate is within a tenth of the tolerance of this point
+                # (superlinear convergence: nearer still to the root)
+                break
         log.info("flutter onset refined to U = %.4f m/s (branch %d growth rate %.2e 1/s)",
                  p.U, k + 1, p.growth[k])
         return p.U, float(p.frequencies_hz[k])

@@ -427,3 +427,43 @@ def test_a_retried_speed_follows_the_basis_of_the_point_it_starts_from(coarse, m
     # the retry's static equilibrium equals the cold one to its tolerance
     np.testing.assert_allclose(retry.static.u, analysis.system(14.0)[1].u, rtol=0,
                                atol=1e-6 * np.abs(retry.static.u).max())
+
+
+def test_a_retried_speed_reuses_its_equilibrium_and_modes(coarse, monkeypatch):
+    """The equilibrium and the deformed-state modes at a speed do not depend on the path
+    that reached it: a retried speed takes them from the failed attempt instead of
+    solving again, and only its basis follows the new starting point."""
+    analysis = fl.FlutterAnalysis(coarse, 3.0, n_modes=6)
+    start = analysis.point(10.0, None)
+    failed_attempt, static = analysis.system(14.0)
+    halfway = analysis.point(12.0, start)
+    solved = []
+    real = fl.static_aeroelastic
+    monkeypatch.setattr(fl, "static_aeroelastic",
+                        lambda *a, **k: solved.append(a[2]) or real(*a, **k))
+    retry = analysis.point(14.0, halfway)
+    assert solved == []
+    assert retry.static is static
+    assert failed_attempt.s.shapes is not retry.structure.shapes
+    # the same point solved cold, by an analysis that never saw 14 m/s
+    fresh = fl.FlutterAnalysis(coarse, 3.0, n_modes=6)
+    monkeypatch.setattr(fl, "static_aeroelastic", real)
+    cold = fresh.point(14.0, halfway)
+    np.testing.assert_allclose(retry.structure.frequencies_hz, cold.structure.frequencies_hz,
+                               rtol=1e-9)
+    np.testing.assert_allclose(retry.z, cold.z, rtol=0, atol=1e-9)
+
+
+def test_refined_onset_is_a_root_of_the_growth_rate(coarse):
+    """The refinement stops once the next regula-falsi estimate moves the speed by less
+    than a tenth of its tolerance: the reported onset's growth rate is then that small
+    against the rates of the bracketing grid points."""
+    result = fl.flutter(coarse, 2.0, speeds=[18.0, 20.0, 22.0, 24.0], n_modes=6)
+    k = result.flutter_branch
+    a = [p for p in result.points if p.U <= result.flutter_speed][-1]
+    b = next(p for p in result.points if p.U > result.flutter_speed)
+    analysis = fl.FlutterAnalysis(coarse, 2.0, n_modes=6)
+    near = analysis.point(a.U, None)
+    at = analysis._advance(near, result.flutter_speed)
+    slope = (b.growth[k] - a.growth[k]) / (b.U - a.U)
+    assert abs(at.growth[k] / slope) < 1e-4            # m/s from the root

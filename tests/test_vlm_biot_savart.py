@@ -82,3 +82,31 @@ def test_zero_length_segments_give_zero():
     assert planar_upwash(p, a, a, 1e-6)[0, 0] == 0.0
     assert np.all(segment_velocity(np.array([[0.3, 0.4, 0.1]]), np.array([[1.0, 1, 0]]),
                                    np.array([[1.0, 1, 0]]), 1e-6) == 0.0)
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_compiled_kernels_give_the_numpy_bits(mirror, monkeypatch):
+    """With numba the segment and ring loops are compiled; they repeat the numpy blocks'
+    arithmetic operation for operation, so both paths give the same bits, here with a
+    point on an end point, one on a segment's line and a zero-length segment."""
+    from fmus.vlm_aero import biot_savart as bs
+
+    if bs._compiled_planar is None:
+        pytest.skip("numba is not installed: only the numpy path exists")
+    rng = np.random.default_rng(7)
+    corners = np.stack(np.meshgrid(np.linspace(0.0, 1.0, 6), np.linspace(0.05, 0.6, 5),
+                                   indexing="ij"), axis=-1)
+    corners += 0.01 * rng.standard_normal(corners.shape)
+    corners[2, 3] = corners[2, 2]                       # a collapsed side
+    points = np.vstack([rng.uniform(-0.5, 1.5, (40, 2)), corners[1, 1], corners[3, 0]
+                        + [0.0, -0.2]])
+    seg_a, seg_b = corners[:, :-1].reshape(-1, 2), corners[:, 1:].reshape(-1, 2)
+    compiled = (planar_upwash(points, seg_a, seg_b, 1e-4, mirror_y=mirror),
+                ring_grid_upwash(points, corners, 1e-4, mirror_y=mirror))
+    monkeypatch.setattr(bs, "_compiled_planar", None)
+    monkeypatch.setattr(bs, "_compiled_rings", None)
+    plain = (planar_upwash(points, seg_a, seg_b, 1e-4, mirror_y=mirror),
+             ring_grid_upwash(points, corners, 1e-4, mirror_y=mirror))
+    for c, p in zip(compiled, plain):
+        assert np.all(np.isfinite(c))
+        np.testing.assert_array_equal(c, p)

@@ -138,3 +138,25 @@ def test_bad_steady_inputs(kwargs):
     vl = VortexLattice.delta_wing(n_chord=3, n_span=3)
     with pytest.raises(VlmInputError):
         vl.steady(**kwargs)
+
+
+def test_steady_systems_reuse_the_bound_influence_and_stay_few():
+    """Every wake length has its own steady system, built from the lattice's kept A_b
+    (bitwise the matrix assembled afresh); only the latest STEADY_CACHE_SIZE stay
+    factored, and a length factored again gives the same solution."""
+    from fmus.vlm_aero import vortex_lattice as vlm
+    from fmus.vlm_aero.influence import steady_influence
+
+    vl = VortexLattice.delta_wing(n_chord=6, n_span=6)
+    np.testing.assert_array_equal(
+        steady_influence(vl.lattice, 1.3, vl.core_radius, bound=vl._a_b),
+        steady_influence(vl.lattice, 1.3, vl.core_radius))
+    alpha = math.radians(2.0)
+    first = vl.steady(alpha, 20.0, 1.2, wake_length=1.0).gamma
+    for length in np.linspace(1.5, 4.0, 2 * vlm.STEADY_CACHE_SIZE):
+        vl.steady(alpha, 20.0, 1.2, wake_length=float(length))
+    assert len(vl._steady_lu) == vlm.STEADY_CACHE_SIZE
+    assert 1.0 not in vl._steady_lu
+    np.testing.assert_array_equal(vl.steady(alpha, 20.0, 1.2, wake_length=1.0).gamma, first)
+    with pytest.raises(ValueError):
+        vl._a_b[0, 0] = 0.0                     # A_b is read-only

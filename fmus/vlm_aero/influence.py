@@ -38,10 +38,12 @@ def wake_influence(lattice: Lattice, wake_edges: np.ndarray, core_radius: float)
     return w.reshape(lattice.n_panels, -1)
 
 
-def steady_influence(lattice: Lattice, wake_length: float, core_radius: float) -> np.ndarray:
+def steady_influence(lattice: Lattice, wake_length: float, core_radius: float,
+                     bound: np.ndarray | None = None) -> np.ndarray:
     """A_b plus a steady wake of ``wake_length`` m: one ring per strip, carrying the
-    circulation of the strip's trailing-edge ring (added to that ring's column)."""
-    a = bound_influence(lattice, core_radius)
+    circulation of the strip's trailing-edge ring (added to that ring's column).
+    ``bound``: A_b of this lattice and core radius, already assembled (not modified)."""
+    a = bound_influence(lattice, core_radius) if bound is None else np.array(bound)
     a_wake = wake_influence(lattice, np.array([0.0, wake_length]), core_radius)
     te = np.arange(lattice.n_panels - lattice.n_span, lattice.n_panels)
     a[:, te] += a_wake

@@ -86,6 +86,8 @@ TABLE_WAKE_LENGTHS = 100.0
 #: largest exact A_w (wake_model "exact") assembled, bytes
 MAX_EXACT_WAKE_BYTES = 1 << 30
 _WAKE_TERMS_KEPT = 2
+#: factored steady systems kept (one per wake length, most recently used)
+STEADY_CACHE_SIZE = 4
 
 
 @dataclass(frozen=True)
@@ -137,10 +139,14 @@ class VortexLattice:
         self._wake_terms: OrderedDict[bytes, tuple[np.ndarray, ...]] = OrderedDict()
         self.wake_term_reuses = 0       # steps that reused the wake term (diagnostic)
         self._wake_cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
-        self._steady_lu: dict[float, tuple] = {}
+        # LU of the steady system per wake length, the latest STEADY_CACHE_SIZE (the
+        # linearised flutter analysis asks for a new length at every speed)
+        self._steady_lu: OrderedDict[float, tuple] = OrderedDict()
         self.wake_builds = 0            # number of A_w assemblies so far (diagnostic)
         self.last_wake_build_s = 0.0    # wall time of the latest A_w assembly, s
         a_b = bound_influence(self.lattice, self.core_radius)
+        a_b.flags.writeable = False
+        self._a_b = a_b             # kept for the steady systems (about 8 n_panels^2 bytes)
         self._lu_b = scipy.linalg.lu_factor(a_b, check_finite=True)
         pivots = np.abs(np.diag(self._lu_b[0]))
         if not pivots.min() > 1e-12 * pivots.max():
@@ -221,10 +227,15 @@ class VortexLattice:
             size = float(np.ptp(self.lattice.corners.reshape(-1, 2), axis=0).max())
             length = _INFINITE_WAKE * size
         length = finite_positive("wake_length", length)
-        if length not in self._steady_lu:
-            self._steady_lu[length] = scipy.linalg.lu_factor(
-                steady_influence(self.lattice, length, self.core_radius))
-        gamma = scipy.linalg.lu_solve(self._steady_lu[length], -U * (alpha - slope))
+        lu = self._steady_lu.get(length)
+        if lu is None:
+            lu = self._steady_lu[length] = scipy.linalg.lu_factor(
+                steady_influence(self.lattice, length, self.core_radius, bound=self._a_b))
+            while len(self._steady_lu) > STEADY_CACHE_SIZE:
+                self._steady_lu.popitem(last=False)
+        else:
+            self._steady_lu.move_to_end(length)
+        gamma = scipy.linalg.lu_solve(lu, -U * (alpha - slope))
         dp = pressure_jump(self.lattice, gamma, np.zeros_like(gamma), U, rho)
         loads = integrate_loads(self.lattice, dp, U, rho)
         return SteadySolution(CL=loads.CL, lift=loads.lift, dp=dp, gamma=gamma,
@@ -268,7 +279,7 @@ class VortexLattice:
         if steady_alpha is not None:
             alpha = finite("steady_alpha", steady_alpha)
             slope = self._collocation_array("slope", slope)
-            a_fixed = bound_influence(self.lattice, self.core_radius)
+            a_fixed = np.array(self._a_b)
             a_fixed[:, self._te] += self._uniform_wake_influence(edges)
             gamma = scipy.linalg.solve(a_fixed, -U_inf * (alpha - slope))
             wake_gamma = np.repeat(gamma[self._te][None, :], n_rows, axis=0)
