@@ -430,12 +430,12 @@ def _above_100_row(n: Numbers) -> dict:
 
 
 def _fig18_row(n: Numbers) -> dict:
+    from .study import TIME_HISTORY_CASE
+
     lo, hi = FIG18_ONSET
-    ramp = n.ramp("corotational-fixed-a4")
-    th = n.ramp("corotational-fixed-a4-time-history")
+    ramp = n.ramp(TIME_HISTORY_CASE)
     lin = n.linear("corotational", "fixed", 4)
     values = [("ramp", None if ramp is None else ramp.get("flutter_speed")),
-              ("time history", None if th is None else th.get("flutter_speed")),
               ("linearised", None if lin is None else lin.get("flutter_speed"))]
     ours = ", ".join(f"{k} {_fmt(v, 'm/s')}" for k, v in values)
     basis = next(((k, v) for k, v in values if v is not None), None)
@@ -649,8 +649,9 @@ def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, li
         from . import plots
     except ImportError as err:
         return drawn, [f"no figures: master.plots unavailable ({err})"]
-    ok = [c for c in results["cases"] if c.get("error") is None and c.get("points")]
-    grid = [c for c in ok if not c["name"].endswith("time-history")]
+    from .study import TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS
+
+    grid = [c for c in results["cases"] if c.get("error") is None and c.get("points")]
 
     def draw(caption, filename, fn, *args, **kw):
         try:
@@ -674,29 +675,41 @@ def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, li
             draw(f"Normalised LCO amplitude v/(ωh), α = {alpha:g}° (Figs. 15–17)",
                  f"normalised_a{alpha:g}.png", plots.plot_normalised_amplitude, at,
                  thickness, title=f"α = {alpha:g}°")
-    # a time history that stopped early is still drawn, up to where it stopped
-    th = next((c for c in results["cases"] if c["name"].endswith("time-history")), None)
+    # the ramp's history from the figures' first speed on; a ramp that stopped early is
+    # still drawn, up to where it stopped
+    th = next((c for c in results["cases"] if c["name"] == TIME_HISTORY_CASE), None)
     if th is not None and thickness is not None:
-        history = _history(Path(out) / "cases" / th["name"] / "history.npz")
+        history = _history(Path(out) / "cases" / th["name"] / "history.npz",
+                           from_speed=TIME_HISTORY_SPEEDS[0])
         stopped = "" if th.get("error") is None else \
             f" — up to t = {history['t'][-1]:.2f} s, where the run stopped" \
             if history is not None else ""
         if history is None:
-            problems.append("time_history.png: no readable history.npz")
+            problems.append(f"time_history.png: no readable history.npz reaching "
+                            f"{TIME_HISTORY_SPEEDS[0]:g} m/s in {TIME_HISTORY_CASE}")
         else:
-            draw("Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed (Figs. 18–20)" + stopped,
+            draw(f"Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed, from "
+                 f"{TIME_HISTORY_SPEEDS[0]:g} m/s (t = {history['t'][0]:.2f} s of the "
+                 f"{TIME_HISTORY_CASE} ramp; Figs. 18–20)" + stopped,
                  "time_history.png", plots.plot_tip_components, history["t"],
                  history["tip_ux"], history["tip_uy"], history["tip_uz"], thickness,
                  history["steps"])
     return drawn, problems
 
 
-def _history(path: Path) -> dict | None:
+def _history(path: Path, from_speed: float | None = None) -> dict | None:
+    """The recorded tip history of a ramp folder's ``history.npz`` (None if unreadable),
+    from the first step at ``from_speed`` m/s or above when given (None if none is)."""
     try:
         with np.load(path, allow_pickle=False) as npz:
             h = {k: np.array(npz[k]) for k in ("t", "U", "tip_ux", "tip_uy", "tip_uz")}
     except (OSError, KeyError, ValueError):
         return None
+    if from_speed is not None:
+        reached = np.flatnonzero(h["U"] >= from_speed - 1e-9)
+        if not len(reached):
+            return None
+        h = {k: v[reached[0]:] for k, v in h.items()}
     change = np.flatnonzero(np.r_[True, np.diff(h["U"]) != 0])
     h["steps"] = [(float(h["t"][i]), float(h["U"][i])) for i in change]
     return h

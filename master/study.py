@@ -8,9 +8,13 @@ High-Fidelity Structural Model", Journal of Aircraft, §III):
 * ``corotational-{fixed,springs}-a{0,1,2,3,4}``: ramps at α = 0…4°, both root conditions;
 * ``von_karman-springs-a{0,2,4}`` and ``von_karman-fixed-a{1,2}``: ramps;
 * ``von_karman-fixed-a{3,4}``: the linearised flutter analysis only (the paper states only
-  that the onset lies above 100 m/s there);
-* ``corotational-fixed-a4-time-history``: the ramp of Figs. 18–20, 21 to 28.5 m/s in
-  steps of 1.5 m/s.
+  that the onset lies above 100 m/s there).
+
+The time history of Figs. 18–20 (α = 4°, ``fixed``, 21 to 28.5 m/s in steps of 1.5 m/s) is
+the ramp of ``corotational-fixed-a4`` (``TIME_HISTORY_CASE``): its speeds below 21 m/s come
+from the flutter analysis as every ramp's, and from 21 m/s on they are the figures' speeds.
+(They used to be two ramps of the same wing, of seven and six speeds, 11 of whose 13 holds
+lay between 21 and 28.5 m/s.)
 
 Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
 ``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
@@ -85,8 +89,9 @@ DWELL = 1.5
 TOL = 1e-4
 #: the cases ramped back down as well by default (whether an LCO branch is subcritical)
 DOWN_CASES = ("corotational-fixed-a0", "corotational-fixed-a2")
-#: the speeds (m/s) of the time-history case of Figs. 18–20
+#: the speeds (m/s) of the time history of Figs. 18–20, and the ramp case that holds them
 TIME_HISTORY_SPEEDS = (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
+TIME_HISTORY_CASE = "corotational-fixed-a4"
 #: the onset (m/s) a ramp is centred on when the flutter analysis finds none
 NOMINAL_ONSET = 27.0
 PAPER_ONSETS = {("von_karman", "fixed", 1.0): 36.0, ("von_karman", "fixed", 2.0): 57.0}
@@ -111,7 +116,7 @@ class CaseSpec:
     """One case of the study: what it varies and how it is run (picklable).
 
     ``speeds`` (m/s, increasing) is empty until derived from the flutter analysis (ramp
-    cases) or fixed (time history); ``resume`` is set by the study when the case's folder
+    cases) or given (``time_history``: a ramp at fixed speeds, e.g. a figure's); ``resume`` is set by the study when the case's folder
     holds a checkpoint; ``onset_source`` says where the ramp's centre came from.
     """
 
@@ -161,9 +166,6 @@ def case_grid(**options) -> list[CaseSpec]:
     for alpha in (3, 4):
         grid.append(CaseSpec(f"von_karman-fixed-a{alpha}", "flutter", float(alpha), "fixed",
                              "von_karman", flutter_speeds=FLUTTER_SPEEDS_ABOVE_100, **options))
-    grid.append(CaseSpec("corotational-fixed-a4-time-history", "time_history", 4.0, "fixed",
-                         "corotational", speeds=TIME_HISTORY_SPEEDS, down=down,
-                         onset_source="Figs. 18-20", **options))
     return grid
 
 
@@ -194,7 +196,8 @@ def ramp_speeds(onset: float, n: int = N_SPEEDS, span: float = SPAN) -> tuple[fl
 
 def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> CaseSpec:
     """The ramp case with its speeds centred on the flutter analysis's onset (or the
-    nominal onset when there is none)."""
+    nominal onset when there is none); ``TIME_HISTORY_CASE`` keeps those below the first
+    of ``TIME_HISTORY_SPEEDS`` and then holds those."""
     if spec.kind != "ramp":
         return spec
     onset = None if flutter is None else primary_onset(flutter)[0]
@@ -203,7 +206,11 @@ def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> Case
     else:
         onset = PAPER_ONSETS.get((spec.theory, spec.bc, spec.alpha_deg), NOMINAL_ONSET)
         source = f"nominal {onset:g} m/s (no onset from the flutter analysis)"
-    return dataclasses.replace(spec, speeds=ramp_speeds(float(onset), n), onset_source=source)
+    speeds = ramp_speeds(float(onset), n)
+    if spec.name == TIME_HISTORY_CASE:
+        speeds = tuple(U for U in speeds if U < TIME_HISTORY_SPEEDS[0]) + TIME_HISTORY_SPEEDS
+        source += f"; from {TIME_HISTORY_SPEEDS[0]:g} m/s the speeds of Figs. 18-20"
+    return dataclasses.replace(spec, speeds=speeds, onset_source=source)
 
 
 #: the cost of a hold at or above the onset (a growing response or an LCO: held longer,

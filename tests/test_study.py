@@ -73,7 +73,7 @@ def fake_ramp(spec: CaseSpec, out_dir: Path) -> dict:
                        "frequency_hz": f, "inplane_frequency_hz": ratio * f,
                        "damping_ratio": 0.01 * (uf - U) / uf, "subiterations_mean": 2.2,
                        "rejected_steps": 0})
-    if spec.kind == "time_history":
+    if spec.kind == "time_history" or spec.name == study.TIME_HISTORY_CASE:
         t = np.linspace(0.0, 0.5 * len(spec.speeds), 50 * len(spec.speeds))
         U = np.repeat(spec.speeds, 50)
         np.savez(Path(out_dir) / "history.npz", t=t, U=U, tip_uz=1e-3 * np.sin(60 * t),
@@ -161,13 +161,22 @@ def test_grid_has_the_papers_cases():
     expected = [f"corotational-{bc}-a{a}" for bc in ("fixed", "springs") for a in range(5)]
     expected += [f"von_karman-springs-a{a}" for a in (0, 2, 4)]
     expected += [f"von_karman-fixed-a{a}" for a in (1, 2)]
-    expected += ["von_karman-fixed-a3", "von_karman-fixed-a4",
-                 "corotational-fixed-a4-time-history"]
+    expected += ["von_karman-fixed-a3", "von_karman-fixed-a4"]
     assert names == expected
-    th = case_grid()[-1]
-    assert (th.kind, th.alpha_deg, th.bc, th.speeds[0], th.speeds[-1]) == \
-        ("time_history", 4.0, "fixed", 21.0, 28.5)
     assert [c.kind for c in case_grid()].count("flutter") == 2
+
+
+def test_the_alpha_4_fixed_ramp_holds_the_speeds_of_figs_18_to_20():
+    """Figs. 18-20 step 21 -> 28.5 m/s by 1.5 m/s at alpha = 4 deg, fixed: that ramp keeps
+    its flutter-derived speeds below 21 m/s and then holds the figures' six."""
+    grid = {c.name: c for c in case_grid()}
+    th = with_speeds(grid[study.TIME_HISTORY_CASE], {"flutter_speed": 23.0})
+    assert (th.kind, th.alpha_deg, th.bc, th.theory) == ("ramp", 4.0, "fixed", "corotational")
+    assert th.speeds == (18.4, 19.93) + study.TIME_HISTORY_SPEEDS
+    assert th.speeds[2:] == (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
+    assert "Figs. 18-20" in th.onset_source
+    other = with_speeds(grid["corotational-springs-a4"], {"flutter_speed": 23.0})
+    assert other.speeds == study.ramp_speeds(23.0)
 
 
 def test_selection_by_name_and_glob_keeps_grid_order():
@@ -408,7 +417,7 @@ def test_results_json_has_the_contract_shape(full_study):
     out, result = full_study
     results = json.loads((out / "results.json").read_text())
     assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds"}
-    assert len(results["cases"]) == 16 and len(results["flutter_analysis"]) == 17
+    assert len(results["cases"]) == 15 and len(results["flutter_analysis"]) == 17
     for c in results["cases"]:
         assert set(c) == set(RAMP_KEYS) | {"name", "error"}
         assert c["error"] is None
@@ -426,7 +435,7 @@ def test_results_json_has_the_contract_shape(full_study):
     assert results["wall_seconds"] == pytest.approx(sum(r["wall_seconds"] for r in runs),
                                                     abs=1e-3)
     simulated = sum(c["simulated_seconds"] for c in results["cases"])
-    assert (f"The 16 finished cases simulated {simulated:.1f} s of flight in 16 s of worker "
+    assert (f"The 15 finished cases simulated {simulated:.1f} s of flight in 15 s of worker "
             f"time: 0 s of wall time per simulated second") in (out / "README.md").read_text()
     # each ramp is centred on its flutter analysis's onset
     a2 = next(c for c in results["cases"] if c["name"] == "von_karman-fixed-a2")
@@ -488,7 +497,7 @@ def test_every_claim_has_a_computed_verdict(full_study):
     assert "not computed" in readme          # convergence data: none in this folder
     # the synthetic flutter analyses have one unstable branch; ramps went up and down
     assert "No linearised analysis shows a second unstable branch." in readme
-    assert "None of the 16 cases ramped down" in readme
+    assert "None of the 15 cases ramped down" in readme
 
 
 def test_verdicts_follow_the_numbers(full_study, tmp_path):
@@ -619,7 +628,7 @@ def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
         "15:45:2.5"
     args = parser.parse_args(["study", "--list"])
     assert args.func(args) == 0
-    assert "corotational-fixed-a4-time-history" in capsys.readouterr().out
+    assert "von_karman-fixed-a4" in capsys.readouterr().out
     args = parser.parse_args(["study"])
     assert args.out == Path("docs/study") and args.workers is None
 
@@ -827,13 +836,13 @@ def test_the_coupling_tolerance_table_compares_speed_by_speed():
 def test_the_dearest_ramps_start_first():
     grid = {c.name: c for c in case_grid()}
     flutter = {"flutter_speed": 23.0}
-    th = grid["corotational-fixed-a4-time-history"]             # 21..28.5: 4 of 6 above
+    th = with_speeds(grid[study.TIME_HISTORY_CASE], flutter)   # 18.4, 19.93, 21..28.5
     down = with_speeds(grid["corotational-fixed-a0"], flutter)   # 7 up + 6 down
     plain = with_speeds(grid["corotational-fixed-a1"], flutter)  # 7 up, 4 at or above 23
     assert down.down and not plain.down
     assert study.expected_cost(plain, flutter) == 3 * 1.0 + 4 * 3.0
     assert study.expected_cost(down, flutter) == 15.0 + 3 * 1.0 + 3 * 3.0
-    assert study.expected_cost(th, flutter) == 2 * 1.0 + 4 * 3.0
+    assert study.expected_cost(th, flutter) == 4 * 1.0 + 4 * 3.0
     assert study.expected_cost(plain, None) == 7.0              # no onset: all below
 
 
