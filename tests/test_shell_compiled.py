@@ -122,3 +122,26 @@ def test_compiled_pressure_forces_equal_numpy_and_sum_to_p_times_area():
     area = 0.5 * 0.381 * 0.381                                         # the delta wing
     np.testing.assert_allclose(flat.sum(axis=(0, 1)), [0.0, 0.0, 10.0 * area],
                                atol=1e-12 * 10.0 * area)
+
+
+def test_compiled_rotation_maps_agree_with_numpy(monkeypatch):
+    """rotation_matrix and rotation_vector as compiled loops against their numpy forms on
+    every branch: the small-angle series, zero, moderate angles (the scalar quaternion
+    component largest) and angles near pi (another component largest)."""
+    from fmus.shell_structure import rotations as rot
+
+    rng = np.random.default_rng(11)
+    axes = rng.standard_normal((60, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.concatenate([rng.uniform(0, 1e-5, 15), [0.0] * 5, rng.uniform(0.1, 2.0, 20),
+                             rng.uniform(2.2, np.pi - 1e-3, 20)])
+    theta = axes * angles[:, None]
+    compiled_R = rot.rotation_matrix(theta.reshape(6, 10, 3))
+    compiled_v = rot.rotation_vector(compiled_R)
+    monkeypatch.setattr(rot, "_compiled_matrix", None)
+    monkeypatch.setattr(rot, "_compiled_vector", None)
+    numpy_R = rot.rotation_matrix(theta.reshape(6, 10, 3))
+    np.testing.assert_allclose(compiled_R, numpy_R, rtol=0, atol=4e-16)
+    np.testing.assert_allclose(compiled_v, rot.rotation_vector(numpy_R), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(compiled_v.reshape(-1, 3), theta, rtol=0, atol=1e-12)
+    assert compiled_R.shape == (6, 10, 3, 3) and compiled_v.shape == (6, 10, 3)

@@ -37,14 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel_cache
 from .errors import ShellError
+# optional: a compiled residual (see linear_residual); numba is None without it
+from .kernel_cache import compile_loop, numba
 from .rotations import cross, dot, spin
-
-try:                                   # optional: a compiled residual (see linear_residual)
-    import numba
-except ImportError:                    # pragma: no cover - depends on the environment
-    numba = None
 
 _SIGN_G = np.array([-1.0, 1.0, 1.0, -1.0])        # g = x2 + x3 - x1 - x4
 _C13 = np.array([-1.0, 0.0, 1.0, 0.0])            # d13 = x3 - x1
@@ -545,16 +541,6 @@ def _linear_residual_loop(x, Rn, weights, X_loc, R0, K_blocks, groups, out):
                                      + R[i, 2] * loc_x[a, 2])
                 out[e, 6 * a + 3 + i] = (R[i, 0] * m_loc[a, 0] + R[i, 1] * m_loc[a, 1]
                                          + R[i, 2] * m_loc[a, 2])
-
-
-def compile_loop(function):
-    """numba's njit of ``function``, cached on disk: in the core's kernel folder
-    (:mod:`.kernel_cache`), else where numba finds a place for it."""
-    kernel_cache.install()
-    try:
-        return numba.njit(cache=True)(function)
-    except RuntimeError:             # no cache location (e.g. a read-only install)
-        return numba.njit(function)
 
 
 if numba is not None:

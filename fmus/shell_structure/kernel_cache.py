@@ -30,6 +30,11 @@ import shutil
 import time
 from pathlib import Path
 
+try:                                   # optional: the compiled loops of this core
+    import numba
+except ImportError:                    # pragma: no cover - depends on the environment
+    numba = None
+
 try:
     from numba.core import caching as _caching
     # the list of locator classes numba tries in turn: CacheImpl's in recent numba (0.68),
@@ -148,3 +153,13 @@ def mark_and_prune(now: float | None = None) -> list[Path]:
             shutil.rmtree(other, ignore_errors=True)
             removed.append(other)
     return removed
+
+
+def compile_loop(function):
+    """numba's njit of ``function`` (numba must be installed), cached on disk: in the
+    core's kernel folder, else where numba finds a place for it."""
+    install()
+    try:
+        return numba.njit(cache=True)(function)
+    except RuntimeError:             # no cache location (e.g. a read-only install)
+        return numba.njit(function)

@@ -7,7 +7,11 @@ matrices (..., 3, 3) act on column vectors. Formulas: Rodrigues' formula and its
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .kernel_cache import compile_loop, numba
 
 
 def spin(w: np.ndarray) -> np.ndarray:
@@ -40,6 +44,11 @@ def vee(a: np.ndarray) -> np.ndarray:
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:
     """Rodrigues: exp(spin(theta)) for rotation vectors (..., 3) -> (..., 3, 3)."""
     theta = np.asarray(theta, dtype=float)
+    if _compiled_matrix is not None and theta.size:
+        flat = np.ascontiguousarray(theta.reshape(-1, 3))
+        rot = np.empty((len(flat), 3, 3))
+        _compiled_matrix(flat, rot)
+        return rot.reshape(theta.shape[:-1] + (3, 3))
     t0, t1, t2 = theta[..., 0], theta[..., 1], theta[..., 2]
     angle2 = t0 * t0 + t1 * t1 + t2 * t2
     small = angle2 < 1e-8
@@ -75,6 +84,11 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     accurate for every angle below pi, including near 0 and near pi.
     """
     rot = np.asarray(rot, dtype=float)
+    if _compiled_vector is not None and rot.size:
+        flat = np.ascontiguousarray(rot.reshape(-1, 3, 3))
+        vec = np.empty((len(flat), 3))
+        _compiled_vector(flat, vec)
+        return vec.reshape(rot.shape[:-2] + (3,))
     r00, r11, r22 = rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]
     trace = r00 + r11 + r22
     if np.all((trace >= r00) & (trace >= r11) & (trace >= r22)):
@@ -124,3 +138,79 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     scale = np.where(small, 2.0 / np.maximum(q[..., 0], 1e-300),
                      angle / np.where(small, 1.0, vec_norm))
     return q[..., 1:] * scale[..., None]
+
+
+# -- the same two maps as loops over the batch (compiled with numba where installed) -------
+# A Newton iteration of the corotational shell composes and measures the rotations of every
+# node (n_nodes, 3): in numpy some 30 array operations each, about 70 us on the paper's
+# wing, against a few microseconds as one loop. The loops follow the numpy formulas
+# (same branches and series); the results agree to round-off (the trigonometric functions
+# are libm's rather than numpy's).
+
+def _rotation_matrix_loop(theta, rot):
+    """rot[i] = exp(spin(theta[i])) for theta (n, 3) -> rot (n, 3, 3)."""
+    for i in range(theta.shape[0]):
+        t0, t1, t2 = theta[i, 0], theta[i, 1], theta[i, 2]
+        angle2 = t0 * t0 + t1 * t1 + t2 * t2
+        if angle2 < 1e-8:
+            a = 1.0 - angle2 / 6.0 + angle2 * angle2 / 120.0
+            b = 0.5 - angle2 / 24.0 + angle2 * angle2 / 720.0
+        else:
+            angle = math.sqrt(angle2)
+            a = math.sin(angle) / angle
+            b = (1.0 - math.cos(angle)) / angle ** 2
+        diagonal = 1.0 - b * angle2
+        b0, b1, b2 = b * t0, b * t1, b * t2
+        a0, a1, a2 = a * t0, a * t1, a * t2
+        rot[i, 0, 0] = b0 * t0 + diagonal
+        rot[i, 1, 1] = b1 * t1 + diagonal
+        rot[i, 2, 2] = b2 * t2 + diagonal
+        b01, b02, b12 = b0 * t1, b0 * t2, b1 * t2
+        rot[i, 0, 1] = b01 - a2
+        rot[i, 1, 0] = b01 + a2
+        rot[i, 0, 2] = b02 + a1
+        rot[i, 2, 0] = b02 - a1
+        rot[i, 1, 2] = b12 - a0
+        rot[i, 2, 1] = b12 + a0
+
+
+def _rotation_vector_loop(rot, vec):
+    """vec[i] = the rotation vector of rot[i] (angles in [0, pi)), Spurrier's quaternion
+    branch per matrix: rot (n, 3, 3) -> vec (n, 3)."""
+    q = np.empty(4)
+    for n in range(rot.shape[0]):
+        r = rot[n]
+        trace = r[0, 0] + r[1, 1] + r[2, 2]
+        if trace >= r[0, 0] and trace >= r[1, 1] and trace >= r[2, 2]:
+            s = math.sqrt(1.0 + trace) * 2.0
+            inv_s = 1.0 / s
+            q[0] = 0.25 * s
+            q[1] = (r[2, 1] - r[1, 2]) * inv_s
+            q[2] = (r[0, 2] - r[2, 0]) * inv_s
+            q[3] = (r[1, 0] - r[0, 1]) * inv_s
+        else:
+            i = 0
+            if r[1, 1] > r[i, i]:
+                i = 1
+            if r[2, 2] > r[i, i]:
+                i = 2
+            j, k = (i + 1) % 3, (i + 2) % 3
+            s = math.sqrt(max(1.0 + 2.0 * r[i, i] - trace, 1e-300)) * 2.0
+            q[0] = (r[k, j] - r[j, k]) / s
+            q[1 + i] = 0.25 * s
+            q[1 + j] = (r[j, i] + r[i, j]) / s
+            q[1 + k] = (r[k, i] + r[i, k]) / s
+            if q[0] < 0.0:
+                for m in range(4):
+                    q[m] = -q[m]
+        vec_norm = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        if vec_norm < 1e-12:
+            scale = 2.0 / max(q[0], 1e-300)
+        else:
+            scale = 2.0 * math.atan2(vec_norm, q[0]) / vec_norm
+        for m in range(3):
+            vec[n, m] = q[1 + m] * scale
+
+
+_compiled_matrix = None if numba is None else compile_loop(_rotation_matrix_loop)
+_compiled_vector = None if numba is None else compile_loop(_rotation_vector_loop)
