@@ -79,6 +79,14 @@ def positive_float(text: str) -> float:
     return value
 
 
+def transition(text: str) -> float:
+    """--transition: a duration in s, >= 0 (0: the speed steps at once)."""
+    value = _number(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a duration >= 0 s")
+    return value
+
+
 def positive_int(text: str) -> int:
     try:
         value = int(text)

@@ -54,8 +54,8 @@ def _common(parser: argparse.ArgumentParser, what: str) -> None:
                         help="start from the static aeroelastic equilibrium at the first "
                              "speed, or from the undeformed wing at rest (default static)")
     parser.add_argument("--disturbance", type=float, default=2.0, metavar="PA",
-                        help="amplitude of the half-sine pressure pulse (10 ms) applied at "
-                             "the start of every speed, Pa (default 2; 0 for none)")
+                        help="amplitude of the half-sine pressure pulse (10 ms) applied "
+                             "once every speed is reached, Pa (default 2; 0 for none)")
     parser.add_argument("--vtu", action="store_true",
                         help="also write VTU snapshots of the structure for ParaView")
     parser.add_argument("--out", type=Path, default=None,
@@ -90,6 +90,12 @@ def add_parsers(subparsers, parents=()) -> None:
                       help="end a hold once every mode fitted on the tip deflection has at "
                            "least this damping ratio and the motion decays (default 0.005; "
                            "0: hold until it decays below the floor or the dwell ends)")
+    ramp.add_argument("--transition", type=arguments.transition,
+                      default=RampOptions.transition_s, metavar="S",
+                      help="duration of each speed change, along a smooth profile, s "
+                           "(default 0.01; 0: a step, which at alpha != 0 sets the plate's "
+                           "undamped ~300 Hz modes ringing); less than the 0.3 s before a "
+                           "hold's first verdict")
     ramp.add_argument("--down", action="store_true",
                       help="after the highest speed, ramp back down the same speeds")
     ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",
@@ -162,7 +168,7 @@ def cmd_ramp(args) -> int:
     case = Case(alpha_deg=args.alpha, bc=args.bc, theory=args.theory)
     options = RampOptions(speeds=args.speeds, down=args.down, dwell=args.dwell,
                           min_dwell=min(0.3, args.dwell), disturbance_pa=args.disturbance,
-                          damped_zeta=args.damped_zeta,
+                          damped_zeta=args.damped_zeta, transition_s=args.transition,
                           vtu=args.vtu)
     out = _out_folder(args, "ramp")
     ramp = Ramp(config, case, options, _settings(args), out,
@@ -175,7 +181,7 @@ def cmd_run(args) -> int:
     config = load_config(args.config)
     case = Case(alpha_deg=args.alpha, bc=args.bc, theory=args.theory)
     options = RampOptions(speeds=(args.U,), dwell=args.time, min_dwell=args.time,
-                          disturbance_pa=args.disturbance, vtu=args.vtu)
+                          transition_s=0.0, disturbance_pa=args.disturbance, vtu=args.vtu)
     out = _out_folder(args, "run")
     ramp = Ramp(config, case, options, _settings(args), out,
                 progress=Progress(total_sim_s=args.time),

@@ -1,12 +1,22 @@
 """The speed-ramp experiment (``aefmu ramp``): the procedure of the paper's Figs. 18–20.
 
 The wing starts at the first speed in its static aeroelastic equilibrium at α. Each speed
-is held until the response is steady, then the speed steps to the next one:
+is held until the response is steady, then the speed changes to the next one:
 
-* at the start of every hold a small disturbance is applied — a uniform pressure pulse
-  of ``disturbance_pa`` (default 2 Pa) with a half-sine shape over ``disturbance_s``
-  (default 10 ms) on the structure — so that the damping can be fitted at every speed,
-  below flutter as well as above;
+* the change takes ``transition_s`` (default 10 ms) along a cycloidal profile, whose rate
+  and acceleration vanish at both ends (0: a step). At α ≠ 0 the static load follows
+  the speed, and a step of it excites the plate's modes near 300 Hz as well; without
+  structural or numerical damping (the paper's β = 0, ρ∞ = 1) they ring on through the
+  rest of the ramp, which the coupling pays for with three subiterations a step instead
+  of one. Ten milliseconds is short against the flutter period (~65 ms: the low modes
+  see nearly the step, 98 % of its residual amplitude at 15 Hz) and long against these
+  modes' periods (~3 ms: at most 2 % of it at 260–360 Hz);
+* when the speed has been reached a small disturbance is applied — a uniform pressure
+  pulse of ``disturbance_pa`` (default 2 Pa) with a half-sine shape over
+  ``disturbance_s`` (default 10 ms) on the structure — so that the damping can be fitted
+  at every speed, below flutter as well as above; the hold's record is analysed from
+  the end of the pulse, and its ``min_dwell`` and ``dwell`` count from the start of the
+  change;
 * the hold ends when the tip velocity has **decayed** below ``decay_floor_vz`` (default
   5 mm/s; the pulse's response starts at a few cm/s, an LCO of this wing has tenths of
   m/s), or is **damped**: every mode fitted on the tip deflection has a damping ratio of
@@ -86,6 +96,7 @@ class RampOptions:
     disturbance_pa: float = 2.0
     disturbance_s: float = 0.01
     check_interval: float = 0.02
+    transition_s: float = 0.01
     vtu: bool = False
     vtu_interval: float = 0.01
 
@@ -105,6 +116,10 @@ class RampOptions:
         if self.min_dwell > self.dwell:
             raise ConfigError(f"min_dwell = {self.min_dwell} s must not exceed dwell = "
                               f"{self.dwell} s")
+        if not (isinstance(self.transition_s, (int, float)) and math.isfinite(self.transition_s)
+                and 0.0 <= self.transition_s < self.min_dwell):
+            raise ConfigError(f"transition_s = {self.transition_s!r}: must be a number in "
+                              f"[0, min_dwell = {self.min_dwell} s)")
         if not (math.isfinite(self.disturbance_pa) and self.disturbance_pa >= 0):
             raise ConfigError(f"disturbance_pa = {self.disturbance_pa!r}: must be >= 0")
 
@@ -112,6 +127,23 @@ class RampOptions:
         up = [(u, "up") for u in self.speeds]
         down = [(u, "down") for u in reversed(self.speeds[:-1])] if self.down else []
         return up + down
+
+
+def _speed_change(t0: float, U_from: float | None, U_to: float, duration: float):
+    """U∞(t) of a hold starting at ``t0``: from ``U_from`` to ``U_to`` over ``duration``
+    along the cycloidal profile s(τ) = τ − sin(2πτ)/(2π), whose rate and acceleration
+    vanish at both ends, then ``U_to``; a step where ``duration`` is 0 or there is no
+    speed before."""
+    if U_from is None or duration <= 0.0 or U_from == U_to:
+        return lambda t: U_to
+
+    def speed(t: float) -> float:
+        tau = (t - t0) / duration
+        if tau >= 1.0:
+            return U_to
+        tau = max(tau, 0.0)
+        return U_from + (U_to - U_from) * (tau - math.sin(2 * math.pi * tau) / (2 * math.pi))
+    return speed
 
 
 def _pulse(t0: float, amplitude: float, duration: float):
@@ -143,16 +175,18 @@ class Progress:
 
 def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness: float,
                     t_start: float, options: RampOptions, iterations: np.ndarray,
-                    rejections: np.ndarray, from_lco: bool = False) -> dict:
+                    rejections: np.ndarray, from_lco: bool = False,
+                    transition: float = 0.0) -> dict:
     """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
     ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``,
     ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start`` and
     ``t_end``).
 
-    The samples after the disturbance pulse are resampled onto the base step first:
-    rejected steps leave a record with halved steps in places. ``from_lco``: the hold
-    started in the LCO of the speed before (the previous point's state), so it is not
-    called damped (see the module docstring).
+    The samples after the speed change (``transition`` s from ``t_start``) and the
+    disturbance pulse that follows it are resampled onto the base step first: rejected
+    steps leave a record with halved steps in places. ``from_lco``: the hold started in
+    the LCO of the speed before (the previous point's state), so it is not called damped
+    (see the module docstring).
     """
     point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
              "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
@@ -161,8 +195,8 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
              "damping_amplitude": None, "landau_saturation": None,
              "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
              "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
-             "t_end": float(t[-1]) if len(t) else t_start}
-    after = t >= t_start + options.disturbance_s - 1e-12
+             "transition_s": transition, "t_end": float(t[-1]) if len(t) else t_start}
+    after = t >= t_start + transition + options.disturbance_s - 1e-12
     if after.sum() < 32:
         return point
     ta = t[after]
@@ -491,15 +525,19 @@ class Ramp:
         coupling.set_scales(reference_scales(self._open.thickness, U, self._open.rho_air))
         t_start = run.t
         first = len(h)
+        before = self.points[-1]["U"] if self.points else None
+        transition = o.transition_s if before is not None and before != U else 0.0
+        speed = _speed_change(t_start, before, U, transition)
+        t_settled = t_start + transition        # U reached: the pulse, then the record
         if o.disturbance_pa > 0:
-            coupling.external_pressure = _pulse(t_start, o.disturbance_pa, o.disturbance_s)
+            coupling.external_pressure = _pulse(t_settled, o.disturbance_pa, o.disturbance_s)
         branch_id = BRANCHES.index(branch)
         from_lco = _starts_in_lco(self.points)
         verdict = "transient"
         next_check = t_start + max(o.min_dwell, o.check_interval)
         next_report = t_start + PROGRESS_INTERVAL
         while True:
-            run.run_until(min(next_check, t_start + o.dwell), lambda t: U)
+            run.run_until(min(next_check, t_start + o.dwell), speed)
             for record in run.records:
                 h.append(record, branch_id)
             run.records.clear()
@@ -507,7 +545,7 @@ class Ramp:
             elapsed = run.t - t_start
             if elapsed >= o.min_dwell - 1e-12:
                 verdict = self._verdict(t, h.array("tip_vz", first),
-                                        h.array("tip_uz", first), t_start, from_lco)
+                                        h.array("tip_uz", first), t_settled, from_lco)
             done = verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12
             if self.progress and (done or run.t >= next_report - 1e-12):
                 next_report = run.t + PROGRESS_INTERVAL
@@ -523,7 +561,7 @@ class Ramp:
         point = summarize_point(h.array("t", first), tips, U, branch,
                                 self._open.thickness, t_start, o,
                                 h.array("iterations", first), h.array("rejections", first),
-                                from_lco)
+                                from_lco, transition)
         self.points.append(point)
 
     def _done_sim(self) -> float:
@@ -607,7 +645,8 @@ def reanalyse(out: Path) -> dict:
         tips = {k: h[k][m] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         q = summarize_point(t[m], tips, p["U"], p["branch"], thickness, p["t_start"],
                             options, h["iterations"][m], h["rejections"][m],
-                            from_lco=_starts_in_lco(points))
+                            from_lco=_starts_in_lco(points),
+                            transition=p.get("transition_s", 0.0))
         q["reanalysed"] = True
         points.append(q)
     keys = ("U", "branch", "mean_tip_uz", "tip_vz_amplitude", "tip_uz_amplitude_over_h",
@@ -622,10 +661,12 @@ def reanalyse(out: Path) -> dict:
 
 def saved_options(saved: dict) -> RampOptions:
     """The RampOptions of a ``run.json`` (:func:`load_run_options`); a run recorded before
-    ``damped_zeta`` existed held every decaying response on, and keeps doing so."""
+    ``damped_zeta`` existed held every decaying response on, and keeps doing so; one
+    recorded before ``transition_s`` stepped the speed at once, and keeps doing so."""
     options = dict(saved["options"])
     options["speeds"] = tuple(options["speeds"])
     options.setdefault("damped_zeta", None)
+    options.setdefault("transition_s", 0.0)
     return RampOptions(**options)
 
 

@@ -24,7 +24,9 @@ of them). Where the analysis finds no flutter (or fails) the span is centred on 
 onset instead: the paper's value where it states one (36 m/s and 57 m/s for von Kármán,
 ``fixed``, α = 1° and 2°), else 27 m/s, the onset Fig. 18's caption implies for α = 4°.
 
-The flutter analyses run first, then the ramps, the dearest first (:func:`expected_cost`).
+The flutter analyses the ramps are centred on run first, then the ramps, the dearest
+first (:func:`expected_cost`), then the flutter-only analyses, which fill the slots the
+last ramps leave idle.
 
 Execution: local processes (``ProcessPoolExecutor``, spawn context) with ``--workers N``
 (default: the cores), each limited to cores // N BLAS threads; or, with ``--scheduler``,
@@ -87,6 +89,9 @@ DWELL = 1.5
 #: the coupling tolerance of the study's ramps: their onsets and LCO amplitudes are those
 #: of 1e-6 (docs/study, "Coupling tolerance"), at 25–40 % fewer subiterations
 TOL = 1e-4
+#: how long each speed change of a ramp takes, s (``RampOptions.transition_s``; a case run
+#: with another value is rerun)
+TRANSITION_S = 0.01
 #: the cases ramped back down as well by default (whether an LCO branch is subcritical)
 DOWN_CASES = ("corotational-fixed-a0", "corotational-fixed-a2")
 #: the speeds (m/s) of the time history of Figs. 18–20, and the ramp case that holds them
@@ -134,6 +139,7 @@ class CaseSpec:
     method: str = "iqn-ils"
     modes: int = 16
     damped_zeta: float | None = 0.005
+    transition_s: float = TRANSITION_S
     resume: bool = False
     onset_source: str = ""
 
@@ -262,7 +268,8 @@ def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
     out_dir = Path(out_dir)
     config = load_config(spec.config_path)
     options = RampOptions(speeds=spec.speeds, down=spec.down, dwell=spec.dwell,
-                          min_dwell=min(0.3, spec.dwell), damped_zeta=spec.damped_zeta)
+                          min_dwell=min(0.3, spec.dwell), damped_zeta=spec.damped_zeta,
+                          transition_s=spec.transition_s)
     resume = spec.resume
     if resume:
         saved = json.loads((out_dir / "run.json").read_text()) \
@@ -597,8 +604,9 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
               run_flutter: Callable | None = None, progress: StudyProgress | None = None,
               n_speeds: int = N_SPEEDS, report: bool = True, thickness: float | None = None,
               figures: bool = True, executor=None) -> StudyResult:
-    """Run the selected cases into ``out`` (flutter analyses first, then the ramps), then
-    write the report over every case found in ``out``. Raises :class:`StudyError` for bad
+    """Run the selected cases into ``out`` (the flutter analyses the ramps need, the
+    ramps, then the flutter-only analyses), then write the report over every case found
+    in ``out``. Raises :class:`StudyError` for bad
     input before anything runs; a failing case is recorded, never raised."""
     t0 = time.perf_counter()
     out = Path(out)
@@ -625,8 +633,8 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
         raise
     try:
         try:
-            _flutter_phase(cases, out, executor, run_flutter, progress, result)
-            _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds)
+            later = _flutter_phase(cases, out, executor, run_flutter, progress, result)
+            _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds, later)
             completed = True
         except KeyboardInterrupt:
             interrupted = True
@@ -690,11 +698,15 @@ def _record_run(out: Path, result: StudyResult, executor, scheduler, completed,
     _write_json(out / "study_runs.json", runs)
 
 
-def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
+def _flutter_phase(cases, out, executor, run_flutter, progress, result):
+    """Run the flutter analyses the ramps are centred on; return ``(tasks, on_done)`` of
+    those no ramp needs (the flutter-only cases), which the ramp phase runs last, where
+    they fill the slots the longest ramps leave idle at its end."""
     needed: dict[str, CaseSpec] = {}
     for spec in cases:
         if spec.kind in ("ramp", "flutter"):
             needed.setdefault(spec.flutter_key, spec)
+    for_ramps = {spec.flutter_key for spec in cases if spec.kind == "ramp"}
     tasks = []
     for key, spec in needed.items():
         cached = _read_json(out / "flutter" / f"{key}.json")
@@ -723,7 +735,9 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result) -> None:
             result.errors[label] = r["error"]
             progress.event("failed", label, r["error"])
 
-    _run_all(executor, tasks, progress, done)
+    _run_all(executor, [t for t in tasks if t[0].split(" ", 1)[1] in for_ramps], progress,
+             done)
+    return [t for t in tasks if t[0].split(" ", 1)[1] not in for_ramps], done
 
 
 def _flutter_inputs(spec: CaseSpec) -> dict:
@@ -760,7 +774,9 @@ def _changed_inputs(case_dir: Path, inputs: dict) -> list[str]:
     return sorted(k for k in set(recorded) | set(inputs) if recorded.get(k) != inputs.get(k))
 
 
-def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> None:
+def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds,
+                later=((), None)) -> None:
+    """Run the ramp cases, the dearest first, then ``later = (tasks, on_done)``."""
     tasks = []
     for spec in cases:
         if spec.kind == "flutter":
@@ -795,8 +811,12 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
         tasks.append((cost, spec.name, _task, ("ramp", run_case, spec, str(case_dir)), note))
     # the dearest first (a stable sort: equal costs keep the grid's order)
     tasks = [t[1:] for t in sorted(tasks, key=lambda t: -t[0])]
+    later_tasks, later_done = later
+    later_labels = {t[0] for t in later_tasks}
 
     def done(name, r):
+        if name in later_labels:
+            return later_done(name, r)
         result.task_walls[name] = r["wall"]
         case_dir = out / "cases" / name
         result.ran.append(name)
@@ -813,7 +833,7 @@ def _ramp_phase(cases, out, executor, run_case, progress, result, n_speeds) -> N
             result.errors[name] = r["error"]
             progress.event("failed", name, f"after {r['wall']:.0f} s: {r['error']}")
 
-    _run_all(executor, tasks, progress, done)
+    _run_all(executor, tasks + list(later_tasks), progress, done)
 
 
 def _onset_text(summary: dict) -> str:

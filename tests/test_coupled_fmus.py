@@ -156,10 +156,34 @@ def test_resume_gives_the_same_numbers(fmus, tmp_path):
     assert again["points"] == resumed["points"]
 
 
+def test_a_speed_change_follows_its_profile_then_the_pulse_and_record_start(fmus, tmp_path):
+    """Each hold after the first changes the speed over ``transition_s`` (the steps' U,
+    taken at their starts, on the cycloid), and its record is analysed from the end of
+    the change and of the pulse after it."""
+    from master.ramp import _speed_change
+    options = RampOptions(speeds=(10.0, 11.0), dwell=0.12, min_dwell=0.1, transition_s=0.02)
+    ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-4),
+                tmp_path / "ramp", fmus=fmus)
+    ramp.run()
+    first, second = ramp.points
+    assert first["transition_s"] == 0.0 and second["transition_s"] == 0.02
+    t, U = ramp.history.array("t"), ramp.history.array("U")
+    h = t[1] - t[0]
+    t0 = second["t_start"]
+    changing = (t > t0 + 1e-12) & (t < t0 + 0.02 + h - 1e-12)
+    assert changing.sum() == round(0.02 / h)
+    expected = [_speed_change(t0, 10.0, 11.0, 0.02)(x - h) for x in t[changing]]
+    np.testing.assert_allclose(U[changing], expected, rtol=0, atol=1e-12)
+    assert U[changing][0] == 10.0 and 10.0 < U[changing][1] < U[changing][-1] < 11.0
+    assert np.all(U[t > t0 + 0.02 + h - 1e-12] == 11.0) and np.all(U[t <= t0 + 1e-12] == 10.0)
+
+
 def test_the_way_down_ends_once_the_motion_has_died_out(fmus, tmp_path):
     """Below the first speed the way down comes to rest at, the wing starts at rest as it
-    did on the way up: those speeds are not run again."""
-    options = RampOptions(speeds=(10.0, 11.0, 12.0), down=True, dwell=0.5, min_dwell=0.1)
+    did on the way up: those speeds are not run again. (Speed steps, not smooth changes:
+    the steps' kicks make this coarse wing's holds come to rest within the dwell.)"""
+    options = RampOptions(speeds=(10.0, 11.0, 12.0), down=True, dwell=0.5, min_dwell=0.1,
+                          transition_s=0.0)
     ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-6),
                 tmp_path / "ramp", fmus=fmus)
     summary = ramp.run()
@@ -239,11 +263,17 @@ def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
                           (["ramp", "--method", "newton"], "invalid choice: 'newton'"),
                           (["ramp", "--damped-zeta", "0.3"],
                            "--damped-zeta: 0.3 must lie in (0, 0.2), or be 0 (off)"),
+                          (["ramp", "--transition", "-0.01"],
+                           "--transition: -0.01 must be a duration >= 0 s"),
                           (["ramp", "--frobnicate"], "unrecognized arguments")):
         with pytest.raises(SystemExit) as exit_info:
             main(argv + ["--out", str(tmp_path / "never")])
         assert exit_info.value.code == 2
         assert message in capsys.readouterr().err, argv
+    # a transition as long as the time before a hold's first verdict
+    assert main(["ramp", "--transition", "0.3", "--out", str(tmp_path / "never")]) == 2
+    assert "transition_s = 0.3: must be a number in [0, min_dwell = 0.3 s)" in \
+        capsys.readouterr().err
     assert not (tmp_path / "never").exists()
 
 
@@ -338,3 +368,25 @@ def test_a_hold_settling_from_a_larger_lco_is_not_called_damped():
                for f in (False, True)]
     assert verdict == ["damped", "transient"]
     assert np.abs(tips["tip_vz"][-100:]).max() > 1.0    # still in a large oscillation
+
+
+@pytest.mark.slow
+def test_on_the_paper_wing_a_speed_step_at_incidence_rings_and_a_smooth_change_does_not(
+        tmp_path):
+    """At α = 2° a speed step (17.85 -> 19.34 m/s) steps the static load too and sets the
+    plate's undamped ~300 Hz modes ringing: the predictor misses them and every step of the
+    hold takes three subiterations; over a 10 ms change they stay quiet and a step takes
+    one, as in the first hold (about the static equilibrium)."""
+    from master.config import load_config
+    mean = {}
+    for transition in (0.0, 0.01):
+        options = RampOptions(speeds=(17.85, 19.34), dwell=0.1, min_dwell=0.1,
+                              transition_s=transition)
+        ramp = Ramp(load_config(), Case(alpha_deg=2.0), options, CouplingSettings(tol=1e-4),
+                    tmp_path / f"T{transition}")
+        ramp.run()
+        t, it = ramp.history.array("t"), ramp.history.array("iterations")
+        t0 = ramp.points[1]["t_start"]
+        mean[transition] = float(np.mean(it[t > t0 + 0.02]))
+        assert np.mean(it[t <= t0]) < 1.1                    # the first hold
+    assert mean[0.0] > 2.5 and mean[0.01] < 1.2, mean

@@ -9,6 +9,8 @@ limit cycle r = √(σ/l) at the frequency (ω − cσ/l)/2π and small-amplitud
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -706,6 +708,39 @@ def test_ramp_options_refuse_a_bad_damped_zeta():
     for bad in (0.0, 0.2, -0.01, "0.01"):
         with pytest.raises(ConfigError, match="damped_zeta"):
             RampOptions(damped_zeta=bad)
+
+
+def test_ramp_options_refuse_a_bad_transition():
+    from master.ramp import RampOptions
+    for bad in (-0.01, 0.3, math.inf, math.nan, "0.01"):
+        with pytest.raises(ConfigError, match="transition_s"):
+            RampOptions(transition_s=bad)
+    assert RampOptions(transition_s=0.0).transition_s == 0.0
+
+
+def test_a_speed_change_is_smooth_at_both_ends_and_monotone():
+    """The cycloidal change: U_from at its start, U_to from its end on, increasing in
+    between, with rate and acceleration zero at both ends (so the static load it carries
+    has no kink for the plate's high modes to ring at); a step without a duration or a
+    speed before."""
+    from master.ramp import _speed_change
+    t0, T = 0.4, 0.01
+    speed = _speed_change(t0, 20.0, 22.0, T)
+    t = np.linspace(t0 - 0.002, t0 + T + 0.002, 1401)
+    U = np.array([speed(x) for x in t])
+    assert speed(t0) == 20.0 and speed(t0 - 1.0) == 20.0
+    assert speed(t0 + T) == 22.0 and speed(t0 + 1.0) == 22.0
+    assert speed(t0 + T / 2) == pytest.approx(21.0, abs=1e-12)
+    assert np.all(np.diff(U) >= 0.0)
+    d = 1e-6
+    for edge in (t0, t0 + T):
+        rate = (speed(edge + d) - speed(edge - d)) / (2 * d)     # mean rate is 200 m/s^2
+        assert abs(rate) < 1e-3
+        accel = (speed(edge + d) - 2 * speed(edge) + speed(edge - d)) / d**2
+        assert abs(accel) < 1e-3 * 2 * np.pi * 2.0 / T**2         # of its peak
+    assert np.max(np.diff(U) / np.diff(t)) == pytest.approx(400.0, rel=1e-4)  # 2x mean
+    for step in (_speed_change(t0, None, 22.0, T), _speed_change(t0, 20.0, 22.0, 0.0)):
+        assert step(t0) == 22.0 and step(t0 + T / 2) == 22.0
 
 
 def _ramp_points(rows):

@@ -873,3 +873,29 @@ def test_a_way_down_that_ended_at_rest_is_a_finished_case(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     assert study.finished_summary(up_only, tmp_path) == summary
     assert study.finished_summary(spec, tmp_path) is None           # no way down at all
+
+
+def test_the_flutter_only_analyses_run_after_the_ramps(tmp_path):
+    """The analyses no ramp is centred on come last, where they fill the slots the longest
+    ramps leave idle; their summaries are stored and reported as the others'."""
+    cases = _grid_named("corotational-fixed-a1", "von_karman-fixed-a3", "von_karman-fixed-a4")
+    progress = Quiet()
+    result = _run(cases, tmp_path, progress=progress)
+    started = [name for what, name, _ in progress.lines if what == "started"]
+    assert started == ["flutter corotational-fixed-a1", "corotational-fixed-a1",
+                       "flutter von_karman-fixed-a3", "flutter von_karman-fixed-a4"]
+    assert set(result.flutter) == {"corotational-fixed-a1", "von_karman-fixed-a3",
+                                   "von_karman-fixed-a4"}
+    for key in ("von_karman-fixed-a3", "von_karman-fixed-a4"):
+        assert (tmp_path / "flutter" / f"{key}.json").is_file()
+        assert f"flutter {key}" in result.task_walls
+    # a rerun keeps all of them
+    progress = Quiet()
+    _run(cases, tmp_path, progress=progress)
+    assert not [e for e in progress.lines if e[0] == "started"]
+
+
+def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
+    from master.ramp import RampOptions
+    assert study.TRANSITION_S == RampOptions().transition_s
+    assert all(c.transition_s == study.TRANSITION_S for c in case_grid())
