@@ -705,14 +705,29 @@ def _history(path: Path, from_speed: float | None = None) -> dict | None:
             h = {k: np.array(npz[k]) for k in ("t", "U", "tip_ux", "tip_uy", "tip_uz")}
     except (OSError, KeyError, ValueError):
         return None
+    holds = _speed_holds(h["U"])
     if from_speed is not None:
-        reached = np.flatnonzero(h["U"] >= from_speed - 1e-9)
-        if not len(reached):
+        holds = [(i, j) for i, j in holds if h["U"][j] >= from_speed - 1e-9]
+        if not holds:
             return None
-        h = {k: v[reached[0]:] for k, v in h.items()}
-    change = np.flatnonzero(np.r_[True, np.diff(h["U"]) != 0])
-    h["steps"] = [(float(h["t"][i]), float(h["U"][i])) for i in change]
+        first = holds[0][0]
+        h = {k: v[first:] for k, v in h.items()}
+        holds = [(i - first, j - first) for i, j in holds]
+    h["steps"] = [(float(h["t"][i]), float(h["U"][j])) for i, j in holds]
     return h
+
+
+def _speed_holds(U: np.ndarray) -> list[tuple[int, int]]:
+    """[(i, j)] of each speed of a ramp's recorded U: the sample where its change
+    began and the one where its speed was reached. A smooth change (``--transition``)
+    spans consecutive samples and counts once; a step has i = j."""
+    changes: list[list[int]] = []
+    for k in np.flatnonzero(np.diff(U) != 0) + 1:
+        if changes and k == changes[-1][1] + 1:
+            changes[-1][1] = int(k)             # the same change goes on
+        else:
+            changes.append([int(k), int(k)])
+    return [(0, 0)] + [(i, j) for i, j in changes]
 
 
 # -- the README ------------------------------------------------------------------------

@@ -899,3 +899,21 @@ def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
     from master.ramp import RampOptions
     assert study.TRANSITION_S == RampOptions().transition_s
     assert all(c.transition_s == study.TRANSITION_S for c in case_grid())
+
+
+def test_the_time_history_marks_each_smooth_speed_change_once(tmp_path):
+    """A ramp's recorded U changes over consecutive samples (``--transition``): one speed
+    each, marked where its change began, with the speed it reached; a step is one sample;
+    a history cut at a speed starts where the change to it began."""
+    from master.report import _history, _speed_holds
+    U = np.array([20.0] * 4 + [20.2, 20.8] + [21.0] * 4 + [22.0] * 3)
+    assert _speed_holds(U) == [(0, 0), (4, 6), (10, 10)]
+    t = 0.01 * np.arange(1, len(U) + 1)
+    zeros = np.zeros_like(t)
+    np.savez(tmp_path / "history.npz", t=t, U=U, tip_ux=zeros, tip_uy=zeros, tip_uz=zeros)
+    h = _history(tmp_path / "history.npz")
+    assert h["steps"] == [(0.01, 20.0), (0.05, 21.0), (0.11, 22.0)]
+    h = _history(tmp_path / "history.npz", from_speed=21.0)
+    assert h["t"][0] == pytest.approx(0.05) and h["U"][0] == 20.2
+    assert h["steps"] == [(pytest.approx(0.05), 21.0), (pytest.approx(0.11), 22.0)]
+    assert _history(tmp_path / "history.npz", from_speed=23.0) is None
