@@ -534,3 +534,26 @@ def test_a_predictor_thrown_off_by_unresolved_modes_is_replaced():
     largest_rotation = np.abs(new.u[:, 3:]).max()
     assert largest_rotation < 1e-2
     assert np.abs(u - u_lin).max() <= 2 * largest_rotation * np.abs(u_lin).max()
+
+
+def test_mode_shapes_are_the_same_on_every_call_signs_included():
+    """eigsh from a fixed start vector, each shape with its largest dof positive and
+    mass-normalised: two calls (and a fresh model) give the same shapes."""
+    mesh = rectangle_mesh(1.0, 1.0, 8, 8)
+
+    def model():
+        m = ShellModel(mesh.nodes, mesh.elements, thickness=0.01, E=2e11, nu=0.3,
+                       rho=7800.0, theory="linear")
+        m.fix(mesh.node_sets["x_min"])
+        return m
+    first = model()
+    f1, s1 = first.modes(6)
+    f2, s2 = first.modes(6)
+    f3, s3 = model().modes(6)
+    np.testing.assert_array_equal(f1, f2)
+    np.testing.assert_allclose(s2, s1, rtol=0, atol=1e-12 * np.abs(s1).max())
+    np.testing.assert_allclose(s3, s1, rtol=0, atol=1e-12 * np.abs(s1).max())
+    flat = s1.reshape(6, -1)
+    assert np.all(flat[np.arange(6), np.argmax(np.abs(flat), axis=1)] > 0)
+    mass = first.mass
+    np.testing.assert_allclose(np.einsum("kd,d,kd->k", flat, mass, flat), 1.0, rtol=1e-10)

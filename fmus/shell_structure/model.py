@@ -575,7 +575,9 @@ class ShellModel:
     def modes(self, n: int = 6, u: np.ndarray | None = None, pressure=None):
         """Natural frequencies (Hz) and shapes (n, n_nodes, 6) about u (default undeformed).
 
-        About a preloaded state (u from :meth:`static`, with the same pressure) the tangent
+        The shapes are mass-normalised, and each has its largest-magnitude dof positive,
+        so that repeated calls give the same shapes, signs included (the Lanczos
+        iteration starts from a fixed vector as well). About a preloaded state (u from :meth:`static`, with the same pressure) the tangent
         includes stress stiffening and the follower-load stiffness; its symmetric part is
         used (the load stiffness of a follower pressure is not symmetric).
         """
@@ -593,9 +595,12 @@ class ShellModel:
         M = sp.diags(m)
         # a negative shift keeps shift-invert regular even with free rigid-body modes
         shift = -1e-3 * (K.diagonal() / m).min()
-        vals, vecs = spla.eigsh(K.tocsc(), k=n, M=M, sigma=shift, which="LM")
+        vals, vecs = spla.eigsh(K.tocsc(), k=n, M=M, sigma=shift, which="LM",
+                                v0=np.ones(asm.n_free))
         order = np.argsort(vals)
         vals, vecs = vals[order], vecs[:, order]
+        peak = vecs[np.argmax(np.abs(vecs), axis=0), np.arange(n)]
+        vecs = vecs * np.where(peak < 0.0, -1.0, 1.0)
         f_hz = np.sqrt(np.maximum(vals, 0.0)) / (2 * np.pi)
         shapes = np.zeros((n, self.n_dof))
         shapes[:, asm.free_ids] = vecs.T
