@@ -369,7 +369,7 @@ class TimeGrid:
 class CoupledRun:
     """The coupled time loop with step rejection, recording every accepted step.
 
-    ``speed(t)`` gives U∞ (m/s) for the step ending at t. ``on_failure(t, norms)`` is
+    ``speed(t)`` gives U∞ (m/s) for the step starting at t. ``on_failure(t, norms)`` is
     called when the step cannot be reduced further, before :class:`CouplingError` is
     raised; it returns the path of the saved last accepted state (or None).
     """

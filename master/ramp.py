@@ -6,7 +6,8 @@ is held until the response is steady, then the speed changes to the next one:
 * the change takes ``transition_s`` (default 10 ms) along a cycloidal profile, whose rate
   and acceleration vanish at both ends (0: a step). At α ≠ 0 the static load follows
   the speed, and a step of it excites the plate's modes near 300 Hz as well; without
-  structural or numerical damping (the paper's β = 0, ρ∞ = 1) they ring on through the
+  structural or numerical damping (the paper's β = 0; the average-acceleration rule,
+  ρ∞ = 1) they ring on through the
   rest of the ramp, which the coupling pays for with three subiterations a step instead
   of one. Ten milliseconds is short against the flutter period (~65 ms: the low modes
   see nearly the step, 98 % of its residual amplitude at 15 Hz) and long against these
@@ -179,8 +180,8 @@ def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness:
                     transition: float = 0.0) -> dict:
     """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
     ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``,
-    ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start`` and
-    ``t_end``).
+    ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start``,
+    ``transition_s`` and ``t_end``).
 
     The samples after the speed change (``transition`` s from ``t_start``) and the
     disturbance pulse that follows it are resampled onto the base step first: rejected
