@@ -606,8 +606,8 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
               figures: bool = True, executor=None) -> StudyResult:
     """Run the selected cases into ``out`` (the flutter analyses the ramps need, the
     ramps, then the flutter-only analyses), then write the report over every case found
-    in ``out``. Raises :class:`StudyError` for bad
-    input before anything runs; a failing case is recorded, never raised."""
+    in ``out``. Raises :class:`StudyError` for bad input before anything runs; a failing
+    case is recorded, never raised."""
     t0 = time.perf_counter()
     out = Path(out)
     run_case = run_case or run_ramp_case
@@ -707,7 +707,7 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result):
         if spec.kind in ("ramp", "flutter"):
             needed.setdefault(spec.flutter_key, spec)
     for_ramps = {spec.flutter_key for spec in cases if spec.kind == "ramp"}
-    tasks = []
+    tasks, later = [], []
     for key, spec in needed.items():
         cached = _read_json(out / "flutter" / f"{key}.json")
         inputs = _read_json(out / "flutter" / f"{key}.inputs.json")
@@ -716,7 +716,8 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result):
             result.flutter[key] = cached
             progress.event("kept", f"flutter {key}", _onset_text(cached))
             continue
-        tasks.append((f"flutter {key}", _task, ("flutter", run_flutter, spec, None), ""))
+        (tasks if key in for_ramps else later).append(
+            (f"flutter {key}", _task, ("flutter", run_flutter, spec, None), ""))
 
     def done(label, r):
         result.task_walls[label] = r["wall"]
@@ -735,9 +736,8 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result):
             result.errors[label] = r["error"]
             progress.event("failed", label, r["error"])
 
-    _run_all(executor, [t for t in tasks if t[0].split(" ", 1)[1] in for_ramps], progress,
-             done)
-    return [t for t in tasks if t[0].split(" ", 1)[1] not in for_ramps], done
+    _run_all(executor, tasks, progress, done)
+    return later, done
 
 
 def _flutter_inputs(spec: CaseSpec) -> dict:

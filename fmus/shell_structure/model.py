@@ -577,9 +577,10 @@ class ShellModel:
 
         The shapes are mass-normalised, and each has its largest-magnitude dof positive,
         so that repeated calls give the same shapes, signs included (the Lanczos
-        iteration starts from a fixed vector as well). About a preloaded state (u from :meth:`static`, with the same pressure) the tangent
-        includes stress stiffening and the follower-load stiffness; its symmetric part is
-        used (the load stiffness of a follower pressure is not symmetric).
+        iteration starts from a fixed vector as well). About a preloaded state (u from
+        :meth:`static`, with the same pressure) the tangent includes stress stiffening and
+        the follower-load stiffness; its symmetric part is used (the load stiffness of a
+        follower pressure is not symmetric).
         """
         if int(n) != n or n < 1:
             raise ShellInputError(f"n = {n!r}: number of modes must be an integer >= 1")
