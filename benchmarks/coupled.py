@@ -27,9 +27,9 @@ def run_scheme(config, case, method: str, U: float, sim_time: float, start,
                tol: float = 1e-6, tips: list | None = None) -> dict:
     """One coupled run from ``start``; with ``tips`` (a list) each step's (t, tip_uz,
     tip_vz) is appended to it."""
-    from master.case import NEWTON_TOL_FACTOR, open_case
-    from master.coupling import CoupledRun, Coupling, CouplingSettings, reference_scales
-    from master.ramp import _pulse
+    from master.experiments.case import NEWTON_TOL_FACTOR, open_case
+    from master.coupling.engine import CoupledRun, Coupling, CouplingSettings, reference_scales
+    from master.experiments.ramp import _pulse
 
     oc = open_case(config, case, U, start=start,
                    newton_tol=min(config.structure.newton_tol, NEWTON_TOL_FACTOR * tol))
@@ -79,9 +79,9 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from master.case import Case
+    from master.experiments.case import Case
     from master.config import config_from_dict
-    from master.equilibrium import static_aeroelastic
+    from master.flutter.equilibrium import static_aeroelastic
 
     config = config_from_dict({"structure": {"n_chord_elements": args.n_chord}})
     case = Case(alpha_deg=args.alpha, bc=args.bc)

@@ -36,9 +36,9 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from master.case import Case
+    from master.experiments.case import Case
     from master.config import load_config
-    from master.equilibrium import static_aeroelastic
+    from master.flutter.equilibrium import static_aeroelastic
 
     config = load_config(None)
     h = config.material.thickness

@@ -55,8 +55,8 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from master import flutter as fl
-    from master.arguments import parse_speeds
+    from master.flutter import analysis as fl
+    from master.inputs import parse_speeds
     from master.config import config_from_dict
 
     seconds: dict[str, float] = defaultdict(float)

@@ -24,9 +24,9 @@ import numpy as np
 
 from machine import machine_info   # benchmarks/machine.py, this script's folder
 from master import models
-from master.build import build_fmus
+from master.fmi.build import build_fmus
 from master.config import Config
-from master.fmu_handle import FmuHandle
+from master.fmi.fmu_handle import FmuHandle
 
 
 def _best_mean(fn, n: int, rounds: int = 3) -> float:

@@ -40,10 +40,10 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from master.case import Case
+    from master.experiments.case import Case
     from master.config import load_config
-    from master.coupling import CouplingSettings
-    from master.ramp import Ramp, RampOptions
+    from master.coupling.engine import CouplingSettings
+    from master.experiments.ramp import Ramp, RampOptions
 
     config = load_config(None)
     rows = []

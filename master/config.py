@@ -21,7 +21,7 @@ from fmus.shell_structure import parameters as shell_parameters
 from fmus.vlm_aero import parameters as aero_parameters
 from fmus.vlm_aero import vortex_lattice as _vortex_lattice
 
-from .errors import ConfigError
+from master.errors import ConfigError
 
 __all__ = ["AeroConfig", "Config", "ConfigError", "MaterialConfig", "StructureConfig",
            "WingConfig", "ROOT_BCS", "THEORIES", "MIN_LATTICE_DIVISIONS", "MAX_AERO_PANELS",

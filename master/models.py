@@ -9,7 +9,7 @@ imports the cores: it talks to the FMUs only.
 
 from __future__ import annotations
 
-from .config import START_U_INF, Config
+from master.config import START_U_INF, Config
 
 
 def mesh_arguments(config: Config) -> dict:

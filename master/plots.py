@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import AefmuError
+from master.errors import AefmuError
 
 log = logging.getLogger(__name__)
 

@@ -8,12 +8,15 @@ the physics of a test allows (the shell at 8 elements along the root, the lattic
 from __future__ import annotations
 
 import dataclasses
+import os
 import shutil
+import subprocess
+import sysconfig
 from pathlib import Path
 
 import pytest
 
-from master.build import _aero_build_data, _shell_build_data, build_fmu
+from master.fmi.build import _aero_build_data, _shell_build_data, build_fmu
 from master.config import AeroConfig, Config, StructureConfig
 
 HERE = Path(__file__).resolve().parent
@@ -89,3 +92,31 @@ def shell_fmu(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def aero_fmu(tmp_path_factory) -> Path:
     return real_fmu(tmp_path_factory, "vlm_aero")
+
+
+# -- third-party hosts (libcosim, the C host) --------------------------------------------
+def python_paths() -> str:
+    """Where this interpreter finds numpy and scipy (an embedded interpreter in a venv
+    does not know the venv's site-packages)."""
+    import numpy
+    import scipy
+    dirs = {str(Path(m.__file__).resolve().parent.parent) for m in (numpy, scipy)}
+    return os.pathsep.join(sorted(dirs))
+
+
+def libpython() -> Path:
+    path = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    if not path.is_file():
+        pytest.skip(f"this Python has no shared libpython ({path})")
+    return path
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory) -> Path:
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
+    subprocess.run(["gcc", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+                    str(HERE / "c_host" / "fmu_host.c"), "-ldl"], check=True,
+                   capture_output=True, timeout=120)
+    return exe

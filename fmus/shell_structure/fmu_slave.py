@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation adapter of the shell core (model identifier ``shell_structure``).
 
-Built by ``master.build`` with pythonfmu. Inside the FMU this file is
+Built by ``master.fmi.build`` with pythonfmu. Inside the FMU this file is
 ``resources/aefmu_shell_<tag>_slave.py``, the core package
 ``resources/aefmu_shell_<tag>_core`` and the FMI helpers
 ``resources/aefmu_shell_<tag>_fmi.py`` (unique names, ``<tag>`` a hash of the code:
@@ -62,7 +62,7 @@ if __package__:                       # imported from the project (fmus.shell_st
     from .parameters import PARAMETERS, parameter_error
 else:                                 # inside the FMU, imported by file name
     import importlib
-    _prefix = __name__[:-len("slave")]          # aefmu_shell_<code tag>_ (see master.build)
+    _prefix = __name__[:-len("slave")]          # aefmu_shell_<code tag>_ (see master.fmi.build)
     _core = importlib.import_module(_prefix + "core")
     delta_wing_model = _core.delta_wing_model
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays

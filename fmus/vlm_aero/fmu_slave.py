@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation adapter of the vortex-lattice core (model identifier ``vlm_aero``).
 
-Built by ``master.build`` with pythonfmu. Inside the FMU this file is
+Built by ``master.fmi.build`` with pythonfmu. Inside the FMU this file is
 ``resources/aefmu_vlm_<tag>_slave.py``, the core package ``resources/aefmu_vlm_<tag>_core``
 and the FMI helpers ``resources/aefmu_vlm_<tag>_fmi.py`` (unique names, ``<tag>`` a hash
 of the code: pythonfmu imports by file name and caches modules per interpreter).
@@ -67,7 +67,7 @@ if __package__:                       # imported from the project (fmus.vlm_aero
     from .transfer import Interface
 else:                                 # inside the FMU, imported by file name
     import importlib
-    _prefix = __name__[:-len("slave")]          # aefmu_vlm_<code tag>_ (see master.build)
+    _prefix = __name__[:-len("slave")]          # aefmu_vlm_<code tag>_ (see master.fmi.build)
     VortexLattice = importlib.import_module(_prefix + "core").VortexLattice
     _vl_module = importlib.import_module(_prefix + "core.vortex_lattice")
     VlmError = importlib.import_module(_prefix + "core.errors").VlmError

@@ -1,0 +1,461 @@
+"""Aero–structure coupling: implicit subiterations with rollback, and step rejection.
+
+One coupled step from t over h (serial Gauss–Seidel: aero first, then structure):
+
+1. save both participants' states;
+2. predict the interface motion x_0 = (u_z, v_z) at t + h from the accepted history
+   (:class:`~master.coupling.predictors.TaylorPredictor`);
+3. subiteration k: the aero participant steps with U_inf, u_z, v_z = x_k and returns the
+   pressure p_k; the structure steps with p_k and returns x̃_k = (u_z, v_z);
+4. the convergence test looks at every transferred field (u_z, v_z, p), each with its
+   own relative tolerance and absolute floor: the change between two successive
+   subiterations (the paper's criterion; the first subiteration is compared with the
+   prediction) or the fixed-point residual x̃_k − x_k; if it passes the step is
+   accepted, else both participants are restored and the next iterate x_(k+1) comes
+   from the interface update scheme (constant relaxation, Aitken, IQN-ILS) — or, for
+   the ``explicit`` scheme, the step is accepted after one pass.
+
+A step that does not converge within the maximum number of subiterations, or that a
+participant discards, is rejected: both are restored and the step is retried at half
+the size, down to a minimum; the step grows back after successes. Time is kept on a
+drift-free integer grid, t = t0 + n·δ with δ the smallest step allowed, so no rounding
+accumulates. The coupling loop uses only the participant interface
+(:mod:`master.fmi.participants`); it never imports a physics core.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from master.coupling.acceleration import make_accelerator
+from master.coupling.convergence import ConvergenceTest, FieldMeasure
+from master.errors import CouplingError
+from master.coupling.predictors import PREDICTORS, TaylorPredictor
+
+log = logging.getLogger(__name__)
+
+METHODS = ("iqn-ils", "aitken", "constant", "explicit")
+CRITERIA = ("change", "residual")
+FIELDS = ("uz", "vz", "p")
+TIP_CHANNELS = ("tip_ux", "tip_uy", "tip_uz", "tip_vz", "tip_az")
+
+
+@dataclass(frozen=True)
+class CouplingSettings:
+    """How a coupled step is iterated and when it is rejected.
+
+    ``tol`` is the relative tolerance of every field; ``floors`` the absolute floors
+    (u_z in m, v_z in m/s, p in Pa) below which a change counts as converged whatever the
+    field's size. By default (None) each floor is ``tol`` times the field's reference
+    scale (:func:`reference_scales`: the plate thickness h, h·2π·20 Hz, the dynamic
+    pressure): a field at rest, or one whose size is much below its scale (v_z about a
+    static equilibrium), is then converged to ``tol`` of its physical scale rather than
+    to round-off. ``max_halvings``: how often a step may be halved before the run stops;
+    ``grow_after``: successes at a reduced step before it is doubled again;
+    ``stall_limit``: rejected attempts within the last ``stall_window`` accepted steps at
+    which the run stops as stalled; it stops as well when those steps together advance
+    less than ``stall_window`` full steps / ``stall_slowdown`` (a run that succeeds only
+    at small steps, with a failure every few of them, advances too slowly to finish).
+    """
+
+    method: str = "iqn-ils"
+    tol: float = 1e-6
+    criterion: str = "change"
+    min_iterations: int = 1
+    max_iterations: int = 25
+    floors: tuple[float, float, float] | None = None
+    relaxation: float = 0.5
+    reuse: int = 8
+    filter_limit: float = 1e-2
+    predictor: str = "newmark"
+    max_halvings: int = 6
+    grow_after: int = 8
+    stall_limit: int = 100
+    stall_window: int = 400
+    stall_slowdown: int = 8
+
+    def __post_init__(self) -> None:
+        def bad(name, value, rule):
+            raise CouplingError(f"{name} = {value!r}: {rule}")
+        if self.method not in METHODS:
+            bad("method", self.method, f"must be one of {', '.join(METHODS)}")
+        if self.predictor not in PREDICTORS:
+            bad("predictor", self.predictor, f"must be one of {', '.join(PREDICTORS)}")
+        if self.criterion not in CRITERIA:
+            bad("criterion", self.criterion, f"must be one of {', '.join(CRITERIA)}")
+        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
+                and 0.0 < self.tol < 1.0):
+            bad("tol", self.tol, "must be a number in (0, 1)")
+        if self.floors is not None and (len(self.floors) != 3 or not all(
+                math.isfinite(f) and f >= 0 for f in self.floors)):
+            bad("floors", self.floors, "must be three finite numbers >= 0 (uz m, vz m/s, p Pa)")
+        for name in ("min_iterations", "max_iterations", "grow_after", "reuse", "stall_limit",
+                     "stall_window", "stall_slowdown"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= (0 if name == "reuse" else 1)):
+                bad(name, value, "must be an integer >= " + ("0" if name == "reuse" else "1"))
+        if self.min_iterations > self.max_iterations:
+            bad("min_iterations", self.min_iterations,
+                f"must not exceed max_iterations = {self.max_iterations}")
+        if not (isinstance(self.max_halvings, int) and 0 <= self.max_halvings <= 30):
+            bad("max_halvings", self.max_halvings, "must be an integer in [0, 30]")
+        if not (0.0 < self.relaxation <= 1.0):
+            bad("relaxation", self.relaxation, "must lie in (0, 1]")
+
+
+@dataclass
+class StepRecord:
+    """Diagnostics of one accepted step."""
+
+    t: float                    # end of the step, s
+    h: float                    # s
+    U: float                    # m/s
+    iterations: int
+    rejections: int             # rejected attempts before this step was accepted
+    residuals: dict             # field -> final change (or residual) norm, RMS
+    tips: dict                  # tip channel -> value at t
+    lift: float                 # N
+
+
+@dataclass
+class CouplingStats:
+    steps: int = 0
+    iterations: int = 0
+    rejections: int = 0
+    max_iterations: int = 0
+    seconds: dict = field(default_factory=lambda: {"aero": 0.0, "structure": 0.0,
+                                                    "exchange": 0.0, "master": 0.0})
+
+
+#: frequency of the v_z reference scale, Hz (the wing's flutter and LCO frequencies are
+#: 15-45 Hz)
+REFERENCE_FREQUENCY_HZ = 20.0
+
+
+def reference_scales(thickness: float, U: float, rho_air: float) -> tuple[float, float, float]:
+    """Physical scales of the transferred fields: u_z ~ h (m), v_z ~ h·2π·20 Hz (m/s),
+    p ~ ½ρU² (Pa)."""
+    return (float(thickness), float(thickness) * 2 * math.pi * REFERENCE_FREQUENCY_HZ,
+            0.5 * float(rho_air) * float(U) ** 2)
+
+
+class Coupling:
+    """Implicit (or explicit) coupling of an aero and a structure participant.
+
+    ``aero`` takes inputs ``U_inf``, ``uz``, ``vz`` and has outputs ``p``, ``lift``;
+    ``structure`` takes ``p`` and has outputs ``uz``, ``vz``, ``az`` and the tip channels.
+    Both carry N interface nodes in the same order. ``scales`` (u_z m, v_z m/s, p Pa)
+    set the default absolute floors (see :class:`CouplingSettings`); change them with
+    :meth:`set_scales` when the speed changes.
+    """
+
+    def __init__(self, aero, structure, n_nodes: int, settings: CouplingSettings,
+                 scales: tuple[float, float, float] = (1e-3, 1e-1, 1e2)) -> None:
+        self.aero, self.structure, self.n = aero, structure, int(n_nodes)
+        self.settings = settings
+        n = self.n
+        self._fields = (("uz", slice(0, n)), ("vz", slice(n, 2 * n)))
+        self.accelerator = None
+        if settings.method != "explicit":
+            options = {"constant": {"omega": settings.relaxation},
+                       "aitken": {"initial_omega": settings.relaxation},
+                       "iqn-ils": {"initial_omega": settings.relaxation,
+                                   "reuse": settings.reuse,
+                                   "singularity_limit": settings.filter_limit},
+                       }[settings.method]
+            self.accelerator = make_accelerator(settings.method, self._fields, **options)
+        self.set_scales(scales)
+        self.predictor = TaylorPredictor(n, settings.predictor)
+        self.stats = CouplingStats()
+        self._clock = _Clock()
+        #: optional ``f(t) -> Pa`` (scalar or (N,)) added to the structure's pressure input
+        #: at the end of each step: the ramp's disturbance pulse
+        self.external_pressure = None
+
+    def set_scales(self, scales: tuple[float, float, float]) -> None:
+        """The fields' reference scales (u_z m, v_z m/s, p Pa), for the default floors."""
+        st = self.settings
+        floors = st.floors if st.floors is not None else tuple(st.tol * s for s in scales)
+        self.floors = floors
+        self.test = ConvergenceTest(
+            [FieldMeasure("uz", st.tol, floors[0], st.criterion),
+             FieldMeasure("vz", st.tol, floors[1], st.criterion),
+             FieldMeasure("p", st.tol, floors[2], "change")],
+            min_iterations=st.min_iterations,
+            max_iterations=1 if st.method == "explicit" else st.max_iterations)
+
+    # ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Take the predictor's history from the participants' current outputs."""
+        s = self.structure
+        self.predictor.reset_motion(s.get("uz"), s.get("vz"), s.get("az"), self.aero.get("p"))
+
+    def reset_acceleration(self) -> None:
+        """Forget the quasi-Newton history (done at every speed change of a ramp, so that
+        a resumed ramp repeats an uninterrupted one exactly)."""
+        if self.accelerator is not None:
+            self.accelerator.reset()
+
+    def try_step(self, t: float, h: float, U: float):
+        """One coupled step from ``t`` over ``h`` at speed ``U``.
+
+        Returns ``(accepted, iterations, norms, outputs)``. When not accepted both
+        participants are back at ``t`` (restored); when accepted they are at ``t + h``.
+        """
+        clock, aero, structure, n = self._clock, self.aero, self.structure, self.n
+        clock.start()
+        saved = (aero.save(), structure.save())
+        try:
+            x = np.concatenate(self.predictor.predict(h))
+            # the first pass's change is measured against the prediction
+            self.test.start_window(previous={"uz": x[:n], "vz": x[n:],
+                                             "p": self.predictor.predict_pressure(h)})
+            if self.accelerator is not None:
+                self.accelerator.start_window()
+            norms: dict = {}
+            for k in range(1, self.test.max_iterations + 1):
+                if k > 1:
+                    clock.lap("master")
+                    aero.restore(saved[0])
+                    structure.restore(saved[1])
+                    clock.lap("exchange")
+                aero.set_inputs({"U_inf": U, "uz": x[:n], "vz": x[n:]})
+                clock.lap("exchange")
+                ok = aero.advance(t, h)
+                clock.lap("aero")
+                if not ok:
+                    return self._reject(saved, k, norms, f"{aero.name} discarded the step: "
+                                        f"{aero.last_message()}")
+                p = aero.get("p")
+                load = self.external_pressure(t + h) if self.external_pressure else 0.0
+                structure.set_inputs({"p": p + load if np.any(load) else p})
+                clock.lap("exchange")
+                ok = structure.advance(t, h)
+                clock.lap("structure")
+                if not ok:
+                    return self._reject(saved, k, norms, f"{structure.name} discarded the "
+                                        f"step: {structure.last_message()}")
+                x_tilde = np.concatenate((structure.get("uz"), structure.get("vz")))
+                clock.lap("exchange")
+                report = self.test.check({"uz": x_tilde[:n], "vz": x_tilde[n:], "p": p},
+                                         inputs={"uz": x[:n], "vz": x[n:]})
+                norms = report.norms()
+                if report.reason == "non_finite":
+                    return self._reject(saved, k, norms, "non-finite interface values")
+                if self.accelerator is not None and np.isfinite(x_tilde).all():
+                    # every pass feeds the quasi-Newton history, the converged one too
+                    x_next = self.accelerator.update(x, x_tilde)
+                clock.lap("master")
+                if report.status == "converged" or self.settings.method == "explicit":
+                    return self._accept(saved, h, k, norms, p, x_tilde)
+                if report.status == "give_up":
+                    return self._reject(saved, k, norms, f"not converged in {k} "
+                                        f"subiterations")
+                x = x_next
+            raise AssertionError("unreachable: the test gives up at max_iterations")
+        except BaseException:
+            for participant, token in zip((aero, structure), saved):
+                try:
+                    participant.free(token)
+                except Exception:  # noqa: BLE001 - already failing; keep the first error
+                    pass
+            raise
+
+    def _accept(self, saved, h, k, norms, p, x_tilde):
+        s = self.structure
+        outputs = {name: s.get(name) for name in TIP_CHANNELS}
+        outputs["lift"] = self.aero.get("lift")
+        self.predictor.accept(h, x_tilde[:self.n], x_tilde[self.n:], s.get("az"), p)
+        self._clock.lap("exchange")
+        for participant, token in zip((self.aero, self.structure), saved):
+            participant.free(token)
+        if self.accelerator is not None:
+            self.accelerator.end_window(accepted=True)
+        st = self.stats
+        st.steps += 1
+        st.iterations += k
+        st.max_iterations = max(st.max_iterations, k)
+        self._clock.lap("master")
+        self._clock.stop(st.seconds)
+        return True, k, norms, outputs
+
+    def _reject(self, saved, k, norms, reason):
+        for participant, token in zip((self.aero, self.structure), saved):
+            participant.restore(token)
+            participant.free(token)
+        if self.accelerator is not None:
+            self.accelerator.end_window(accepted=False)
+        self.stats.rejections += 1
+        self.stats.iterations += k
+        self._clock.lap("exchange")
+        self._clock.stop(self.stats.seconds)
+        log.info("step rejected after %d subiterations: %s", k, reason)
+        return False, k, dict(norms, reason=reason), None
+
+
+class _Clock:
+    """Wall time split into named laps (aero, structure, exchange, master)."""
+
+    def __init__(self) -> None:
+        import time
+        self._now = time.perf_counter
+        self._laps: dict = {}
+        self._t = 0.0
+
+    def start(self) -> None:
+        self._laps = {}
+        self._t = self._now()
+
+    def lap(self, name: str) -> None:
+        t = self._now()
+        self._laps[name] = self._laps.get(name, 0.0) + (t - self._t)
+        self._t = t
+
+    def stop(self, totals: dict) -> None:
+        for name, seconds in self._laps.items():
+            totals[name] = totals.get(name, 0.0) + seconds
+        self._laps = {}
+
+
+class TimeGrid:
+    """Drift-free time: t = t0 + n·δ with δ = h0 / 2**max_halvings and n an integer."""
+
+    def __init__(self, t0: float, h0: float, max_halvings: int) -> None:
+        if not (math.isfinite(h0) and h0 > 0.0):
+            raise CouplingError(f"step = {h0!r}: must be finite and > 0 (s)")
+        self.t0, self.h0, self.max_halvings = float(t0), float(h0), int(max_halvings)
+        self.unit = 1 << self.max_halvings      # ticks in one full step
+        self.n = 0                               # ticks since t0
+        self.level = 0                           # current step = h0 / 2**level
+        self.successes = 0
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.n * (self.h0 / self.unit)
+
+    @property
+    def h(self) -> float:
+        return self.h0 / (1 << self.level)
+
+    def time_at(self, n: int) -> float:
+        return self.t0 + n * (self.h0 / self.unit)
+
+    def ticks(self) -> int:
+        return self.unit >> self.level
+
+    def advance(self) -> None:
+        self.n += self.ticks()
+        self.successes += 1
+        if self.level and self.successes >= self._grow_after \
+                and self.n % (self.unit >> (self.level - 1)) == 0:
+            self.level -= 1
+            self.successes = 0
+
+    def halve(self) -> bool:
+        if self.level >= self.max_halvings:
+            return False
+        self.level += 1
+        self.successes = 0
+        return True
+
+    _grow_after = 8
+
+
+class CoupledRun:
+    """The coupled time loop with step rejection, recording every accepted step.
+
+    ``speed(t)`` gives U∞ (m/s) for the step starting at t. ``on_failure(t, norms)`` is
+    called when the step cannot be reduced further, before :class:`CouplingError` is
+    raised; it returns the path of the saved last accepted state (or None).
+    """
+
+    def __init__(self, coupling: Coupling, h0: float, t0: float = 0.0, on_failure=None):
+        self.coupling = coupling
+        self.grid = TimeGrid(t0, h0, coupling.settings.max_halvings)
+        self.grid._grow_after = coupling.settings.grow_after
+        self.records: list[StepRecord] = []
+        self.on_failure = on_failure
+        self._recent_rejections: collections.deque = collections.deque(
+            maxlen=coupling.settings.stall_window)
+        self._recent_steps: collections.deque = collections.deque(
+            maxlen=coupling.settings.stall_window)
+        #: optional ``f(record)`` called after every accepted step (e.g. VTU snapshots)
+        self.after_step = None
+
+    @property
+    def t(self) -> float:
+        return self.grid.t
+
+    def step(self, U: float) -> StepRecord:
+        """Advance one accepted step at speed U (rejecting and halving as needed)."""
+        grid, coupling = self.grid, self.coupling
+        rejections = 0
+        first = None                  # (h, why) of the first rejected attempt
+        while True:
+            t, h = grid.t, grid.h
+            accepted, k, norms, outputs = coupling.try_step(t, h, U)
+            if accepted:
+                self._check_stall(t, h, rejections, norms)
+                grid.advance()
+                record = StepRecord(t=grid.t, h=h, U=U, iterations=k, rejections=rejections,
+                                    residuals={f: float(norms.get(f, math.nan))
+                                               for f in FIELDS},
+                                    tips={c: float(outputs[c]) for c in TIP_CHANNELS},
+                                    lift=float(outputs["lift"]))
+                self.records.append(record)
+                if self.after_step is not None:
+                    self.after_step(record)
+                return record
+            rejections += 1
+            why = norms.get("reason", "failed")
+            if first is None:
+                first = (h, why)
+            if not grid.halve():
+                saved = self.on_failure(t, norms) if self.on_failure else None
+                fields = ", ".join(f"{f} {norms[f]:.3g}" for f in FIELDS if f in norms)
+                # the first failure is the cause where the smaller steps fail otherwise
+                # (a lattice limit, say, that only the halving ran into): another
+                # participant or kind of failure, the text before its first colon
+                other = first[1].split(":", 1)[0] != why.split(":", 1)[0]
+                cause = (f"; the first attempt (h = {first[0]:.3g} s) failed because "
+                         f"{first[1]}" if other else "")
+                raise CouplingError(
+                    f"coupled step at t = {t:.9g} s cannot be completed: the step was "
+                    f"halved {grid.max_halvings} times to {h:.3g} s and still "
+                    f"{why}{cause}; last residuals: {fields or 'none'}; "
+                    f"last accepted state saved in {saved or '(not saved)'}")
+            log.info("t = %.6g s: retrying with h = %.3g s", t, grid.h)
+
+    def _check_stall(self, t: float, h: float, rejections: int, norms: dict) -> None:
+        recent, steps = self._recent_rejections, self._recent_steps
+        recent.append(rejections)
+        steps.append(h)
+        settings = self.coupling.settings
+        limit = settings.stall_limit
+        full = self.grid.h0 * steps.maxlen
+        if len(steps) == steps.maxlen and sum(steps) * settings.stall_slowdown < full:
+            saved = self.on_failure(t, norms) if self.on_failure else None
+            raise CouplingError(
+                f"coupled run stalled at t = {t:.9g} s: the last {len(steps)} accepted "
+                f"steps advanced {sum(steps):.3g} s, under 1/{settings.stall_slowdown} of "
+                f"{full:.3g} s at the full step ({sum(recent)} rejected attempts among "
+                f"them); an FMU keeps refusing steps (see its log); last accepted state "
+                f"saved in {saved or '(not saved)'}")
+        if sum(recent) >= limit:
+            saved = self.on_failure(t, norms) if self.on_failure else None
+            raise CouplingError(
+                f"coupled run stalled at t = {t:.9g} s: {sum(recent)} rejected attempts "
+                f"within the last {len(recent)} accepted steps (limit {limit}), now at "
+                f"h = {h:.3g} s; an FMU keeps refusing steps (see its log); last accepted "
+                f"state saved in {saved or '(not saved)'}")
+
+    def run_until(self, t_end: float, speed) -> None:
+        """Step until t >= t_end - δ/2 (steps are never cut to hit t_end exactly)."""
+        half_tick = 0.5 * self.grid.h0 / self.grid.unit
+        while self.grid.t < t_end - half_tick:
+            self.step(speed(self.grid.t))
