@@ -1,0 +1,164 @@
+"""Stand-ins of the study's tasks (fake flutter analyses and ramps with known answers) and
+a whole fake study, shared by the study's and the report's tests. Module-level functions,
+so that worker processes can import them."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import io
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from master.study import run as study
+from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
+from master.study.run import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
+                          run_study, select_cases, with_speeds)
+
+
+
+class Quiet:
+    def __init__(self):
+        self.lines = []
+
+    def event(self, what, name, detail=""):
+        self.lines.append((what, name, detail))
+
+
+THICKNESS = 1.6e-3
+
+
+VERDICTS = ("agree", "disagree", "not computed")
+
+
+# -- synthetic physics ---------------------------------------------------------------------
+def onset(theory: str, bc: str, alpha: float) -> tuple[float | None, float]:
+    """(flutter speed m/s or None, frequency Hz) of the synthetic wing."""
+    if theory == "corotational":
+        return 25.0 + 0.5 * alpha, 20.0
+    if bc == "springs":
+        return 22.0 + alpha, 18.0
+    return {1.0: (36.0, 42.5), 2.0: (57.0, 114.0)}.get(alpha, (None, 30.0))
+
+
+def _speeds(text: str) -> list[float]:
+    a, b, s = (float(x) for x in text.split(":"))
+    return [a + k * s for k in range(int(round((b - a) / s)) + 1)]
+
+
+def fake_flutter(spec: CaseSpec) -> dict:
+    uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
+    points = []
+    for U in _speeds(spec.flutter_speeds):
+        z0 = 0.05 if uf is None else 0.01 * (uf - U) / uf
+        points.append({"U": U, "damping_ratios": [z0, 0.05], "frequencies_hz": [f0, 3 * f0]})
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "flutter_speed": uf, "flutter_frequency_hz": None if uf is None else f0,
+            "modes": spec.modes, "points": points}
+
+
+def fake_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
+    spring_factor = 1.0 + 0.05 * (4.0 - spec.alpha_deg) / 4.0 if spec.bc == "springs" else 1.0
+    ratio = 2.0 if spec.theory == "von_karman" else 1.0
+    schedule = [(U, "up") for U in spec.speeds]
+    if spec.down:
+        schedule += [(U, "down") for U in reversed(spec.speeds[:-1])]
+    points = []
+    for U, branch in schedule:
+        above = U > uf
+        f = f0 * (1 + 0.001 * (U - uf))
+        points.append({"U": U, "branch": branch, "mean_tip_uz": 1e-3 * spec.alpha_deg,
+                       "tip_vz_amplitude": 0.5 * (U - uf) * spring_factor if above else None,
+                       "tip_uz_amplitude_over_h": (0.5 * (U - uf) / (2 * math.pi * f)
+                                                   / THICKNESS) if above else None,
+                       "frequency_hz": f, "inplane_frequency_hz": ratio * f,
+                       "damping_ratio": 0.01 * (uf - U) / uf, "subiterations_mean": 2.2,
+                       "rejected_steps": 0})
+    if spec.kind == "time_history" or spec.name == study.TIME_HISTORY_CASE:
+        t = np.linspace(0.0, 0.5 * len(spec.speeds), 50 * len(spec.speeds))
+        U = np.repeat(spec.speeds, 50)
+        np.savez(Path(out_dir) / "history.npz", t=t, U=U, tip_uz=1e-3 * np.sin(60 * t),
+                 tip_ux=1e-5 * np.sin(60 * t), tip_uy=2e-5 * np.sin(60 * t))
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "tol": spec.tol, "method": spec.method, "flutter_speed": uf,
+            "flutter_frequency_hz": f0, "flutter_speed_from_amplitude": uf,
+            "points": points, "wall_seconds": 1.0,
+            "simulated_seconds": 2.0 * len(schedule), "out": str(out_dir)}
+
+
+def failing_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    if spec.name == "corotational-fixed-a1":
+        raise RuntimeError("the coupling diverged at t = 1.25 s")
+    return fake_ramp(spec, out_dir)
+
+
+def interrupting_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    """Records each call; the first call of corotational-fixed-a1 leaves a partial summary
+    and a checkpoint behind and is interrupted (Ctrl-C)."""
+    with open(Path(out_dir).parents[1] / "calls.jsonl", "a") as fh:
+        fh.write(json.dumps({"name": spec.name, "resume": spec.resume}) + "\n")
+    if spec.name == "corotational-fixed-a1" and not spec.resume:
+        partial = fake_ramp(spec, out_dir)
+        partial["points"] = partial["points"][:3]
+        (Path(out_dir) / "summary.json").write_text(json.dumps(partial))
+        (Path(out_dir) / "checkpoint").mkdir()
+        (Path(out_dir) / "checkpoint" / "meta.json").write_text('{"index": 3}')
+        raise KeyboardInterrupt
+    return fake_ramp(spec, out_dir)
+
+
+def sleeper(started: str, seconds: float) -> str:
+    """A task that says it has started and then waits (for the pool's interruption)."""
+    Path(started).write_text("started")
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        time.sleep(0.05)
+    return "finished"
+
+
+def recording_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    """Records each call as :func:`interrupting_ramp` does, and never interrupts."""
+    with open(Path(out_dir).parents[1] / "calls.jsonl", "a") as fh:
+        fh.write(json.dumps({"name": spec.name, "resume": spec.resume}) + "\n")
+    return fake_ramp(spec, out_dir)
+
+
+def blas_probe() -> tuple[str | None, int]:
+    from threadpoolctl import threadpool_info
+    return (os.environ.get("OPENBLAS_NUM_THREADS"),
+            max((i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"),
+                default=-1))
+
+
+def _run(cases, out, **kw):
+    kw.setdefault("run_case", fake_ramp)
+    kw.setdefault("run_flutter", fake_flutter)
+    kw.setdefault("progress", Quiet())
+    kw.setdefault("thickness", THICKNESS)
+    kw.setdefault("workers", 1)
+    kw.setdefault("figures", False)          # drawn in test_figures_in_the_papers_layout
+    return run_study(cases, out, **kw)
+
+
+def _grid_named(*names):
+    return select_cases(case_grid(), list(names))
+
+
+def _without_out(results: dict) -> dict:
+    return [{k: v for k, v in c.items() if k != "out"} for c in results["cases"]]
+
+
+# -- the report ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def full_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    result = _run(case_grid(down=True), out, workers=1, figures=True)
+    return out, result
