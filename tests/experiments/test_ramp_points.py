@@ -10,7 +10,7 @@ import pytest
 
 from master.signals import postprocess as pp
 from master.errors import ConfigError
-from test_postprocess import _pulse_response
+from synthetic import pulse_response as _pulse_response
 
 
 def _ramp_points(rows):

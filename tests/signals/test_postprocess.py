@@ -17,6 +17,7 @@ import pytest
 from master.signals import postprocess as pp
 from master.errors import ConfigError
 from master.signals.postprocess import PostprocessError
+from synthetic import pulse_response as _pulse_response
 
 
 def damped(t, f_damped, zeta, amplitude=1.0, phase=0.3):
@@ -181,17 +182,6 @@ def test_steady_state_verdicts_on_a_decay():
     s = pp.steady_state(t, y, decay_floor=1e-5, lco_change=0.01)
     assert s.verdict == "decayed" and s.amplitude < 1e-5
     assert s.mean == pytest.approx(-3e-3, abs=1e-6)
-
-
-def _pulse_response(t, modes):
-    """Sum of damped sinusoids (f Hz, ζ, amplitude) and its exact time derivative."""
-    y, v = np.zeros_like(t), np.zeros_like(t)
-    for f, zeta, amplitude in modes:
-        wn = 2.0 * np.pi * f / np.sqrt(1.0 - zeta ** 2)
-        s = complex(-zeta * wn, 2.0 * np.pi * f)
-        z = amplitude * np.exp(s * t)
-        y, v = y + z.real, v + (s * z).real
-    return y, v
 
 
 def test_damped_response_of_two_decaying_modes():
