@@ -81,7 +81,7 @@ def collect(out: Path, grid_names=None) -> dict:
     """What ``out`` holds: ``cases`` {name: (status, summary | None, error | None, spec)},
     ``flutter`` {key: (summary | None, error | None)}, ``states`` {name: the ramp's
     verdict per point, from points.json}, ``convergence``, ``runs``."""
-    from master.study.run import CaseSpec, finished_summary
+    from master.study.grid import CaseSpec, finished_summary
 
     out = Path(out)
     cases = {}
@@ -430,7 +430,7 @@ def _above_100_row(n: Numbers) -> dict:
 
 
 def _fig18_row(n: Numbers) -> dict:
-    from master.study.run import TIME_HISTORY_CASE
+    from master.study.grid import TIME_HISTORY_CASE
 
     lo, hi = FIG18_ONSET
     ramp = n.ramp(TIME_HISTORY_CASE)
@@ -649,7 +649,7 @@ def figures(out: Path, results: dict, thickness: float | None) -> tuple[list, li
         from master import plots
     except ImportError as err:
         return drawn, [f"no figures: master.plots unavailable ({err})"]
-    from master.study.run import TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS
+    from master.study.grid import TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS
 
     grid = [c for c in results["cases"] if c.get("error") is None and c.get("points")]
 
@@ -772,7 +772,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     for p in problems:
         L += [f"- figure not drawn: {p}"]
     L += ["", "## Cases", ""]
-    from master.study.run import case_grid
+    from master.study.grid import case_grid
     flutter_only = {c.name for c in case_grid() if c.kind == "flutter"}
     not_run = [n for n in data["grid_names"] if n not in data["cases"]
                and not (n in flutter_only and n in data["flutter"])]
@@ -875,7 +875,7 @@ def _mechanism(data) -> list[str]:
 def _rerun(data: dict) -> str:
     """The study command with the settings of the invocation that covered the most cases
     (the latest of those)."""
-    from master.study.run import command_line
+    from master.study.grid import command_line
 
     runs = [r for r in data["runs"] if isinstance(r.get("settings"), dict)]
     if not runs:

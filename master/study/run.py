@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import fnmatch
 import json
 import logging
 import math
@@ -78,171 +77,21 @@ from typing import Callable
 
 from master import inputs as arguments
 from master.errors import AefmuError
+from master.study.grid import (ABOVE_ONSET_COST, DOWN_CASES, DWELL, FLUTTER_SPEEDS,  # noqa: F401
+                               FLUTTER_SPEEDS_ABOVE_100, FLUTTER_SPEEDS_VK_FIXED, KINDS,
+                               N_SPEEDS, NOMINAL_ONSET, PAPER_ONSETS, SPAN, TIME_HISTORY_CASE,
+                               TIME_HISTORY_SPEEDS, TOL, TRANSITION_S, CaseSpec, StudyError,
+                               _read_json, case_grid, command_line, expected_cost,
+                               finished_summary, primary_onset, ramp_speeds, select_cases,
+                               with_speeds)
 
 log = logging.getLogger(__name__)
 
-#: ramp speeds per case, and the ramp's span about the onset (fraction below and above)
-N_SPEEDS = 7
-SPAN = 0.2
-#: the longest hold at one speed, s: the LCO holds of the paper's wing settle in 0.6–1.4 s
-DWELL = 1.5
-#: the coupling tolerance of the study's ramps: their onsets and LCO amplitudes are those
-#: of 1e-6 (docs/study, "Coupling tolerance"), at 25–40 % fewer subiterations
-TOL = 1e-4
-#: how long each speed change of a ramp takes, s (``RampOptions.transition_s``; a case run
-#: with another value is rerun)
-TRANSITION_S = 0.01
-#: the cases ramped back down as well by default (whether an LCO branch is subcritical)
-DOWN_CASES = ("corotational-fixed-a0", "corotational-fixed-a2")
-#: the speeds (m/s) of the time history of Figs. 18–20, and the ramp case that holds them
-TIME_HISTORY_SPEEDS = (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
-TIME_HISTORY_CASE = "corotational-fixed-a4"
-#: the onset (m/s) a ramp is centred on when the flutter analysis finds none
-NOMINAL_ONSET = 27.0
-PAPER_ONSETS = {("von_karman", "fixed", 1.0): 36.0, ("von_karman", "fixed", 2.0): 57.0}
-#: flutter-analysis speed grids, m/s ("start:stop:step")
-FLUTTER_SPEEDS = "10:60:2.5"
-FLUTTER_SPEEDS_VK_FIXED = "10:80:2.5"
-FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
 BLAS_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 SCHEDULER_TIMEOUT_S = 5.0
-KINDS = ("ramp", "time_history", "flutter")
 #: the stored flutter summary's layout (2: with "crossings" and "primary"); a cached
 #: summary of another layout is recomputed
 FLUTTER_SUMMARY_VERSION = 2
-
-
-class StudyError(AefmuError, ValueError):
-    """Bad study input (case names, workers, scheduler) found before anything runs."""
-
-
-@dataclass(frozen=True)
-class CaseSpec:
-    """One case of the study: what it varies and how it is run (picklable).
-
-    ``speeds`` (m/s, increasing) is empty until derived from the flutter analysis (ramp
-    cases) or given (``time_history``: a ramp at fixed speeds, e.g. a figure's); ``resume`` is set by the study when the case's folder
-    holds a checkpoint; ``onset_source`` says where the ramp's centre came from.
-    """
-
-    name: str
-    kind: str
-    alpha_deg: float
-    bc: str
-    theory: str
-    speeds: tuple[float, ...] = ()
-    flutter_speeds: str = FLUTTER_SPEEDS
-    config_path: str | None = None
-    dwell: float = DWELL
-    down: bool = False
-    tol: float = TOL
-    method: str = "iqn-ils"
-    modes: int = 16
-    damped_zeta: float | None = 0.005
-    transition_s: float = TRANSITION_S
-    resume: bool = False
-    onset_source: str = ""
-
-    @property
-    def flutter_key(self) -> str:
-        """The flutter analysis this case needs (shared by cases of equal α, bc, theory)."""
-        return f"{self.theory}-{self.bc}-a{self.alpha_deg:g}"
-
-    @property
-    def schedule_length(self) -> int:
-        n = len(self.speeds)
-        return n + (n - 1 if self.down and n else 0)
-
-
-def case_grid(**options) -> list[CaseSpec]:
-    """The study's cases in a fixed order; ``options`` are CaseSpec fields common to all
-    (``config_path``, ``dwell``, ``down``, ``tol``, ``method``, ``modes``); ``down`` False
-    (the default) still ramps the ``DOWN_CASES`` back down, True every ramp case."""
-    down = bool(options.pop("down", False))
-    rows = [("corotational", bc, a) for bc in ("fixed", "springs") for a in (0, 1, 2, 3, 4)]
-    rows += [("von_karman", "springs", a) for a in (0, 2, 4)]
-    rows += [("von_karman", "fixed", a) for a in (1, 2)]
-    grid = []
-    for theory, bc, alpha in rows:
-        speeds = FLUTTER_SPEEDS_VK_FIXED if (theory, bc) == ("von_karman", "fixed") \
-            else FLUTTER_SPEEDS
-        name = f"{theory}-{bc}-a{alpha}"
-        grid.append(CaseSpec(name, "ramp", float(alpha), bc, theory, flutter_speeds=speeds,
-                             down=down or name in DOWN_CASES, **options))
-    for alpha in (3, 4):
-        grid.append(CaseSpec(f"von_karman-fixed-a{alpha}", "flutter", float(alpha), "fixed",
-                             "von_karman", flutter_speeds=FLUTTER_SPEEDS_ABOVE_100, **options))
-    return grid
-
-
-def select_cases(grid: list[CaseSpec], patterns) -> list[CaseSpec]:
-    """The cases whose names match any of ``patterns`` (names or shell globs), in grid
-    order; all of them when ``patterns`` is empty. An unmatched pattern is an error that
-    lists the valid names."""
-    if not patterns:
-        return list(grid)
-    names = [c.name for c in grid]
-    unmatched = [p for p in patterns if not fnmatch.filter(names, p)]
-    if unmatched:
-        raise StudyError(f"--cases {', '.join(unmatched)}: no such case; valid names: "
-                         f"{', '.join(names)}")
-    return [c for c in grid if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
-
-
-def ramp_speeds(onset: float, n: int = N_SPEEDS, span: float = SPAN) -> tuple[float, ...]:
-    """``n`` evenly spaced speeds (m/s, rounded to 0.01) from (1 − span)·onset to
-    (1 + span)·onset."""
-    if not (math.isfinite(onset) and onset > 0):
-        raise StudyError(f"onset = {onset!r} m/s: must be a positive finite speed")
-    if n < 2:
-        raise StudyError(f"n_speeds = {n}: must be >= 2")
-    lo, hi = (1 - span) * onset, (1 + span) * onset
-    return tuple(round(lo + k * (hi - lo) / (n - 1), 2) for k in range(n))
-
-
-def with_speeds(spec: CaseSpec, flutter: dict | None, n: int = N_SPEEDS) -> CaseSpec:
-    """The ramp case with its speeds centred on the flutter analysis's onset (or the
-    nominal onset when there is none); ``TIME_HISTORY_CASE`` keeps those below the first
-    of ``TIME_HISTORY_SPEEDS`` and then holds those."""
-    if spec.kind != "ramp":
-        return spec
-    onset = None if flutter is None else primary_onset(flutter)[0]
-    if onset is not None and math.isfinite(onset) and onset > 0:
-        source = "linearised flutter analysis (primary instability)"
-    else:
-        onset = PAPER_ONSETS.get((spec.theory, spec.bc, spec.alpha_deg), NOMINAL_ONSET)
-        source = f"nominal {onset:g} m/s (no onset from the flutter analysis)"
-    speeds = ramp_speeds(float(onset), n)
-    if spec.name == TIME_HISTORY_CASE:
-        speeds = tuple(U for U in speeds if U < TIME_HISTORY_SPEEDS[0]) + TIME_HISTORY_SPEEDS
-        source += f"; from {TIME_HISTORY_SPEEDS[0]:g} m/s the speeds of Figs. 18-20"
-    return dataclasses.replace(spec, speeds=speeds, onset_source=source)
-
-
-#: the cost of a hold at or above the onset (a growing response or an LCO: held longer,
-#: and each step dearer) against one below it, for ordering the ramps
-ABOVE_ONSET_COST = 3.0
-
-
-def expected_cost(spec: CaseSpec, flutter: dict | None) -> float:
-    """A ramp's cost in units of a hold below the onset: every hold of its schedule, those
-    at or above the linearised onset (``ABOVE_ONSET_COST``) dearer. The ramps start the
-    dearest first, so that the last to finish is a short one (longest processing time
-    first: the workers then finish within about one short case of each other)."""
-    onset = None if flutter is None else primary_onset(flutter)[0]
-    onset = onset if onset is not None and math.isfinite(onset) else math.inf
-    holds = list(spec.speeds) + (list(spec.speeds[:-1]) if spec.down else [])
-    return sum(ABOVE_ONSET_COST if U >= onset else 1.0 for U in holds)
-
-
-def primary_onset(flutter: dict) -> tuple[float | None, float | None]:
-    """(speed m/s, frequency Hz) of a flutter summary's primary instability (the branch
-    that becomes the most unstable, see :func:`master.flutter.analysis.primary_branch`); the first
-    crossing for a summary without one."""
-    primary = flutter.get("primary")
-    if isinstance(primary, dict) and primary.get("flutter_speed") is not None:
-        return primary["flutter_speed"], primary.get("flutter_frequency_hz")
-    return flutter.get("flutter_speed"), flutter.get("flutter_frequency_hz")
 
 
 # -- the default runners (imported lazily: the cores are heavy, the workers spawn) ---------
@@ -549,42 +398,6 @@ def _write_json(path: Path, data) -> None:
     tmp.replace(path)
 
 
-def _read_json(path: Path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
-    """The case's summary if it is complete: it is this case's, with one point per speed
-    of the way up and, for a case ramped down, per speed of the way down until it came to
-    rest (the ramp ends the way down there: the state of its last point in
-    ``points.json`` is decayed or damped); else None."""
-    from master.experiments.ramp import AT_REST
-
-    summary = _read_json(case_dir / "summary.json")
-    if not isinstance(summary, dict) or not isinstance(summary.get("points"), list):
-        return None
-    same = (summary.get("alpha_deg") == spec.alpha_deg and summary.get("bc") == spec.bc
-            and summary.get("theory") == spec.theory)
-    up = [p.get("U") for p in summary["points"] if p.get("branch", "up") == "up"]
-    down = [p.get("U") for p in summary["points"] if p.get("branch") == "down"]
-    down_schedule = list(reversed(spec.speeds[:-1])) if spec.down else []
-    if not same or len(up) != len(spec.speeds) or len(down) > len(down_schedule) or \
-            len(up) + len(down) != len(summary["points"]) or \
-            any(abs(a - b) > 1e-9
-                for a, b in zip(up + down, list(spec.speeds) + down_schedule)):
-        return None
-    if len(down) < len(down_schedule):
-        points = _read_json(case_dir / "points.json")
-        last = points[-1] if isinstance(points, list) and len(points) == len(
-            summary["points"]) and points else {}
-        if not down or last.get("branch") != "down" or last.get("state") not in AT_REST:
-            return None
-    return summary
-
-
 # -- the study -----------------------------------------------------------------------------
 @dataclass
 class StudyResult:
@@ -664,24 +477,6 @@ def _settings(cases: list[CaseSpec], n_speeds: int) -> dict:
         if len(values) == 1:
             out[name] = values.pop()
     return out
-
-
-def command_line(settings: dict, out: str = "docs/study") -> str:
-    """The ``aefmu study`` command that reruns with ``settings`` (see :func:`_settings`)."""
-    words = ["aefmu study"]
-    if settings.get("config_path"):
-        words.append(f"--config {settings['config_path']}")
-    if settings.get("n_speeds", N_SPEEDS) != N_SPEEDS:
-        words.append(f"--n-speeds {settings['n_speeds']}")
-    if settings.get("dwell", DWELL) != DWELL:
-        words.append(f"--dwell {settings['dwell']:g}")
-    if settings.get("down"):
-        words.append("--down")
-    if settings.get("tol", TOL) != TOL:
-        words.append(f"--tol {settings['tol']:g}")
-    if settings.get("modes", 16) != 16:
-        words.append(f"--modes {settings['modes']}")
-    return " ".join(words + [f"--out {out}"])
 
 
 def _record_run(out: Path, result: StudyResult, executor, scheduler, completed,
