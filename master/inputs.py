@@ -63,6 +63,14 @@ def check_alpha(alpha_deg) -> float:
     return float(alpha_deg)
 
 
+def check_tolerance(tol, name: str = "tol") -> float:
+    """A relative tolerance: a finite number in (0, 1)."""
+    ok = isinstance(tol, (int, float)) and not isinstance(tol, bool)
+    if not (ok and math.isfinite(tol) and 0.0 < tol < 1.0):
+        raise ConfigError(f"{name} = {tol!r}: must be a number in (0, 1)")
+    return float(tol)
+
+
 # -- argparse types ------------------------------------------------------------------------
 
 def _number(text: str) -> float:
