@@ -29,15 +29,6 @@ TEST_CONFIG = dataclasses.replace(
 _cache: dict[str, Path] = {}
 
 
-def aero_core_available() -> bool:
-    try:
-        from fmus.vlm_aero import VortexLattice  # noqa: F401
-        from fmus.vlm_aero.transfer import Interface  # noqa: F401
-    except ImportError:
-        return False
-    return (REPO / "fmus" / "vlm_aero" / "fmu_slave.py").is_file()
-
-
 def _root(tmp_path_factory) -> Path:
     if "root" not in _cache:
         _cache["root"] = tmp_path_factory.mktemp("fmus")
@@ -59,8 +50,6 @@ def standin_shell_fmu(tmp_path_factory) -> Path:
 
 
 def real_fmu(tmp_path_factory, model_id: str) -> Path:
-    if model_id == "vlm_aero" and not aero_core_available():
-        pytest.skip("the vortex-lattice core (fmus.vlm_aero) is not available yet")
     if model_id not in _cache:
         root = _root(tmp_path_factory)
         data = (_shell_build_data(TEST_CONFIG) if model_id == "shell_structure"
@@ -72,8 +61,6 @@ def real_fmu(tmp_path_factory, model_id: str) -> Path:
 def aero_fmu_with_lattice(out_dir: Path, **lattice) -> Path:
     """vlm_aero.fmu of the test configuration with ``lattice`` entries of its build file
     replaced (e.g. ``dt=1e-300``: what a configuration the build does not check gives)."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core (fmus.vlm_aero) is not available yet")
     data = _aero_build_data(TEST_CONFIG, None)
     data["lattice"] = dict(data["lattice"], **lattice)
     return build_fmu("vlm_aero", data, Path(out_dir))
