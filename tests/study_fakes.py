@@ -4,25 +4,28 @@ so that worker processes can import them."""
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import io
+# the names below that this module does not use are kept for the tests that import * from it
+import argparse  # noqa: F401
+import dataclasses  # noqa: F401
+import io  # noqa: F401
 import json
 import math
 import os
-import shutil
+import shutil  # noqa: F401
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from master.study import run as study
-from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
-from master.study.run import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
-                          run_study, select_cases, with_speeds)
-
-
+from master.cli.study import study_and_report
+from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report  # noqa: F401
+from master.study import run as study  # noqa: F401
+from master.study.executors import make_executor  # noqa: F401
+from master.study.grid import (TIME_HISTORY_CASE, CaseSpec, StudyError, case_grid,  # noqa: F401
+                               ramp_speeds, select_cases, with_speeds)
+from master.study.run import run_study
+from master.study.runners import case_config
 
 class Quiet:
     def __init__(self):
@@ -82,7 +85,7 @@ def fake_ramp(spec: CaseSpec, out_dir: Path) -> dict:
                        "frequency_hz": f, "inplane_frequency_hz": ratio * f,
                        "damping_ratio": 0.01 * (uf - U) / uf, "subiterations_mean": 2.2,
                        "rejected_steps": 0})
-    if spec.kind == "time_history" or spec.name == study.TIME_HISTORY_CASE:
+    if spec.kind == "time_history" or spec.name == TIME_HISTORY_CASE:
         t = np.linspace(0.0, 0.5 * len(spec.speeds), 50 * len(spec.speeds))
         U = np.repeat(spec.speeds, 50)
         np.savez(Path(out_dir) / "history.npz", t=t, U=U, tip_uz=1e-3 * np.sin(60 * t),
@@ -131,6 +134,23 @@ def recording_ramp(spec: CaseSpec, out_dir: Path) -> dict:
     return fake_ramp(spec, out_dir)
 
 
+def configured_flutter(spec: CaseSpec) -> dict:
+    """:func:`fake_flutter`, after building the case's wing as the real analysis does
+    (:func:`master.study.runners.case_config`): fails where the worker cannot."""
+    summary = fake_flutter(spec)
+    summary["thickness"] = case_config(spec).material.thickness
+    return summary
+
+
+def configured_ramp(spec: CaseSpec, out_dir: Path) -> dict:
+    """:func:`fake_ramp`, after building the case's wing as the real ramp does; the wing's
+    thickness and the worker's folder go into ``worker.json`` beside the summary."""
+    config = case_config(spec)
+    (Path(out_dir) / "worker.json").write_text(json.dumps(
+        {"thickness": config.material.thickness, "cwd": os.getcwd()}))
+    return fake_ramp(spec, out_dir)
+
+
 def blas_probe() -> tuple[str | None, int]:
     from threadpoolctl import threadpool_info
     return (os.environ.get("OPENBLAS_NUM_THREADS"),
@@ -138,14 +158,18 @@ def blas_probe() -> tuple[str | None, int]:
                 default=-1))
 
 
-def _run(cases, out, **kw):
+def _run(cases, out, report=True, **kw):
+    """The study of ``cases`` into ``out`` with the stand-in tasks, then (``report``) its
+    report, as ``aefmu study`` does (:func:`master.cli.study.study_and_report`)."""
     kw.setdefault("run_case", fake_ramp)
     kw.setdefault("run_flutter", fake_flutter)
     kw.setdefault("progress", Quiet())
-    kw.setdefault("thickness", THICKNESS)
     kw.setdefault("workers", 1)
-    kw.setdefault("figures", False)          # drawn in test_figures_in_the_papers_layout
-    return run_study(cases, out, **kw)
+    thickness = kw.pop("thickness", THICKNESS)
+    figures = kw.pop("figures", False)        # drawn in test_figures_in_the_papers_layout
+    if not report:
+        return run_study(cases, out, **kw)
+    return study_and_report(cases, out, thickness=thickness, figures=figures, **kw)
 
 
 def _grid_named(*names):

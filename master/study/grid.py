@@ -1,18 +1,26 @@
 """The study's grid: its cases, what each varies and is run with, and the settings
 common to all (ramp speeds about the onset, dwell, tolerance, the cases ramped down and
-the one whose time history is Figs. 18-20), and when a case folder holds a finished case.
+the one whose time history is Figs. 18-20); what a case's recorded run depends on (its
+inputs, kept beside it as ``inputs.json``), and when a case folder holds a finished case.
+
+A case carries the text of its configuration file (``config_text``, read once where the
+study starts, :func:`with_config_text`), not only its path: a worker of a cluster may run
+in another folder or on another machine, where the path names nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import fnmatch
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from master.config import MAX_CONFIG_BYTES, read_text
 from master.errors import AefmuError
+from master.experiments.folder import RunFolder
+from master.experiments.ramp import AT_REST, RampOptions
+from master.files import read_json_or_none
 
 #: ramp speeds per case, and the ramp's span about the onset (fraction below and above)
 N_SPEEDS = 7
@@ -20,15 +28,17 @@ N_SPEEDS = 7
 SPAN = 0.2
 
 #: the longest hold at one speed, s: the LCO holds of the paper's wing settle in 0.6–1.4 s
+#: (the study's own default: longer than a quick look with ``aefmu ramp`` needs, shorter
+#: than the ramp's default, which is for any wing)
 DWELL = 1.5
 
 #: the coupling tolerance of the study's ramps: their onsets and LCO amplitudes are those
 #: of 1e-6 (docs/study, "Coupling tolerance"), at 25–40 % fewer subiterations
 TOL = 1e-4
 
-#: how long each speed change of a ramp takes, s (``RampOptions.transition_s``; a case run
-#: with another value is rerun)
-TRANSITION_S = 0.01
+#: how long each speed change of a ramp takes, s (the ramp's default; a case run with
+#: another value is rerun)
+TRANSITION_S = RampOptions().transition_s
 
 #: the cases ramped back down as well by default (whether an LCO branch is subcritical)
 DOWN_CASES = ("corotational-fixed-a0", "corotational-fixed-a2")
@@ -62,8 +72,11 @@ class CaseSpec:
     """One case of the study: what it varies and how it is run (picklable).
 
     ``speeds`` (m/s, increasing) is empty until derived from the flutter analysis (ramp
-    cases) or given (``time_history``: a ramp at fixed speeds, e.g. a figure's); ``resume`` is set by the study when the case's folder
-    holds a checkpoint; ``onset_source`` says where the ramp's centre came from.
+    cases) or given (``time_history``: a ramp at fixed speeds, e.g. a figure's);
+    ``resume`` is set by the study when the case's folder holds a checkpoint;
+    ``onset_source`` says where the ramp's centre came from. ``config_path`` is the
+    configuration as the user named it (recorded), ``config_text`` its content (what the
+    workers build from; None for the paper's wing or until :func:`with_config_text`).
     """
 
     name: str
@@ -78,11 +91,12 @@ class CaseSpec:
     down: bool = False
     tol: float = TOL
     method: str = "iqn-ils"
-    modes: int = 16
-    damped_zeta: float | None = 0.005
+    modes: int = 16      # TODO(integrator): read the flutter default
+    damped_zeta: float | None = RampOptions().damped_zeta
     transition_s: float = TRANSITION_S
     resume: bool = False
     onset_source: str = ""
+    config_text: str | None = None
 
     @property
     def flutter_key(self) -> str:
@@ -93,6 +107,30 @@ class CaseSpec:
     def schedule_length(self) -> int:
         n = len(self.speeds)
         return n + (n - 1 if self.down and n else 0)
+
+
+def case_default(name: str):
+    """The default of the :class:`CaseSpec` field ``name`` (the command line's defaults)."""
+    return next(f.default for f in dataclasses.fields(CaseSpec) if f.name == name)
+
+
+def with_config_texts(cases: list[CaseSpec]) -> list[CaseSpec]:
+    """The cases with the text of their configuration file (read here, once per file, in
+    the process that starts the study); :class:`StudyError` naming the file when it cannot
+    be read."""
+    texts: dict[str, str] = {}
+    out = []
+    for spec in cases:
+        if spec.config_path is not None and spec.config_text is None:
+            if spec.config_path not in texts:
+                try:
+                    texts[spec.config_path] = read_text(Path(spec.config_path),
+                                                        "configuration", MAX_CONFIG_BYTES)
+                except AefmuError as err:
+                    raise StudyError(f"--config {spec.config_path}: {err}") from None
+            spec = dataclasses.replace(spec, config_text=texts[spec.config_path])
+        out.append(spec)
+    return out
 
 
 def case_grid(**options) -> list[CaseSpec]:
@@ -185,11 +223,57 @@ def primary_onset(flutter: dict) -> tuple[float | None, float | None]:
     return flutter.get("flutter_speed"), flutter.get("flutter_frequency_hz")
 
 
-def _read_json(path: Path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+# -- what a recorded run depends on ---------------------------------------------------------
+#: the stored flutter summary's layout (2: with "crossings" and "primary"); a cached
+#: summary of another layout is recomputed
+FLUTTER_SUMMARY_VERSION = 2
+
+
+def _config_record(spec: CaseSpec) -> str | None:
+    """The configuration as recorded in the inputs: the file's text (None for the paper's
+    wing; the path where the text is neither carried nor readable)."""
+    if spec.config_path is None:
         return None
+    if spec.config_text is not None:
+        return spec.config_text
+    try:
+        return Path(spec.config_path).read_text()
+    except OSError:
+        return spec.config_path
+
+
+def flutter_inputs(spec: CaseSpec) -> dict:
+    """What a cached flutter summary depends on (besides the code)."""
+    return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
+            "flutter_speeds": spec.flutter_speeds, "modes": spec.modes,
+            "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION}
+
+
+def run_inputs(spec: CaseSpec) -> dict:
+    """What a case's recorded run depends on (besides the code): its spec and the text of
+    its configuration file. A case is kept or resumed only where these are unchanged.
+    The flutter analysis's settings act through the speeds only (the same onset gives
+    the same ramp), so they are left out."""
+    ignored = ("resume", "flutter_speeds", "modes", "onset_source", "config_text")
+    inputs = {k: v for k, v in dataclasses.asdict(spec).items() if k not in ignored}
+    inputs["speeds"] = list(inputs["speeds"])
+    inputs["config"] = _config_record(spec)
+    return inputs
+
+
+def spec_record(spec: CaseSpec) -> dict:
+    """The case's ``spec.json``: its fields but the configuration's text (which its
+    ``inputs.json`` holds)."""
+    return {k: v for k, v in dataclasses.asdict(spec).items() if k != "config_text"}
+
+
+def changed_inputs(case_dir: Path, inputs: dict) -> list[str]:
+    """The names of the inputs that differ from those recorded in ``case_dir`` (empty when
+    equal, or when the folder records none: a run from before inputs were recorded)."""
+    recorded = read_json_or_none(Path(case_dir) / "inputs.json")
+    if not isinstance(recorded, dict):
+        return []
+    return sorted(k for k in set(recorded) | set(inputs) if recorded.get(k) != inputs.get(k))
 
 
 def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
@@ -197,9 +281,8 @@ def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
     of the way up and, for a case ramped down, per speed of the way down until it came to
     rest (the ramp ends the way down there: the state of its last point in
     ``points.json`` is decayed or damped); else None."""
-    from master.experiments.ramp import AT_REST
-
-    summary = _read_json(case_dir / "summary.json")
+    folder = RunFolder(case_dir)
+    summary = folder.summary_or_none()
     if not isinstance(summary, dict) or not isinstance(summary.get("points"), list):
         return None
     same = (summary.get("alpha_deg") == spec.alpha_deg and summary.get("bc") == spec.bc
@@ -213,7 +296,7 @@ def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:
                 for a, b in zip(up + down, list(spec.speeds) + down_schedule)):
         return None
     if len(down) < len(down_schedule):
-        points = _read_json(case_dir / "points.json")
+        points = folder.points_or_none()
         last = points[-1] if isinstance(points, list) and len(points) == len(
             summary["points"]) and points else {}
         if not down or last.get("branch") != "down" or last.get("state") not in AT_REST:
@@ -234,6 +317,6 @@ def command_line(settings: dict, out: str = "docs/study") -> str:
         words.append("--down")
     if settings.get("tol", TOL) != TOL:
         words.append(f"--tol {settings['tol']:g}")
-    if settings.get("modes", 16) != 16:
+    if settings.get("modes", case_default("modes")) != case_default("modes"):
         words.append(f"--modes {settings['modes']}")
     return " ".join(words + [f"--out {out}"])

@@ -38,6 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from master.errors import AefmuError
+from master.experiments.folder import RunFolder
+from master.files import read_json, write_json
 from master.signals.postprocess import RIPPLE_FRACTION
 
 log = logging.getLogger(__name__)
@@ -241,7 +243,7 @@ def lco(row: Row, config_path: Path, folder: Path) -> dict:
 def lco_result(folder: Path, summary: dict) -> dict:
     """The LCO numbers of a row from its ramp folder (the last speed point)."""
     point = summary["points"][-1]
-    points = json.loads((Path(folder) / "points.json").read_text())
+    points = RunFolder(folder).points()
     detail = points[-1]
     harmonics = detail.get("tip_vz_harmonics")
     return {"lco_amplitude": point.get("tip_vz_amplitude"),
@@ -258,7 +260,7 @@ def refresh_table(out: Path) -> None:
     path = Path(out) / "convergence.json"
     if not path.is_file():
         return
-    conv = json.loads(path.read_text())
+    conv = read_json(path)
     work = Path(out) / "convergence"
     for name, rows in studies().items():
         entries = {r.get("value"): r for r in conv.get(name, {}).get("rows", [])}
@@ -267,10 +269,10 @@ def refresh_table(out: Path) -> None:
             entry = entries.get(row.value)
             if entry is None or not row.lco or not cache_path.is_file():
                 continue
-            part = json.loads(cache_path.read_text()).get("lco")
+            part = read_json(cache_path).get("lco")
             if part is not None:
                 entry.update(part["result"])
-    path.write_text(json.dumps(conv, indent=1) + "\n")
+    write_json(path, conv)
 
 
 def reanalyse(out: Path) -> int:
@@ -282,7 +284,7 @@ def reanalyse(out: Path) -> int:
     work = Path(out) / "convergence"
     n = 0
     for cache_path in sorted((work / "rows").glob("*.json")):
-        cache = json.loads(cache_path.read_text())
+        cache = read_json(cache_path)
         folder = work / "lco" / (cache.get("lco") or {}).get("folder", cache_path.stem)
         if "lco" not in cache or not (folder / "history.npz").is_file():
             continue
@@ -290,7 +292,7 @@ def reanalyse(out: Path) -> int:
         result = lco_result(folder, reanalyse_ramp(folder))
         result["lco_wall_seconds"] = wall
         cache["lco"]["result"] = result
-        cache_path.write_text(json.dumps(cache, indent=1) + "\n")
+        write_json(cache_path, cache)
         n += 1
     return n
 
@@ -299,7 +301,7 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
     """The row's results; each part (linearised, LCO) comes from the row's cache in
     ``work/rows`` when its inputs are the same."""
     cache_path = work / "rows" / f"{row.key}.json"
-    cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+    cache = read_json(cache_path) if cache_path.is_file() else {}
     config_path = write_toml(row.overrides, work / "configs" / f"{row.key}.toml")
     wanted = {"flutter": {"overrides": row.overrides, "alpha_deg": row.alpha_deg,
                           "bc": row.bc, "theory": row.theory, "transfer": list(row.transfer),
@@ -316,7 +318,7 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
             shared = _shared_lco(work, inputs)      # the same LCO run made for another row
             if shared is not None:
                 cache["lco"] = shared
-                cache_path.write_text(json.dumps(cache, indent=1) + "\n")
+                write_json(cache_path, cache)
         if cache.get(part, {}).get("inputs") == inputs:
             result.update(cache[part]["result"])
             continue
@@ -333,8 +335,7 @@ def run_row(row: Row, work: Path, progress=sys.stderr) -> dict:
         cache[part] = {"inputs": inputs, "result": got}
         if part == "lco":
             cache[part]["folder"] = row.key
-        cache_path.parent.mkdir(parents=True, exist_ok=True)
-        cache_path.write_text(json.dumps(cache, indent=1) + "\n")
+        write_json(cache_path, cache)
         result.update(got)
     print(f"convergence: {row.study} = {row.value}: flutter "
           f"{_f(result.get('flutter_speed'))} m/s {_f(result.get('flutter_frequency_hz'))} Hz"
@@ -347,7 +348,7 @@ def _shared_lco(work: Path, inputs: dict) -> dict | None:
     """A cached LCO part with exactly these inputs in any row's cache (the LCO run does not
     depend on the row's flutter case), or None."""
     for path in sorted((work / "rows").glob("*.json")):
-        part = json.loads(path.read_text()).get("lco")
+        part = read_json(path).get("lco")
         if part and part.get("inputs") == inputs:
             return {"folder": path.stem} | part
     return None
@@ -399,7 +400,7 @@ def deformed_modes(out: Path, progress=sys.stderr) -> list[dict]:
                                           theory, n=6):
                 rows.append({"theory": theory, "bc": bc} | r)
     data = {"U": MECHANISM_SPEED, "rows": rows}
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    write_json(path, data)
     return rows
 
 
@@ -415,7 +416,7 @@ def run(out: Path, names=None, progress=sys.stderr) -> dict:
     out = Path(out)
     work = out / "convergence"
     path = out / "convergence.json"
-    conv = json.loads(path.read_text()) if path.is_file() else {}
+    conv = read_json(path) if path.is_file() else {}
     for name in names:
         if name == "deformed_modes":
             deformed_modes(out, progress)
@@ -428,7 +429,7 @@ def run(out: Path, names=None, progress=sys.stderr) -> dict:
                 log.exception("%s = %s failed", name, row.value)
                 rows.append({"value": row.value, "error": f"{type(err).__name__}: {err}"})
         conv[name] = {"parameter": PARAMETERS[name], "rows": rows, "note": NOTES[name]}
-        path.write_text(json.dumps(conv, indent=1) + "\n")
+        write_json(path, conv)
     return conv
 
 

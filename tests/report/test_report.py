@@ -18,8 +18,10 @@ import pytest
 
 from master.study import run as study
 from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
-from master.study.run import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
-                          run_study, select_cases, with_speeds)
+from master.study.executors import make_executor
+from master.study.grid import (CaseSpec, StudyError, case_grid, ramp_speeds, select_cases,
+                               with_speeds)
+from master.study.run import run_study
 
 from study_fakes import *  # noqa: F401,F403
 from study_fakes import THICKNESS, VERDICTS, _run, full_study  # noqa: F401

@@ -1,0 +1,167 @@
+"""``aefmu study``: the paper's study from the command line, and its report.
+
+    aefmu study [--cases NAME|GLOB ...] [--workers N] [--scheduler ADDRESS] [--out DIR]
+    aefmu study --report-only | --reanalyse | --convergence [STUDY ...]  [--out DIR]
+
+The command checks its arguments, claims ``--out`` (:class:`~master.study.lock.StudyLock`)
+for the whole command, runs the study (:func:`master.study.run.run_study`), the
+re-analysis (:mod:`master.study.reanalyse`) or the convergence studies
+(:mod:`master.study.sensitivity`), and then writes the report over every case in ``--out``
+(:func:`master.report.write_report`). The study itself knows nothing of the report (the
+report reads the study's grid: it sits above it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from master import inputs as arguments
+from master.errors import AefmuError
+from master.study.grid import (DOWN_CASES, DWELL, FLUTTER_SPEEDS, FLUTTER_SPEEDS_ABOVE_100,
+                               FLUTTER_SPEEDS_VK_FIXED, N_SPEEDS, SPAN, TOL, StudyError,
+                               case_default, case_grid, select_cases)
+from master.study.lock import StudyLock
+from master.study.run import StudyResult, run_study
+
+
+def write_study_report(out: Path, thickness: float | None, figures: bool = True) -> dict:
+    """The report over every case in ``out`` (README.md, the figures unless ``figures``
+    is false, results.json), the grid's cases in the grid's order; what it wrote."""
+    from master.report import write_report
+
+    return write_report(out, grid_names=[c.name for c in case_grid()], thickness=thickness,
+                        draw_figures=figures)
+
+
+def study_and_report(cases, out: Path, *, thickness: float | None = None,
+                     figures: bool = True, **options) -> StudyResult:
+    """:func:`~master.study.run.run_study` (``options`` are its keywords), then the report
+    over every case in ``out``, as ``aefmu study`` does; the result's ``report`` is what
+    the report wrote. An interrupted study writes no report."""
+    result = run_study(cases, out, **options)
+    result.report = write_study_report(out, thickness, figures)
+    return result
+
+
+# -- the command line -----------------------------------------------------------------------
+def _speed_grid_arg(text: str) -> str:
+    """A flutter-analysis speed grid, "A:B:S" or "U1,U2,...", m/s, checked; kept as text."""
+    arguments.speeds(text)
+    return text
+
+
+def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
+    """Register ``aefmu study`` on an argparse subparsers object."""
+    modes = case_default("modes")
+    p = subparsers.add_parser("study", parents=list(parents),
+                              help="the paper's study: every case, in parallel, resumable, "
+                                   "and the comparison report")
+    p.add_argument("--cases", nargs="+", default=None, metavar="NAME",
+                   help="case names or shell globs, e.g. 'corotational-*' (default: all; "
+                        "--list shows them)")
+    p.add_argument("--list", action="store_true", help="list the case names and exit")
+    p.add_argument("--workers", type=arguments.positive_int, default=None,
+                   help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask distributed cluster, e.g. tcp://host:8786")
+    p.add_argument("--out", type=Path, default=Path("docs/study"),
+                   help="output folder (default docs/study)")
+    p.add_argument("--config", type=Path, default=None,
+                   help="wing configuration TOML (default: the paper's wing)")
+    p.add_argument("--n-speeds", type=arguments.positive_int, default=N_SPEEDS,
+                   help=f"ramp speeds per case, over +-{SPAN * 100:.0f} %% of the onset "
+                        f"(default {N_SPEEDS})")
+    p.add_argument("--dwell", type=arguments.positive_float, default=DWELL, metavar="S",
+                   help=f"longest hold at one speed, s (default {DWELL:g})")
+    p.add_argument("--down", action="store_true",
+                   help=f"ramp every case back down too (LCO hysteresis; without it "
+                        f"{' and '.join(DOWN_CASES)} are)")
+    p.add_argument("--tol", type=arguments.tolerance, default=TOL,
+                   help=f"coupling tolerance of the ramps (default {TOL:g})")
+    p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
+                   help=f"speed grid of every linearised flutter analysis, m/s (default "
+                        f"{FLUTTER_SPEEDS}; {FLUTTER_SPEEDS_VK_FIXED} for von Kármán fixed; "
+                        f"{FLUTTER_SPEEDS_ABOVE_100} for the flutter-only cases)")
+    p.add_argument("--modes", type=arguments.positive_int, default=modes,
+                   help=f"deformed-state modes of the flutter analysis (default {modes})")
+    p.add_argument("--report-only", action="store_true",
+                   help="only regenerate the report from what --out holds")
+    p.add_argument("--reanalyse", action="store_true",
+                   help="recompute every finished case's and convergence run's summary "
+                        "from its recorded history with the current post-processing, then "
+                        "the report (nothing is simulated)")
+    p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
+                   help="run the convergence and sensitivity studies (default: all of "
+                        "structural_mesh vlm_mesh time_step time_step_lco wake_length "
+                        "spring_stiffness load_transfer study_resolution deformed_modes) "
+                        "into --out, "
+                        "then the report; cases are not run")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    """``aefmu study`` from parsed arguments; returns the exit status (1 when a case
+    failed)."""
+    config_path = None if args.config is None else str(args.config)
+    if args.n_speeds < 2:
+        raise StudyError(f"--n-speeds {args.n_speeds}: must be >= 2")
+    arguments.check_tolerance(args.tol, "--tol")
+    grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol,
+                     modes=args.modes)
+    if args.flutter_speeds:
+        grid = [dataclasses.replace(c, flutter_speeds=args.flutter_speeds) for c in grid]
+    if args.list:
+        for spec in grid:
+            print(f"{spec.name:40s} {spec.kind}")
+        return 0
+    selected = select_cases(grid, args.cases)
+    thickness = _thickness(config_path)
+    with StudyLock(args.out):
+        return _study_command(args, selected, thickness)
+
+
+def _study_command(args, selected, thickness) -> int:
+    """The body of ``aefmu study`` once the arguments are checked and --out is claimed."""
+    if args.reanalyse:
+        from master.study.reanalyse import reanalyse_study
+        reanalyse_study(args.out)
+        return _report(args.out, thickness)
+    if args.convergence is not None:
+        from master.study.sensitivity import run as run_convergence
+        from master.study.sensitivity import studies
+        unknown = [n for n in args.convergence if n not in studies()
+                   and n != "deformed_modes"]
+        if unknown:
+            raise StudyError(f"--convergence {', '.join(unknown)}: no such study; valid "
+                             f"names: {', '.join(studies())}, deformed_modes")
+        t0 = time.perf_counter()
+        run_convergence(args.out, args.convergence)
+        print(f"convergence studies: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        return _report(args.out, thickness)
+    if args.report_only:
+        return _report(args.out, thickness)
+    result = study_and_report(selected, args.out, thickness=thickness, workers=args.workers,
+                              scheduler=args.scheduler, n_speeds=args.n_speeds)
+    print(f"study: {len(result.ran)} run, {len(result.skipped)} kept, {len(result.errors)} "
+          f"failed in {result.wall_seconds:.0f} s", file=sys.stderr)
+    print(f"wrote {result.report['readme'] if result.report else args.out}")
+    return 1 if result.errors else 0
+
+
+def _report(out: Path, thickness: float | None) -> int:
+    written = write_study_report(out, thickness)
+    print(f"wrote {written['readme']}")
+    return 0
+
+
+def _thickness(config_path: str | None) -> float | None:
+    try:
+        from master.config import load_config
+        return float(load_config(config_path).material.thickness)
+    except AefmuError as err:
+        raise StudyError(f"--config {config_path}: {err}") from None

@@ -1,0 +1,55 @@
+"""``aefmu study`` (master/cli/study.py): its arguments, refused before anything runs, and
+the report it writes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from study_fakes import full_study  # noqa: F401  (a fixture)
+
+from master.cli import study as cli_study
+from master.study.grid import StudyError
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="aefmu")
+    sub = parser.add_subparsers(dest="command", required=True)
+    cli_study.add_parser(sub)
+    return parser
+
+
+def test_cli_refuses_bad_input_before_running(tmp_path, capsys):
+    parser = _parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["study", "--workers", "0"])
+    assert "must be an integer >= 1" in capsys.readouterr().err
+    args = parser.parse_args(["study", "--cases", "nope", "--out", str(tmp_path / "o")])
+    with pytest.raises(StudyError, match="no such case"):
+        args.func(args)
+    assert not (tmp_path / "o").exists()
+    for bad in ("10:5:1", "10:40:0", "a:b:c", "20,10", "-5,10"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["study", "--flutter-speeds", bad])
+    assert parser.parse_args(["study", "--flutter-speeds", "15:45:2.5"]).flutter_speeds == \
+        "15:45:2.5"
+    args = parser.parse_args(["study", "--list"])
+    assert args.func(args) == 0
+    assert "von_karman-fixed-a4" in capsys.readouterr().out
+    args = parser.parse_args(["study"])
+    assert args.out == Path("docs/study") and args.workers is None
+
+
+def test_cli_report_only_rewrites_the_report(full_study, tmp_path, capsys):  # noqa: F811
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    (out / "README.md").unlink()
+    (out / "results.json").unlink()
+    args = _parser().parse_args(["study", "--report-only", "--out", str(out)])
+    assert args.func(args) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {out / 'README.md'}"
+    assert json.loads((out / "results.json").read_text()) == \
+        json.loads((full_study[0] / "results.json").read_text())

@@ -1,0 +1,119 @@
+"""The study's grid (master/study/grid.py): its cases, their speeds about the onset, the
+order they run in, when a case folder holds a finished case, and the inputs recorded
+beside a case."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from study_fakes import _grid_named
+
+from master.study import grid as study_grid
+from master.study.grid import StudyError, case_grid, ramp_speeds, select_cases, with_speeds
+
+
+def test_grid_has_the_papers_cases():
+    names = [c.name for c in case_grid()]
+    expected = [f"corotational-{bc}-a{a}" for bc in ("fixed", "springs") for a in range(5)]
+    expected += [f"von_karman-springs-a{a}" for a in (0, 2, 4)]
+    expected += [f"von_karman-fixed-a{a}" for a in (1, 2)]
+    expected += ["von_karman-fixed-a3", "von_karman-fixed-a4"]
+    assert names == expected
+    assert [c.kind for c in case_grid()].count("flutter") == 2
+
+
+def test_the_alpha_4_fixed_ramp_holds_the_speeds_of_figs_18_to_20():
+    """Figs. 18-20 step 21 -> 28.5 m/s by 1.5 m/s at alpha = 4 deg, fixed: that ramp keeps
+    its flutter-derived speeds below 21 m/s and then holds the figures' six."""
+    grid = {c.name: c for c in case_grid()}
+    th = with_speeds(grid[study_grid.TIME_HISTORY_CASE], {"flutter_speed": 23.0})
+    assert (th.kind, th.alpha_deg, th.bc, th.theory) == ("ramp", 4.0, "fixed", "corotational")
+    assert th.speeds == (18.4, 19.93) + study_grid.TIME_HISTORY_SPEEDS
+    assert th.speeds[2:] == (21.0, 22.5, 24.0, 25.5, 27.0, 28.5)
+    assert "Figs. 18-20" in th.onset_source
+    other = with_speeds(grid["corotational-springs-a4"], {"flutter_speed": 23.0})
+    assert other.speeds == study_grid.ramp_speeds(23.0)
+
+
+def test_selection_by_name_and_glob_keeps_grid_order():
+    grid = case_grid()
+    chosen = select_cases(grid, ["von_karman-fixed-a2", "corotational-springs-*"])
+    assert [c.name for c in chosen] == [f"corotational-springs-a{a}" for a in range(5)] + \
+        ["von_karman-fixed-a2"]
+    assert select_cases(grid, []) == grid
+
+
+def test_unknown_case_is_refused_with_the_valid_names(tmp_path):
+    with pytest.raises(StudyError) as err:
+        select_cases(case_grid(), ["corotational-fixed-a2", "kirchhoff-*"])
+    text = str(err.value)
+    assert "kirchhoff-*" in text and "corotational-fixed-a2" not in text.split(";")[0]
+    assert all(c.name in text for c in case_grid())
+
+
+def test_ramp_speeds_span_twenty_percent_about_the_onset():
+    speeds = ramp_speeds(30.0)
+    assert len(speeds) == study_grid.N_SPEEDS == 7
+    assert speeds[0] == 24.0 and speeds[-1] == 36.0 and speeds[3] == 30.0
+    assert np.allclose(np.diff(speeds), 2.0)
+    spec = case_grid()[0]
+    assert with_speeds(spec, {"flutter_speed": 30.0}).speeds == speeds
+    # a weak branch crossing first does not move the ramp off the primary instability
+    weak_first = {"flutter_speed": 18.4, "primary": {"flutter_speed": 30.0}}
+    assert with_speeds(spec, weak_first).speeds == speeds
+    fallback = with_speeds(spec, {"flutter_speed": None})
+    assert fallback.speeds == ramp_speeds(study_grid.NOMINAL_ONSET)
+    assert "nominal" in fallback.onset_source
+    vk = _grid_named("von_karman-fixed-a2")[0]
+    assert with_speeds(vk, None).speeds == ramp_speeds(57.0)
+
+
+def test_the_dearest_ramps_start_first():
+    grid = {c.name: c for c in case_grid()}
+    flutter = {"flutter_speed": 23.0}
+    th = with_speeds(grid[study_grid.TIME_HISTORY_CASE], flutter)   # 18.4, 19.93, 21..28.5
+    down = with_speeds(grid["corotational-fixed-a0"], flutter)   # 7 up + 6 down
+    plain = with_speeds(grid["corotational-fixed-a1"], flutter)  # 7 up, 4 at or above 23
+    assert down.down and not plain.down
+    assert study_grid.expected_cost(plain, flutter) == 3 * 1.0 + 4 * 3.0
+    assert study_grid.expected_cost(down, flutter) == 15.0 + 3 * 1.0 + 3 * 3.0
+    assert study_grid.expected_cost(th, flutter) == 4 * 1.0 + 4 * 3.0
+    assert study_grid.expected_cost(plain, None) == 7.0              # no onset: all below
+
+
+def test_a_way_down_that_ended_at_rest_is_a_finished_case(tmp_path):
+    spec = dataclasses.replace(_grid_named("corotational-fixed-a0")[0],
+                               speeds=(20.0, 22.0, 24.0, 26.0), down=True)
+    schedule = [(u, "up") for u in spec.speeds] + [(24.0, "down"), (22.0, "down")]
+    summary = {"alpha_deg": 0.0, "bc": "fixed", "theory": "corotational",
+               "points": [{"U": u, "branch": b} for u, b in schedule]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+
+    def states(last):
+        points = [{"U": u, "branch": b, "state": "lco"} for u, b in schedule]
+        points[-1]["state"] = last
+        (tmp_path / "points.json").write_text(json.dumps(points))
+
+    states("damped")
+    assert study_grid.finished_summary(spec, tmp_path) == summary
+    states("decayed")
+    assert study_grid.finished_summary(spec, tmp_path) == summary
+    states("lco")                                  # stopped while still moving: not done
+    assert study_grid.finished_summary(spec, tmp_path) is None
+    (tmp_path / "points.json").unlink()
+    assert study_grid.finished_summary(spec, tmp_path) is None
+    up_only = dataclasses.replace(spec, down=False)
+    assert study_grid.finished_summary(up_only, tmp_path) is None        # down points extra
+    summary["points"] = summary["points"][:4]
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert study_grid.finished_summary(up_only, tmp_path) == summary
+    assert study_grid.finished_summary(spec, tmp_path) is None           # no way down at all
+
+
+def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
+    from master.experiments.ramp import RampOptions
+    assert study_grid.TRANSITION_S == RampOptions().transition_s
+    assert all(c.transition_s == study_grid.TRANSITION_S for c in case_grid())

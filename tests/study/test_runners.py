@@ -1,0 +1,60 @@
+"""The study's default tasks (master/study/runners.py): the ramp of a case, resumed or
+run afresh, and the wing built from the configuration the case carries."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+from study_fakes import Quiet, _grid_named, _run
+
+from master.study import runners
+from master.study.grid import CaseSpec, with_speeds
+
+
+def test_a_checkpoint_of_other_fmu_builds_is_run_afresh_not_resumed(tmp_path, monkeypatch):
+    from master.experiments import ramp as ramp_module
+    calls = []
+
+    class StandInRamp:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def run(self, resume=False, same_fmus=False):
+            calls.append((resume, same_fmus))
+            if resume:
+                raise ramp_module.CheckpointMismatch("saved by other FMU builds")
+            return {"fresh": True}
+
+    monkeypatch.setattr(ramp_module, "Ramp", StandInRamp)
+    spec = dataclasses.replace(with_speeds(_grid_named("corotational-fixed-a0")[0], None),
+                               resume=True)
+    (tmp_path / "run.json").write_text(json.dumps({"options": {"speeds": spec.speeds}}))
+    assert runners.run_ramp_case(spec, tmp_path) == {"fresh": True}
+    assert calls == [(True, True), (False, False)]
+    assert "not resumed: saved by other FMU builds; starting afresh" in \
+        (tmp_path / "progress.log").read_text()
+
+
+COARSE_TOML = "[structure]\nn_chord_elements = 8\n\n[aero]\nn_chord = 8\nn_span = 8\n"
+
+
+@pytest.mark.slow
+def test_real_ramp_runs_and_is_kept_on_a_rerun(tmp_path):
+    pytest.importorskip("fmpy")
+    config = tmp_path / "coarse.toml"
+    config.write_text(COARSE_TOML)
+    spec = CaseSpec("coarse-a0", "time_history", 0.0, "fixed", "corotational",
+                    speeds=(20.0, 24.0), config_path=str(config), dwell=0.05)
+    progress = Quiet()
+    first = _run([spec], tmp_path / "out", run_case=None, progress=progress)
+    assert not first.errors, first.errors
+    summary = first.cases["coarse-a0"]
+    assert [p["U"] for p in summary["points"]] == [20.0, 24.0]
+    assert summary["simulated_seconds"] >= 0.1 - 1e-9
+    case_dir = tmp_path / "out" / "cases" / "coarse-a0"
+    assert (case_dir / "checkpoint" / "meta.json").is_file()
+    assert (case_dir / "progress.log").read_text().strip()
+    again = _run([spec], tmp_path / "out", run_case=None)
+    assert again.ran == [] and again.skipped == ["coarse-a0"]
