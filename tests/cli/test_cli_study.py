@@ -53,3 +53,58 @@ def test_cli_report_only_rewrites_the_report(full_study, tmp_path, capsys):  # n
     assert capsys.readouterr().out.strip() == f"wrote {out / 'README.md'}"
     assert json.loads((out / "results.json").read_text()) == \
         json.loads((full_study[0] / "results.json").read_text())
+
+
+def test_cli_checks_the_tolerance_and_the_speed_count_before_running(tmp_path):
+    from master.errors import ConfigError
+    parser = _parser()
+    for option, value, error in (("tol", 2.0, ConfigError), ("n_speeds", 1, StudyError)):
+        args = parser.parse_args(["study", "--out", str(tmp_path / "o")])
+        setattr(args, option, value)             # as built by a caller, not by argparse
+        with pytest.raises(error, match=f"--{option.replace('_', '-')}"):
+            args.func(args)
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_defaults_are_the_studys():
+    from master.study import grid
+    args = _parser().parse_args(["study"])
+    assert (args.dwell, args.tol, args.n_speeds, args.modes) == (
+        grid.DWELL, grid.TOL, grid.N_SPEEDS, grid.case_default("modes"))
+
+
+def test_cli_convergence_runs_the_studies_then_the_report(full_study, tmp_path, capsys,  # noqa: F811
+                                                          monkeypatch):
+    from master.study import sensitivity
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    (out / "README.md").unlink()
+    calls = []
+    monkeypatch.setattr(sensitivity, "run", lambda where, names: calls.append((where, names)))
+    parser = _parser()
+    args = parser.parse_args(["study", "--convergence", "vlm_mesh", "--out", str(out)])
+    assert args.func(args) == 0
+    assert calls == [(out, ["vlm_mesh"])]
+    assert capsys.readouterr().out.strip() == f"wrote {out / 'README.md'}"
+    assert (out / "README.md").is_file()
+    args = parser.parse_args(["study", "--convergence", "nope", "--out", str(out)])
+    with pytest.raises(StudyError, match="--convergence nope: no such study"):
+        args.func(args)
+    assert calls == [(out, ["vlm_mesh"])]
+
+
+def test_cli_reanalyse_rewrites_the_report(full_study, tmp_path, capsys,  # noqa: F811
+                                           monkeypatch):
+    from master.experiments import ramp
+    out = tmp_path / "copy"
+    shutil.copytree(full_study[0], out)
+    (out / "README.md").unlink()
+    again = []
+    monkeypatch.setattr(ramp, "reanalyse", lambda folder: again.append(folder.name))
+    args = _parser().parse_args(["study", "--reanalyse", "--out", str(out)])
+    assert args.func(args) == 0
+    # the stand-in ramps record a history for the time-history case only
+    assert again == ["corotational-fixed-a4"]
+    captured = capsys.readouterr()
+    assert captured.out.strip() == f"wrote {out / 'README.md'}"
+    assert "study: 1 case(s) and 0 convergence run(s) re-analysed" in captured.err

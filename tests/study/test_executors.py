@@ -6,14 +6,20 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
-from study_fakes import _grid_named, _run, _without_out, blas_probe, fake_ramp, sleeper
+from study_fakes import (_grid_named, _run, _without_out, blas_probe, configured_flutter,
+                         configured_ramp, fake_ramp, sleeper)
 
 from master.study import executors
-from master.study.executors import make_executor
-from master.study.grid import StudyError
+from master.study.executors import make_executor, run_task
+from master.study.grid import StudyError, case_grid, select_cases
 
 
 @pytest.mark.parametrize("workers", [0, -2, 1.5, True])
@@ -112,3 +118,106 @@ def test_unreachable_scheduler_fails_fast_before_anything_runs(tmp_path):
     assert time.perf_counter() - t0 < 15
     assert "cannot reach" in str(err.value)
     assert not (tmp_path / "out").exists()
+
+
+# -- a real Dask cluster: scheduler and workers started as processes in another folder -------
+WORKTREE = Path(__file__).resolve().parents[2]
+WING_TOML = "[material]\nthickness = 1.7e-3\n"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(args, cwd, log):
+    """A ``dask`` command in its own process group (the nanny's workers are its children),
+    with this worktree's ``master`` and the tests' stand-ins importable."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(WORKTREE), str(WORKTREE / "tests")] + [p for p in
+                                                    [os.environ.get("PYTHONPATH")] if p]))
+    return subprocess.Popen([sys.executable, "-m", "dask", *args], cwd=cwd, env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _stop(process) -> None:
+    if process.poll() is not None:
+        return
+    for sig, wait in ((signal.SIGTERM, 15), (signal.SIGKILL, 5)):
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            process.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """``dask scheduler`` on a free port of 127.0.0.1 and ``dask worker --nworkers 2
+    --nthreads 1``, both started in ``tmp_path/elsewhere``; stopped whatever happens."""
+    distributed = pytest.importorskip("dask.distributed")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    processes = []
+    with open(elsewhere / "dask.log", "w") as log:
+        try:
+            processes.append(_start(["scheduler", "--host", "127.0.0.1", "--port",
+                                     address.rsplit(":", 1)[1], "--no-dashboard"],
+                                    elsewhere, log))
+            processes.append(_start(["worker", address, "--nworkers", "2", "--nthreads", "1",
+                                     "--no-dashboard"], elsewhere, log))
+            with distributed.Client(address, timeout=30, set_as_default=False) as client:
+                client.wait_for_workers(2, timeout=60)
+            yield address, elsewhere
+        finally:
+            for process in reversed(processes):
+                _stop(process)
+
+
+def test_a_dask_cluster_started_elsewhere_runs_a_study_of_a_relative_config(
+        dask_cluster, tmp_path, monkeypatch):
+    """The configuration and the output folder named relative to this process's folder:
+    the workers, started in another folder, get the configuration's text and the folder's
+    absolute path (issue 21, item 6: they used to fail on "cannot read configuration")."""
+    address, elsewhere = dask_cluster
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    Path("wing.toml").write_text(WING_TOML)
+    names = ["corotational-fixed-a1", "corotational-springs-a1"]
+    cases = select_cases(case_grid(config_path="wing.toml"), names)
+    t0 = time.perf_counter()
+    result = _run(cases, Path("out"), scheduler=address, workers=None,
+                  run_case=configured_ramp, run_flutter=configured_flutter)
+    assert not result.errors, result.errors
+    assert sorted(result.ran) == names
+    assert time.perf_counter() - t0 < 60
+    for key in ("corotational-fixed-a1", "corotational-springs-a1"):
+        assert result.flutter[key]["thickness"] == 1.7e-3          # the shipped wing
+    for name in names:
+        worker = json.loads((here / "out" / "cases" / name / "worker.json").read_text())
+        assert worker["thickness"] == 1.7e-3
+        assert Path(worker["cwd"]).resolve() == elsewhere.resolve()
+        assert Path(result.cases[name]["out"]) == (here / "out" / "cases" / name).resolve()
+        inputs = json.loads((here / "out" / "cases" / name / "inputs.json").read_text())
+        assert inputs["config_path"] == "wing.toml" and inputs["config"] == WING_TOML
+    assert json.loads((here / "out" / "results.json").read_text())["cases"]
+
+
+def test_a_ramp_task_on_a_worker_that_does_not_see_the_study_folder_fails_clearly(tmp_path):
+    """A worker without the output folder on a shared file system would write the case
+    into a folder of its own disk: the task refuses, naming what the cluster needs."""
+    spec = _grid_named("corotational-fixed-a0")[0]
+    case_dir = tmp_path / "cases" / spec.name
+    r = run_task("ramp", fake_ramp, spec, str(case_dir), str(tmp_path))
+    assert not r["ok"] and r["error"].startswith("StudyError: worker on ")
+    assert "shared with the machine that runs aefmu study" in r["error"]
+    assert not case_dir.exists()
+    r = run_task("flutter", lambda s: {"flutter_speed": None}, spec, None)   # no folder
+    assert r["ok"] and r["value"] == {"flutter_speed": None}

@@ -6,13 +6,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
-from study_fakes import _grid_named
+from study_fakes import Quiet, _grid_named
 
 from master.study import grid as study_grid
-from master.study.grid import StudyError, case_grid, ramp_speeds, select_cases, with_speeds
+from master.study.grid import (StudyError, case_default, case_grid, flutter_inputs,
+                               ramp_speeds, run_inputs, select_cases, spec_record,
+                               with_config_texts, with_speeds)
+from master.study.run import run_study
+
+COARSE_TOML = "[structure]\nn_chord_elements = 8\n\n[aero]\nn_chord = 8\nn_span = 8\n"
 
 
 def test_grid_has_the_papers_cases():
@@ -117,3 +124,80 @@ def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
     from master.experiments.ramp import RampOptions
     assert study_grid.TRANSITION_S == RampOptions().transition_s
     assert all(c.transition_s == study_grid.TRANSITION_S for c in case_grid())
+
+
+# -- the recorded inputs of the committed study ---------------------------------------------
+REPO = Path(__file__).resolve().parents[2]
+#: the committed studies and the --config each was run with
+COMMITTED = [("docs/study", None), ("docs/study/reduced_mesh", "configs/study_reduced.toml")]
+
+
+@pytest.mark.parametrize("folder, config_path", COMMITTED)
+def test_the_grids_inputs_are_those_recorded_by_the_committed_study(folder, config_path,
+                                                                   monkeypatch):
+    """``aefmu study`` keeps a case only where its inputs are those recorded beside it: the
+    default grid's (speeds from the committed spec.json, where the flutter analysis gave
+    them) must equal every committed inputs.json and flutter/*.inputs.json."""
+    monkeypatch.chdir(REPO)                       # --config was given relative to the root
+    out = Path(folder)
+    grid = with_config_texts(case_grid(config_path=config_path))
+    for spec in grid:
+        recorded = json.loads((out / "flutter" / f"{spec.flutter_key}.inputs.json").read_text())
+        assert flutter_inputs(spec) == recorded, spec.flutter_key
+        if spec.kind == "flutter":
+            continue
+        case_dir = out / "cases" / spec.name
+        speeds = tuple(json.loads((case_dir / "spec.json").read_text())["speeds"])
+        recorded = json.loads((case_dir / "inputs.json").read_text())
+        assert run_inputs(dataclasses.replace(spec, speeds=speeds)) == recorded, spec.name
+        # and the committed flutter summary centres the ramp on those speeds
+        flutter = json.loads((out / "flutter" / f"{spec.flutter_key}.json").read_text())
+        assert with_speeds(spec, flutter).speeds == speeds, spec.name
+
+
+def _never(*args):
+    raise AssertionError("a committed case or analysis was run again")
+
+
+@pytest.mark.parametrize("folder, config_path", COMMITTED)
+def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tmp_path,
+                                                        monkeypatch):
+    monkeypatch.chdir(REPO)
+    out = tmp_path / "study"
+    for part in ("cases", "flutter"):
+        shutil.copytree(Path(folder) / part, out / part)
+    grid = case_grid(config_path=config_path)
+    # a case whose last attempt failed (reduced_mesh: corotational-fixed-a4, at 28.5 m/s)
+    # is not finished: it is run again, and only it
+    failed = {c.name for c in grid if (out / "cases" / c.name / "error.json").is_file()}
+    progress = Quiet()
+    result = run_study(grid, out, workers=1, run_case=_never, run_flutter=_never,
+                       progress=progress)
+    assert sorted(result.ran) == sorted(failed) and set(result.errors) == failed
+    assert sorted(result.skipped) == sorted(c.name for c in grid if c.kind == "ramp"
+                                            and c.name not in failed)
+    assert sorted(result.flutter) == sorted({c.flutter_key for c in grid})
+    assert not [e for e in progress.lines if e[0] == "rerun"]
+    assert [e[1] for e in progress.lines if e[0] == "started"] == sorted(failed)
+
+
+def test_the_cases_carry_their_configurations_text(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("wing.toml").write_text(COARSE_TOML)
+    grid = with_config_texts(case_grid(config_path="wing.toml"))
+    assert {(c.config_path, c.config_text) for c in grid} == {("wing.toml", COARSE_TOML)}
+    assert with_config_texts(case_grid()) == case_grid()          # the paper's wing: none
+    spec = with_speeds(grid[0], None)
+    assert run_inputs(spec)["config"] == COARSE_TOML == flutter_inputs(spec)["config"]
+    assert "config_text" not in spec_record(spec) and "config_text" not in run_inputs(spec)
+    Path("wing.toml").write_text(COARSE_TOML + "# edited\n")   # read once, where it starts
+    assert run_inputs(spec)["config"] == COARSE_TOML
+    with pytest.raises(StudyError, match="--config missing.toml: cannot read"):
+        with_config_texts(case_grid(config_path="missing.toml"))
+
+
+def test_the_cli_defaults_are_the_cases():
+    assert case_default("modes") == case_grid()[0].modes
+    assert case_default("dwell") == study_grid.DWELL
+    from master.experiments.ramp import RampOptions
+    assert case_default("damped_zeta") == RampOptions().damped_zeta

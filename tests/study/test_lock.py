@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from study_fakes import _grid_named, _run
 
@@ -32,3 +34,18 @@ def test_a_lock_being_created_is_not_taken_for_a_stale_one(tmp_path):
     (tmp_path / lock.LOCK_NAME).write_text("")      # created, its pid not yet written
     with pytest.raises(StudyError, match="another aefmu study \\(starting\\)"):
         _run(_grid_named("corotational-fixed-a0"), tmp_path)
+
+
+def test_a_worker_sees_the_study_folder_by_its_lock(tmp_path):
+    with pytest.raises(StudyError, match="not visible here.*file system shared"):
+        lock.check_study_folder(tmp_path)
+    with lock.StudyLock(tmp_path):
+        lock.check_study_folder(tmp_path)
+        assert sorted(p.name for p in tmp_path.iterdir()) == [lock.LOCK_NAME]  # no probe
+        if os.geteuid() != 0:                    # root writes anywhere
+            tmp_path.chmod(0o500)
+            try:
+                with pytest.raises(StudyError, match="cannot write to the study folder"):
+                    lock.check_study_folder(tmp_path)
+            finally:
+                tmp_path.chmod(0o700)

@@ -58,3 +58,23 @@ def test_real_ramp_runs_and_is_kept_on_a_rerun(tmp_path):
     assert (case_dir / "progress.log").read_text().strip()
     again = _run([spec], tmp_path / "out", run_case=None)
     assert again.ran == [] and again.skipped == ["coarse-a0"]
+
+
+def test_the_wing_is_built_from_the_configuration_the_case_carries(tmp_path, monkeypatch):
+    from master.config import Config, load_config
+    from master.errors import ConfigError
+    from master.study.grid import with_config_texts
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "coarse.toml").write_text(COARSE_TOML)
+    plain = CaseSpec("coarse-a0", "ramp", 0.0, "fixed", "corotational")
+    spec = with_config_texts([dataclasses.replace(plain, config_path="coarse.toml")])[0]
+    expected = load_config("coarse.toml")
+    assert expected != Config()
+    (tmp_path / "coarse.toml").unlink()          # as on a worker in another folder
+    assert runners.case_config(spec) == expected
+    assert runners.case_config(plain) == Config()
+    with pytest.raises(ConfigError, match="coarse.toml: not valid TOML"):
+        runners.case_config(dataclasses.replace(spec, config_text="[structure\n"))
+    with pytest.raises(ConfigError, match="coarse.toml: .*unknown field"):
+        runners.case_config(dataclasses.replace(spec, config_text="[aero]\nn_cord = 8\n"))
