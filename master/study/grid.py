@@ -28,8 +28,8 @@ N_SPEEDS = 7
 SPAN = 0.2
 
 #: the longest hold at one speed, s: the LCO holds of the paper's wing settle in 0.6–1.4 s
-#: (the study's own default: longer than a quick look with ``aefmu ramp`` needs, shorter
-#: than the ramp's default, which is for any wing)
+#: (the study's own value, on purpose not the ramp's default ``RampOptions.dwell``: the
+#: committed cases were run with it, and a case run with another is rerun)
 DWELL = 1.5
 
 #: the coupling tolerance of the study's ramps: their onsets and LCO amplitudes are those

@@ -49,7 +49,7 @@ LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL = 4.0, 22.0, 26.0, 2.0
 #: cycle after 2 s); its runs are cheap, so they hold longer
 REDUCED_LCO_DWELL = 4.0
 FLUTTER_SPEEDS = "12:32:1"
-MODES = 16
+MODES = 16  # TODO(integrator): read the flutter default
 #: the load-transfer variants: (label, pressure scheme, load point, slope source)
 LOAD_TRANSFER = (
     ("conservative, over cells about the bound vortex (default)", "conservative", "cells",
