@@ -37,7 +37,7 @@ SUBCOMMANDS = (
     "master.fmi.build:add_parser",
     "master.cli.commands:add_parsers",
     "master.flutter.analysis:add_parser",
-    "master.study.run:add_parser",
+    "master.cli.study:add_parser",
 )
 
 

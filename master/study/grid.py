@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import fnmatch
 import math
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -273,7 +274,23 @@ def changed_inputs(case_dir: Path, inputs: dict) -> list[str]:
     recorded = read_json_or_none(Path(case_dir) / "inputs.json")
     if not isinstance(recorded, dict):
         return []
-    return sorted(k for k in set(recorded) | set(inputs) if recorded.get(k) != inputs.get(k))
+    return differing_inputs(recorded, inputs)
+
+
+def differing_inputs(recorded: dict, inputs: dict) -> list[str]:
+    """The names of the inputs whose values differ; a configuration's text counts as the
+    same where both parse to the same TOML (an edited comment does not rerun a case)."""
+    return sorted(k for k in set(recorded) | set(inputs)
+                  if not _same_input(k, recorded.get(k), inputs.get(k)))
+
+
+def _same_input(key: str, a, b) -> bool:
+    if key == "config" and isinstance(a, str) and isinstance(b, str) and a != b:
+        try:
+            return tomllib.loads(a) == tomllib.loads(b)
+        except tomllib.TOMLDecodeError:
+            return False
+    return a == b
 
 
 def finished_summary(spec: CaseSpec, case_dir: Path) -> dict | None:

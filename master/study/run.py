@@ -76,9 +76,10 @@ from typing import Callable
 
 from master.files import read_json_or_none, write_json
 from master.study.executors import make_executor, run_all, run_task
-from master.study.grid import (N_SPEEDS, CaseSpec, StudyError, changed_inputs, expected_cost,
-                               finished_summary, flutter_inputs, run_inputs, spec_record,
-                               with_config_texts, with_speeds)
+from master.study.grid import (N_SPEEDS, CaseSpec, StudyError, changed_inputs,
+                               differing_inputs, expected_cost, finished_summary,
+                               flutter_inputs, run_inputs, spec_record, with_config_texts,
+                               with_speeds)
 from master.study.lock import StudyLock
 from master.study.runners import run_flutter_analysis, run_ramp_case
 
@@ -200,7 +201,7 @@ def _flutter_phase(cases, out, executor, run_flutter, progress, result):
         cached = read_json_or_none(out / "flutter" / f"{key}.json")
         inputs = read_json_or_none(out / "flutter" / f"{key}.inputs.json")
         if isinstance(cached, dict) and "flutter_speed" in cached and \
-                inputs == flutter_inputs(spec):
+                isinstance(inputs, dict) and not differing_inputs(inputs, flutter_inputs(spec)):
             result.flutter[key] = cached
             progress.event("kept", f"flutter {key}", _onset_text(cached))
             continue

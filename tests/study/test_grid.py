@@ -14,7 +14,8 @@ import pytest
 from study_fakes import Quiet, _grid_named
 
 from master.study import grid as study_grid
-from master.study.grid import (StudyError, case_default, case_grid, flutter_inputs,
+from master.study.grid import (StudyError, case_default, case_grid, differing_inputs,
+                               flutter_inputs,
                                ramp_speeds, run_inputs, select_cases, spec_record,
                                with_config_texts, with_speeds)
 from master.study.run import run_study
@@ -143,13 +144,14 @@ def test_the_grids_inputs_are_those_recorded_by_the_committed_study(folder, conf
     grid = with_config_texts(case_grid(config_path=config_path))
     for spec in grid:
         recorded = json.loads((out / "flutter" / f"{spec.flutter_key}.inputs.json").read_text())
-        assert flutter_inputs(spec) == recorded, spec.flutter_key
+        assert differing_inputs(recorded, flutter_inputs(spec)) == [], spec.flutter_key
         if spec.kind == "flutter":
             continue
         case_dir = out / "cases" / spec.name
         speeds = tuple(json.loads((case_dir / "spec.json").read_text())["speeds"])
         recorded = json.loads((case_dir / "inputs.json").read_text())
-        assert run_inputs(dataclasses.replace(spec, speeds=speeds)) == recorded, spec.name
+        inputs = run_inputs(dataclasses.replace(spec, speeds=speeds))
+        assert differing_inputs(recorded, inputs) == [], spec.name
         # and the committed flutter summary centres the ramp on those speeds
         flutter = json.loads((out / "flutter" / f"{spec.flutter_key}.json").read_text())
         assert with_speeds(spec, flutter).speeds == speeds, spec.name
@@ -201,3 +203,12 @@ def test_the_cli_defaults_are_the_cases():
     assert case_default("dwell") == study_grid.DWELL
     from master.experiments.ramp import RampOptions
     assert case_default("damped_zeta") == RampOptions().damped_zeta
+
+
+def test_a_configuration_edited_only_in_its_comments_is_the_same_input():
+    from master.study.grid import differing_inputs
+    text = "# a wing\n[structure]\nn_chord_elements = 16\n"
+    assert differing_inputs({"config": text}, {"config": "# reworded\n" + text}) == []
+    assert differing_inputs({"config": text},
+                            {"config": text.replace("16", "17")}) == ["config"]
+    assert differing_inputs({"config": text}, {"config": "not [toml"}) == ["config"]
