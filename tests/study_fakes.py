@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from master.study import run as study
-from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
+from master.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
 from master.study.run import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
                           run_study, select_cases, with_speeds)
 

@@ -46,7 +46,7 @@ On disk, under ``--out`` (default ``docs/study``):
 ``study_runs.json``                  wall time and settings of every invocation
 ``convergence.json``                 optional, written by the convergence studies; copied
                                      into ``results.json`` and the report
-``README.md``, ``*.png``, ``results.json``  the report (:mod:`master.report.report`)
+``README.md``, ``*.png``, ``results.json``  the report (:mod:`master.report`)
 
 Resume: a case whose ``summary.json`` has a point for every entry of its schedule is kept
 and skipped; a case with ``checkpoint/meta.json`` resumes through ``Ramp.run(resume=True)``;
@@ -459,9 +459,9 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
             _record_run(out, result, executor, scheduler, completed,
                         _settings(cases, n_speeds))
         if report:
-            from master.report import report as report_module
+            from master.report import write_report
             grid = case_grid()
-            result.report = report_module.write_report(
+            result.report = write_report(
                 out, grid_names=[c.name for c in grid], thickness=thickness,
                 draw_figures=figures)
     finally:
@@ -721,7 +721,7 @@ def _study_command(args, grid, selected, thickness) -> int:
     if args.reanalyse:
         return reanalyse_study(args.out, grid, thickness)
     if args.convergence is not None:
-        from master.report.report import write_report
+        from master.report import write_report
         from master.study import run as run_convergence
         from master.study.sensitivity import studies
         unknown = [n for n in args.convergence if n not in studies()
@@ -737,7 +737,7 @@ def _study_command(args, grid, selected, thickness) -> int:
         print(f"wrote {written['readme']}")
         return 0
     if args.report_only:
-        from master.report.report import write_report
+        from master.report import write_report
         written = write_report(args.out, grid_names=[c.name for c in grid],
                                thickness=thickness)
         print(f"wrote {written['readme']}")
@@ -756,7 +756,7 @@ def reanalyse_study(out: Path, grid: list[CaseSpec], thickness: float | None) ->
     convergence table rebuilt from its cached rows; the report rewritten."""
     from master.study import sensitivity
     from master.experiments.ramp import reanalyse
-    from master.report.report import write_report
+    from master.report import write_report
 
     out = Path(out)
     done = []

@@ -23,7 +23,7 @@ from study_fakes import *  # noqa: F401,F403
 from study_fakes import Quiet, _grid_named, _run, _speeds, _without_out, full_study  # noqa: F401
 
 from master.study import run as study
-from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
+from master.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report
 from master.study.run import (CaseSpec, StudyError, case_grid, make_executor, ramp_speeds,
                           run_study, select_cases, with_speeds)
 
