@@ -59,19 +59,19 @@ def figures(out: Path, results: dict, thickness: float | None, history=None,
     th = next((c for c in results["cases"] if c["name"] == TIME_HISTORY_CASE), None)
     if th is not None and thickness is not None:
         columns, source = time_history(out) if history is None else history
-        history = tip_history(columns, from_speed=TIME_HISTORY_SPEEDS[0])
+        tip = tip_history(columns, from_speed=TIME_HISTORY_SPEEDS[0])
         stopped = "" if th.get("error") is None else \
-            f" — up to t = {history['t'][-1]:.2f} s, where the run stopped" \
-            if history is not None else ""
-        if history is None:
+            f" — up to t = {tip['t'][-1]:.2f} s, where the run stopped" \
+            if tip is not None else ""
+        if tip is None:
             problems.append(_missing_history(out, source, rerun))
         else:
             draw(f"Tip u_z/h, u_x/h, u_y/h against time, α = 4°, fixed, from "
-                 f"{TIME_HISTORY_SPEEDS[0]:g} m/s (t = {history['t'][0]:.2f} s of the "
+                 f"{TIME_HISTORY_SPEEDS[0]:g} m/s (t = {tip['t'][0]:.2f} s of the "
                  f"{TIME_HISTORY_CASE} ramp; Figs. 18–20)" + stopped,
-                 "time_history.png", plots.plot_tip_components, history["t"],
-                 history["tip_ux"], history["tip_uy"], history["tip_uz"], thickness,
-                 history["steps"])
+                 "time_history.png", plots.plot_tip_components, tip["t"],
+                 tip["tip_ux"], tip["tip_uy"], tip["tip_uz"], thickness,
+                 tip["steps"])
     return drawn, problems
 
 

@@ -48,6 +48,9 @@ def test_convergence_data_fills_its_section(full_study, tmp_path):
     assert f"primary onset {100 * (27.1 - 27.4) / 27.1:+.2f} %" in readme
     assert f"LCO amplitude {100 * (0.98 - 1.0) / 0.98:+.2f} %" in readme
     assert "alpha 4, fixed" in readme
+    # the sign of the change is said: the last row's value minus the one before, over the last
+    assert ("Change over the last two rows with a value, 100 × (last − the one before) / "
+            f"last: primary onset {100 * (27.1 - 27.4) / 27.1:+.2f} %") in readme
     assert readme.count("not computed.") == 7   # the other seven studies
 
 
