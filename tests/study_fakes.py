@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from master.cli.study import study_and_report
-from master.report.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report  # noqa: F401
+from master.report import FLUTTER_KEYS, RAMP_KEYS, claims, write_report  # noqa: F401
 from master.study import run as study  # noqa: F401
 from master.study.executors import make_executor  # noqa: F401
 from master.study.grid import (TIME_HISTORY_CASE, CaseSpec, StudyError, case_grid,  # noqa: F401
@@ -181,7 +181,7 @@ def _without_out(results: dict) -> dict:
 
 
 # -- the report ------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def full_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
     result = _run(case_grid(down=True), out, workers=1, figures=True)

@@ -48,7 +48,7 @@ On disk, under ``--out`` (default ``docs/study``):
 ``study_runs.json``                  wall time and settings of every invocation
 ``convergence.json``                 optional, written by the convergence studies; copied
                                      into ``results.json`` and the report
-``README.md``, ``*.png``, ``results.json``  the report (:mod:`master.report.report`),
+``README.md``, ``*.png``, ``results.json``  the report (:mod:`master.report`),
                                      written by the command (:mod:`master.cli.study`)
                                      after the study
 
