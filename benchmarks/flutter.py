@@ -55,7 +55,7 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from master.flutter import analysis as fl
+    from master.flutter import sweep as fl
     from master.inputs import parse_speeds
     from master.config import config_from_dict
 

@@ -98,7 +98,7 @@ FLUTTER_SUMMARY_VERSION = 2
 def run_flutter_analysis(spec: CaseSpec) -> dict:
     """``aefmu flutter --json`` for the case's α, root condition and theory."""
     from master.config import load_config
-    from master.flutter.analysis import flutter
+    from master.flutter.sweep import flutter
 
     config = load_config(spec.config_path)
     result = flutter(config, spec.alpha_deg, spec.bc, spec.theory, spec.flutter_speeds,

@@ -187,7 +187,7 @@ def point_load_matrix(iface, lattice, elements, where: str):
 def linearised(row: Row, config_path: Path, speeds: str = FLUTTER_SPEEDS) -> dict:
     """The row's linearised flutter analysis: primary and first crossings."""
     from master.config import load_config
-    from master.flutter.analysis import FlutterAnalysis
+    from master.flutter.sweep import FlutterAnalysis
 
     analysis = FlutterAnalysis(load_config(config_path), row.alpha_deg, row.bc, row.theory,
                                MODES)
@@ -386,7 +386,7 @@ def deformed_modes(out: Path, progress=sys.stderr) -> list[dict]:
     aeroelastic equilibrium (U = MECHANISM_SPEED, near the onset) against alpha, for every
     theory and root condition, on the paper's meshes; into ``out``/mechanism.json."""
     from master.config import ROOT_BCS, THEORIES, load_config
-    from master.flutter.analysis import deformed_frequencies
+    from master.flutter.sweep import deformed_frequencies
 
     path = Path(out) / "mechanism.json"
     config = load_config(None)

@@ -12,7 +12,7 @@ from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
 from master.signals import postprocess as pp
 from master.experiments.case import Case
 from master.coupling.engine import CouplingSettings
-from master.flutter.analysis import flutter
+from master.flutter.sweep import flutter
 from master.experiments.ramp import Ramp, RampOptions
 
 
