@@ -36,7 +36,7 @@ SUBCOMMANDS = (
     "master.cli.main:add_modes_parser",
     "master.fmi.build:add_parser",
     "master.cli.commands:add_parsers",
-    "master.flutter.analysis:add_parser",
+    "master.cli.flutter:add_parser",
     "master.cli.study:add_parser",
 )
 

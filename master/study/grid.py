@@ -216,7 +216,7 @@ def expected_cost(spec: CaseSpec, flutter: dict | None) -> float:
 
 def primary_onset(flutter: dict) -> tuple[float | None, float | None]:
     """(speed m/s, frequency Hz) of a flutter summary's primary instability (the branch
-    that becomes the most unstable, see :func:`master.flutter.analysis.primary_branch`); the first
+    that becomes the most unstable, see :func:`master.flutter.tracking.primary_branch`); the first
     crossing for a summary without one."""
     primary = flutter.get("primary")
     if isinstance(primary, dict) and primary.get("flutter_speed") is not None:

@@ -16,7 +16,7 @@ from the flutter analysis as every ramp's, and from 21 m/s on they are the figur
 (They used to be two ramps of the same wing, of seven and six speeds, 11 of whose 13 holds
 lay between 21 and 28.5 m/s.)
 
-Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter.analysis`) over
+Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
 ``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
 20 % below to 20 % above that onset, each held for at most ``DWELL`` (1.5 s), coupled to
 the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``: all

@@ -39,7 +39,7 @@ def case_config(spec: CaseSpec):
 
 def run_flutter_analysis(spec: CaseSpec) -> dict:
     """``aefmu flutter --json`` for the case's α, root condition and theory."""
-    from master.flutter.analysis import flutter
+    from master.flutter.sweep import flutter
 
     result = flutter(case_config(spec), spec.alpha_deg, spec.bc, spec.theory,
                      spec.flutter_speeds, spec.modes)

@@ -1,7 +1,7 @@
 """Convergence and sensitivity studies of the report (``aefmu study --convergence``).
 
 Each study varies one thing about the paper's wing and records, per value, the primary
-flutter onset of the linearised analysis (:mod:`master.flutter.analysis`; the branch that becomes
+flutter onset of the linearised analysis (:mod:`master.flutter`; the branch that becomes
 the most unstable, with the first crossing as well where a weaker branch crosses first)
 and, for some values, one LCO amplitude from a real coupled run of the FMUs (the tip
 velocity amplitude at ``LCO_SPEED`` = 26 m/s, alpha = 4 deg, ``fixed`` root, about 13 %
@@ -21,7 +21,7 @@ above the onset, reached from a hold at 22 m/s, see :func:`lco`):
 
 The flutter rows are at alpha = 0 (flat plate: the same for every theory and root
 condition) except where said. Results go to ``<out>/convergence.json`` in the shape
-:mod:`master.report.report` reads; each row is cached in ``<out>/convergence/rows/`` with its
+:mod:`master.report` reads; each row is cached in ``<out>/convergence/rows/`` with its
 inputs, so a re-run computes only what changed. The variant configurations are written as
 TOML files beside them (``<out>/convergence/configs/``), readable by every command.
 """
@@ -189,7 +189,7 @@ def point_load_matrix(iface, lattice, elements, where: str):
 def linearised(row: Row, config_path: Path, speeds: str = FLUTTER_SPEEDS) -> dict:
     """The row's linearised flutter analysis: primary and first crossings."""
     from master.config import load_config
-    from master.flutter.analysis import FlutterAnalysis
+    from master.flutter.sweep import FlutterAnalysis
 
     analysis = FlutterAnalysis(load_config(config_path), row.alpha_deg, row.bc, row.theory,
                                MODES)
@@ -387,7 +387,7 @@ def deformed_modes(out: Path, progress=sys.stderr) -> list[dict]:
     aeroelastic equilibrium (U = MECHANISM_SPEED, near the onset) against alpha, for every
     theory and root condition, on the paper's meshes; into ``out``/mechanism.json."""
     from master.config import ROOT_BCS, THEORIES, load_config
-    from master.flutter.analysis import deformed_frequencies
+    from master.flutter.sweep import deformed_frequencies
 
     path = Path(out) / "mechanism.json"
     config = load_config(None)
