@@ -72,18 +72,20 @@ def check_tolerance(tol, name: str = "tol") -> float:
 
 
 # -- argparse types ------------------------------------------------------------------------
+# Their messages are the rule alone: the command line's parser (master.cli.arguments.Parser)
+# shows them as "<option> <value as typed>: <rule>".
 
 def _number(text: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError("not a number") from None
 
 
 def positive_float(text: str) -> float:
     value = _number(text)
     if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
+        raise argparse.ArgumentTypeError("must be a finite number > 0")
     return value
 
 
@@ -91,7 +93,7 @@ def transition(text: str) -> float:
     """--transition: a duration in s, >= 0 (0: the speed steps at once)."""
     value = _number(text)
     if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a duration >= 0 s")
+        raise argparse.ArgumentTypeError("must be a duration >= 0 s")
     return value
 
 
@@ -99,16 +101,16 @@ def positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        raise argparse.ArgumentTypeError("not an integer") from None
     if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be an integer >= 1")
+        raise argparse.ArgumentTypeError("must be an integer >= 1")
     return value
 
 
 def tolerance(text: str) -> float:
     value = positive_float(text)
     if value >= 1:
-        raise argparse.ArgumentTypeError(f"{text} must lie in (0, 1)")
+        raise argparse.ArgumentTypeError("must lie in (0, 1)")
     return value
 
 
@@ -118,7 +120,7 @@ def damped_zeta(text: str) -> float | None:
     if value == 0:
         return None
     if not (math.isfinite(value) and 0 < value < 0.2):
-        raise argparse.ArgumentTypeError(f"{text} must lie in (0, 0.2), or be 0 (off)")
+        raise argparse.ArgumentTypeError("must lie in (0, 0.2), or be 0 (off)")
     return value
 
 

@@ -22,6 +22,7 @@ configuration give byte-identical FMUs.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import importlib.util
@@ -219,13 +220,17 @@ def _check_aero_interface(config: Config, nodes_xy: np.ndarray, elements, source
         raise ConfigError(f"{where}: {first_line}") from None
 
 
-def _prepare_out_dir(out_dir: Path) -> Path:
-    """Create the output folder (parents too) or say in one line why it cannot be."""
+def _prepare_out_dir(out_dir: Path, created: list[Path] | None = None) -> Path:
+    """Create the output folder (parents too) or say in one line why it cannot be;
+    the folders it creates are appended to ``created``, outermost first."""
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"output folder {str(out_dir)!r} exists and is not a folder; "
                           f"choose another --out")
+    missing = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
+        if created is not None:
+            created.extend(reversed(missing))
         probe = tempfile.NamedTemporaryFile(dir=out_dir, prefix=".aefmu_probe_")
         probe.close()
     except OSError as err:
@@ -441,46 +446,24 @@ def build_fmus(config: Config, out_dir: str | Path, interface_nodes_csv: str | P
 
     Everything the FMUs would refuse later is refused first, before any FMU is written:
     raises :class:`ConfigError` for an output folder that cannot be written, a bad CSV or
-    interface nodes the aero FMU would reject, and :class:`FmuError` if assembly fails.
+    interface nodes the aero FMU would reject (and removes the folders it created for
+    ``out_dir``), and :class:`FmuError` if assembly fails.
     """
-    out_dir = _prepare_out_dir(Path(out_dir))
+    created: list[Path] = []
+    out_dir = _prepare_out_dir(Path(out_dir), created)
     core_dirs = dict(core_dirs or {})
-    interface_xy = read_interface_nodes(interface_nodes_csv) if interface_nodes_csv else None
-    log.info("preparing the build data")
-    data = {"shell_structure": _shell_build_data(config),
-            "vlm_aero": _aero_build_data(config, interface_xy)}
+    try:
+        interface_xy = read_interface_nodes(interface_nodes_csv) if interface_nodes_csv else None
+        log.info("preparing the build data")
+        data = {"shell_structure": _shell_build_data(config),
+                "vlm_aero": _aero_build_data(config, interface_xy)}
+    except BaseException:
+        for folder in reversed(created):          # a refused build leaves no folder behind
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
     paths = {}
     for model_id in FMUS:
         log.info("building %s.fmu", model_id)
         paths[model_id] = build_fmu(model_id, data[model_id], out_dir, core_dirs.get(model_id))
     return paths
-
-
-# ----------------------------------------------------------------------------- command line
-
-
-def add_parser(subparsers, parents) -> None:
-    """Register ``aefmu build`` (see :mod:`master.cli.main`)."""
-    build = subparsers.add_parser(
-        "build", parents=parents, help="build shell_structure.fmu and vlm_aero.fmu",
-        description="Build shell_structure.fmu and vlm_aero.fmu from one wing "
-                    "configuration. The default folder build/ is also where pip puts its "
-                    "own build artefacts; use --out to choose another.")
-    build.add_argument("--config", type=Path, default=None,
-                       help="wing configuration TOML (default: the paper's wing)")
-    build.add_argument("--interface-nodes", type=Path, default=None,
-                       help="CSV of x, y structural node coordinates for the aero FMU "
-                            "(default: the shell mesh nodes)")
-    build.add_argument("--out", type=Path, default=Path("build"),
-                       help="output folder (default: build/)")
-    build.set_defaults(func=_cmd_build)
-
-
-def _cmd_build(args) -> int:
-    from master.config import load_config
-
-    config = load_config(args.config)
-    paths = build_fmus(config, args.out, interface_nodes_csv=args.interface_nodes)
-    for path in paths.values():
-        print(f"wrote {path}")
-    return 0

@@ -1,0 +1,88 @@
+"""``aefmu ramp``: the speed-ramp experiment, flutter onset and LCO (see
+:mod:`master.cli.coupled` for the options it shares with ``aefmu run``); also the resume
+of an interrupted ramp and the re-analysis of a finished one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from master.cli import arguments, coupled
+from master.cli.arguments import default, fmt
+from master.config import config_from_dict, load_config
+from master.coupling.engine import CouplingSettings
+from master.experiments.case import Case
+from master.experiments.ramp import Progress, Ramp, RampOptions, load_run_options, saved_options
+from master import inputs
+
+#: the command line's speeds: around the wing's flutter onset at 0 deg
+DEFAULT_SPEEDS = "20:24:2"
+
+
+def add_parser(subparsers, parents=()) -> None:
+    """Register ``aefmu ramp``."""
+    ramp = subparsers.add_parser("ramp", parents=list(parents),
+                                 help="speed-ramp experiment: flutter onset and LCO")
+    coupled.add_common(ramp, "ramp")
+    dwell, min_dwell = default(RampOptions, "dwell"), default(RampOptions, "min_dwell")
+    zeta, transition = default(RampOptions, "damped_zeta"), default(RampOptions, "transition_s")
+    ramp.add_argument("--speeds", type=inputs.speeds, default=inputs.parse_speeds(DEFAULT_SPEEDS),
+                      metavar="LIST|A:B:S",
+                      help=f"speeds in m/s, increasing: 20,22,24 or start:stop:step "
+                           f"(default {DEFAULT_SPEEDS}, around the wing's flutter onset at 0 deg)")
+    ramp.add_argument("--dwell", type=arguments.number, default=dwell, metavar="S",
+                      help=f"longest hold at one speed, s (default {fmt(dwell)})")
+    ramp.add_argument("--damped-zeta", type=arguments.number_or_off, default=zeta,
+                      metavar="ZETA",
+                      help=f"end a hold once every mode fitted on the tip deflection has at "
+                           f"least this damping ratio and the motion decays (default "
+                           f"{fmt(zeta)}; 0: hold until it decays below the floor or the "
+                           f"dwell ends)")
+    ramp.add_argument("--transition", type=arguments.number, default=transition, metavar="S",
+                      help=f"duration of each speed change, along a smooth profile, s "
+                           f"(default {fmt(transition)}; 0: a step, which at alpha != 0 sets "
+                           f"the plate's undamped ~300 Hz modes ringing); less than the "
+                           f"{fmt(min_dwell)} s before a hold's first verdict")
+    ramp.add_argument("--down", action="store_true",
+                      help="after the highest speed, ramp back down the same speeds")
+    ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                      help="continue an interrupted ramp from its output folder")
+    ramp.add_argument("--reanalyse", type=Path, default=None, metavar="DIR",
+                      help="recompute a ramp folder's summary from its recorded history "
+                           "with the current post-processing (nothing is simulated)")
+    ramp.set_defaults(func=cmd_ramp)
+
+
+def options_from(args) -> RampOptions:
+    """The ramp's options; the shortest hold is RampOptions' own, or the whole dwell."""
+    with arguments.options_named(args, coupled.FIELD_OPTIONS):
+        return RampOptions(speeds=args.speeds, down=args.down, dwell=args.dwell,
+                           min_dwell=min(default(RampOptions, "min_dwell"), args.dwell),
+                           disturbance_pa=args.disturbance, damped_zeta=args.damped_zeta,
+                           transition_s=args.transition, vtu=args.vtu)
+
+
+def cmd_ramp(args) -> int:
+    if args.reanalyse is not None:
+        from master.experiments.ramp import reanalyse
+        summary = reanalyse(args.reanalyse)
+        summary["out"] = str(args.reanalyse)
+        return coupled.report(summary, args, "ramp (re-analysed)")
+    if args.resume is not None:
+        saved = load_run_options(args.resume)
+        config = config_from_dict(saved["config"], f"{args.resume}/run.json")
+        case = Case(**saved["case"])
+        settings = dict(saved["settings"])
+        if settings.get("floors") is not None:
+            settings["floors"] = tuple(settings["floors"])
+        ramp = Ramp(config, case, saved_options(saved), CouplingSettings(**settings),
+                    args.resume, progress=Progress(),
+                    start_equilibrium=saved["start_equilibrium"])
+        return coupled.report(ramp.run(resume=True), args, "ramp")
+    case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
+        options_from(args)
+    config = load_config(args.config)
+    out = coupled.out_folder(args, "ramp")
+    ramp = Ramp(config, case, options, settings, out,
+                progress=Progress(total_sim_s=args.dwell * len(options.schedule())),
+                start_equilibrium=args.start == "static")
+    return coupled.report(ramp.run(), args, "ramp")
