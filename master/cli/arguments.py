@@ -194,6 +194,22 @@ def options_named(args, fields: Mapping[str, FieldOption]):
         raise ConfigError(f"{target.option} {shown(value)}: {rule}") from None
 
 
+@contextlib.contextmanager
+def naming(option: str, value):
+    """Name ``option`` in an error raised inside the block about its ``value`` (a file or
+    folder that is not what the option needs): ``--resume x: not a ramp output folder``."""
+    try:
+        yield
+    except (AefmuError, ValueError) as err:
+        message = " ".join(str(err).split())
+        if message.startswith("-"):
+            raise
+        text = str(value)
+        if not message.startswith(text):
+            message = f"{shown(text)}: {message}"
+        raise ConfigError(f"{option} {message}") from None
+
+
 def _value_of(args, option: str) -> str:
     value = getattr(args, option.lstrip("-").replace("-", "_"), None)
     if isinstance(value, tuple):
@@ -203,17 +219,17 @@ def _value_of(args, option: str) -> str:
 
 def name_the_path_option(message: str, args) -> str:
     """An error about a file or folder the user named with an option (``--config``,
-    ``--out``...) prefixed by that option: ``--config wing.toml: [aero] dt = ...``; a
-    message that already names an option is returned unchanged."""
-    if message.startswith("-"):
-        return message
+    ``--out``...) that does not say which option: ``cannot read configuration x.toml:
+    ...`` becomes ``--config x.toml: cannot read configuration x.toml: ...``. A message
+    that starts with the path (about the file's content: ``x.toml: [aero] dt = ...``, its
+    field and range) or already names the option is returned unchanged."""
     for option, (dest, text) in (getattr(args, TYPED, None) or {}).items():
         value = getattr(args, dest, None)
         if not isinstance(value, Path):
             continue
-        for spelling in dict.fromkeys((text, str(value))):
-            if message.startswith(f"{spelling}:") or message.startswith(f"{spelling} "):
-                return f"{option} {message}"
-        if text in message or str(value) in message:
+        spellings = tuple(dict.fromkeys((text, str(value))))
+        if message.startswith("-") or option in message or message.startswith(spellings):
+            return message
+        if any(spelling in message for spelling in spellings):
             return f"{option} {shown(text)}: {message}"
     return message

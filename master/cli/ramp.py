@@ -64,11 +64,13 @@ def options_from(args) -> RampOptions:
 def cmd_ramp(args) -> int:
     if args.reanalyse is not None:
         from master.experiments.ramp import reanalyse
-        summary = reanalyse(args.reanalyse)
+        with arguments.naming("--reanalyse", args.reanalyse):
+            summary = reanalyse(args.reanalyse)
         summary["out"] = str(args.reanalyse)
         return coupled.report(summary, args, "ramp (re-analysed)")
     if args.resume is not None:
-        saved = load_run_options(args.resume)
+        with arguments.naming("--resume", args.resume):
+            saved = load_run_options(args.resume)
         config = config_from_dict(saved["config"], f"{args.resume}/run.json")
         case = Case(**saved["case"])
         settings = dict(saved["settings"])

@@ -78,7 +78,7 @@ def test_legitimate_but_slow_mesh_says_so(tmp_path, capsys, monkeypatch):
     path.write_text("[structure]\nn_chord_elements = 15\n")
     assert cli.main(["modes", "--n", "1", "--config", str(path)]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith("WARNING master.cli.main: 136 nodes: the modes take")
+    assert len(err) == 1 and err[0].startswith("WARNING master.cli.modes: 136 nodes: the modes take")
 
 
 def test_help_has_no_restructuredtext(capsys):
