@@ -1,8 +1,7 @@
-"""Configuration loading and the ``aefmu modes`` command."""
+"""Configuration loading (the ``aefmu modes`` command: tests/cli/test_modes.py)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
@@ -44,27 +43,6 @@ def test_unreadable_and_malformed_files(tmp_path):
     bad.write_text("[wing\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(bad)
-
-
-def test_modes_json_is_one_object(capsys):
-    assert main(["modes", "--n", "4", "--json"]) == 0
-    out = capsys.readouterr().out
-    data = json.loads(out)
-    assert set(data) >= {"frequencies_hz", "n_nodes", "n_elements", "bc"}
-    assert (data["n_nodes"], data["n_elements"], data["bc"]) == (595, 561, "fixed")
-    f = data["frequencies_hz"]
-    assert len(f) == 4 and all(a < b for a, b in zip(f, f[1:]))
-    assert f[0] == pytest.approx(4.811, abs=0.01)
-    assert data["descriptions"][:2] == ["bending", "torsion"]
-
-
-def test_modes_text_and_bad_config_exit_status(tmp_path, capsys):
-    assert main(["modes", "--bc", "springs", "--n", "2"]) == 0
-    assert "springs" in capsys.readouterr().out
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[material]\nnu = 0.7\n")
-    assert main(["modes", "--config", str(bad)]) == 2
-    assert "nu" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------------------- issue 7 §4

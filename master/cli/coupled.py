@@ -55,7 +55,7 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
     """The options of the case, the coupling and the output of ``aefmu <what>``."""
     case = {name: default(Case, name) for name in ("alpha_deg", "bc", "theory")}
     coupling = {name: default(CouplingSettings, name)
-                for name in ("tol", "method", "criterion", "predictor", _MAX_SUBITERATIONS)}
+                for name in ("tol", "method", "criterion", "predictor", MAX_SUBITERATIONS)}
     parser.add_argument("--config", type=Path, default=None,
                         help="wing configuration TOML (default: the paper's wing)")
     parser.add_argument("--alpha", type=inputs.alpha, default=case["alpha_deg"],
@@ -79,12 +79,13 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
                              f"paper's) or 3, or Newmark-consistent u, v from an extrapolated "
                              f"acceleration (default {coupling['predictor']})")
     parser.add_argument("--max-subiterations", type=arguments.integer,
-                        default=coupling[_MAX_SUBITERATIONS],
+                        default=coupling[MAX_SUBITERATIONS],
                         help=f"subiterations before a step is rejected and halved (default "
-                             f"{coupling[_MAX_SUBITERATIONS]})")
+                             f"{coupling[MAX_SUBITERATIONS]})")
     parser.add_argument("--start", choices=START_CHOICES, default=START_CHOICES[0],
-                        help="start from the static aeroelastic equilibrium at the first "
-                             "speed, or from the undeformed wing at rest (default static)")
+                        help=f"start from the static aeroelastic equilibrium at the first "
+                             f"speed, or from the undeformed wing at rest (default "
+                             f"{START_CHOICES[0]})")
     disturbance = default(RampOptions, "disturbance_pa")
     pulse_ms = 1e3 * default(RampOptions, "disturbance_s")
     parser.add_argument("--disturbance", type=arguments.number, default=disturbance,
@@ -101,7 +102,7 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
 
 
 #: CouplingSettings' field of --max-subiterations (``max_iterations`` before its rename)
-_MAX_SUBITERATIONS = arguments.first_field(CouplingSettings, "max_subiterations",
+MAX_SUBITERATIONS = arguments.first_field(CouplingSettings, "max_subiterations",
                                            "max_iterations")
 
 
@@ -114,18 +115,23 @@ def settings_from(args) -> CouplingSettings:
     with arguments.options_named(args, FIELD_OPTIONS):
         return CouplingSettings(method=args.method, tol=args.tol, criterion=args.criterion,
                                 predictor=args.predictor,
-                                **{_MAX_SUBITERATIONS: args.max_subiterations})
+                                **{MAX_SUBITERATIONS: args.max_subiterations})
 
 
-def out_folder(args, what: str) -> Path:
-    """Create ``--out`` (default ``results/<what>-<timestamp>``): the last step before a
-    command runs, once every value is checked."""
+def out_path(args, what: str) -> Path:
+    """``--out``, by default ``results/<what>-<timestamp>``; refused if it is a file."""
     if args.out is not None:
         out = Path(args.out)
     else:
         out = Path("results") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
+    return out
+
+
+def create(out: Path) -> Path:
+    """Create the output folder: the last step before a command runs, once every value is
+    checked."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:

@@ -74,6 +74,9 @@ def cmd_ramp(args) -> int:
         config = config_from_dict(saved["config"], f"{args.resume}/run.json")
         case = Case(**saved["case"])
         settings = dict(saved["settings"])
+        if "max_iterations" in settings and coupled.MAX_SUBITERATIONS != "max_iterations":
+            # a run.json written before CouplingSettings.max_iterations was renamed
+            settings[coupled.MAX_SUBITERATIONS] = settings.pop("max_iterations")
         if settings.get("floors") is not None:
             settings["floors"] = tuple(settings["floors"])
         ramp = Ramp(config, case, saved_options(saved), CouplingSettings(**settings),
@@ -83,8 +86,10 @@ def cmd_ramp(args) -> int:
     case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
         options_from(args)
     config = load_config(args.config)
-    out = coupled.out_folder(args, "ramp")
-    ramp = Ramp(config, case, options, settings, out,
-                progress=Progress(total_sim_s=args.dwell * len(options.schedule())),
-                start_equilibrium=args.start == "static")
+    out = coupled.out_path(args, "ramp")
+    with arguments.options_named(args, coupled.FIELD_OPTIONS):
+        ramp = Ramp(config, case, options, settings, out,
+                    progress=Progress(total_sim_s=args.dwell * len(options.schedule())),
+                    start_equilibrium=args.start == "static")
+    coupled.create(out)
     return coupled.report(ramp.run(), args, "ramp")

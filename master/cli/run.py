@@ -39,7 +39,10 @@ def cmd_run(args) -> int:
     case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
         options_from(args)
     config = load_config(args.config)
-    out = coupled.out_folder(args, "run")
-    ramp = Ramp(config, case, options, settings, out, progress=Progress(total_sim_s=args.time),
-                start_equilibrium=args.start == "static")
+    out = coupled.out_path(args, "run")
+    with arguments.options_named(args, coupled.RUN_FIELD_OPTIONS):
+        ramp = Ramp(config, case, options, settings, out,
+                    progress=Progress(total_sim_s=args.time),
+                    start_equilibrium=args.start == "static")
+    coupled.create(out)
     return coupled.report(ramp.run(), args, "run")

@@ -235,7 +235,7 @@ def _prepare_out_dir(out_dir: Path, created: list[Path] | None = None) -> Path:
         probe.close()
     except OSError as err:
         raise ConfigError(f"output folder {str(out_dir)!r} cannot be written: "
-                          f"{err.strerror or err}") from None
+                          f"{err.strerror or err}; choose another --out") from None
     return out_dir
 
 

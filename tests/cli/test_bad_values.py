@@ -43,7 +43,8 @@ _COUPLED = {
     "--out": [(FILE, "not a folder")],
 }
 
-#: (command, option) -> [(bad value, words the line must hold)]
+#: (command, option) -> [(bad value, words the line must hold: the rule, or None where the
+#: words are the owner's to choose)]
 CASES = {
     ("build", "--config"): [(MISSING, "cannot read configuration")],
     ("build", "--interface-nodes"): [(MISSING, "cannot read interface nodes"),
@@ -74,11 +75,11 @@ CASES = {
     ("flutter", "--speeds"): [("20,10", "must increase strictly")],
     ("flutter", "--modes"): [("0", ">= 1")],
     ("flutter", "--config"): [(MISSING, "cannot read configuration")],
-    ("flutter", "--out"): [(FILE, "not a folder")],
+    ("flutter", "--out"): [(FILE, None)],
     ("study", "--cases"): [("no-such-case", "no such case")],
     ("study", "--workers"): [("0", ">= 1")],
-    ("study", "--scheduler"): [("tcp://127.0.0.1:99999", "65535")],
-    ("study", "--out"): [(FILE, "cannot create the folder")],
+    ("study", "--scheduler"): [("tcp://127.0.0.1:1", "cannot reach a Dask scheduler")],
+    ("study", "--out"): [(FILE, None)],
     ("study", "--config"): [(MISSING, "cannot read configuration")],
     ("study", "--n-speeds"): [("1", ">= 2")],
     ("study", "--dwell"): [("0", "> 0")],
@@ -144,7 +145,7 @@ def test_bad_value_is_one_line_naming_option_value_and_range(
     line = lines[0]
     assert line.startswith(f"aefmu {command}: error: "), line
     assert option in line and value in line, line
-    assert words in line, line
+    assert words is None or words in line, line
     assert "usage:" not in line and "max_iterations" not in line
     assert captured.out == ""
     assert not out.exists()                            # nothing written

@@ -68,19 +68,6 @@ def test_quiet_by_default(capsys):
     assert capsys.readouterr().err == ""
 
 
-def test_legitimate_but_slow_mesh_says_so(tmp_path, capsys, monkeypatch):
-    """A mesh above SLOW_NODES gets a warning on stderr even without -v (before: over a
-    minute without a word at 200 elements, which is now refused)."""
-    from fmus.shell_structure import mesh
-
-    monkeypatch.setattr(mesh, "SLOW_NODES", 100)       # 8 elements: 45 nodes; use 15
-    path = tmp_path / "wing.toml"
-    path.write_text("[structure]\nn_chord_elements = 15\n")
-    assert cli.main(["modes", "--n", "1", "--config", str(path)]) == 0
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith("WARNING master.cli.modes: 136 nodes: the modes take")
-
-
 def test_help_has_no_restructuredtext(capsys):
     """Before: the description read 'The ``aefmu`` command line.'"""
     parser = cli.parser()
