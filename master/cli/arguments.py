@@ -87,9 +87,13 @@ class Parser(argparse.ArgumentParser):
         setattr(namespace, TYPED, typed)
         return namespace, rest
 
+    def _get_values(self, action, arg_strings):
+        # called for what the user typed only (a string default goes to _get_value)
+        if action.option_strings and arg_strings:
+            self._typed[option_name(action)] = (action.dest, " ".join(arg_strings))
+        return super()._get_values(action, arg_strings)
+
     def _get_value(self, action, arg_string):
-        if action.option_strings:
-            self._typed[option_name(action)] = (action.dest, arg_string)
         type_func = self._registry_get("type", action.type, action.type)
         if not callable(type_func):
             return super()._get_value(action, arg_string)
