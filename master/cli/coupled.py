@@ -41,7 +41,8 @@ FIELD_OPTIONS = {
     "disturbance_pa": FieldOption("--disturbance"),
     "speeds": FieldOption("--speeds"), "dwell": FieldOption("--dwell"),
     "damped_zeta": FieldOption("--damped-zeta", (("be None (off)", "be 0 (off)"),)),
-    "transition_s": FieldOption("--transition"),
+    "transition_s": FieldOption("--transition", (
+        ("min_dwell = ", "the time before a hold's first verdict = "),)),
 }
 #: ``aefmu run`` holds one speed, --U, for --time
 RUN_FIELD_OPTIONS = FIELD_OPTIONS | {"speeds": FieldOption("--U"),
