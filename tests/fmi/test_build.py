@@ -153,8 +153,6 @@ def test_interface_csv_formats(tmp_path):
 
 
 def test_build_fmus_with_csv(tmp_path):
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     from master.fmi.build import build_fmus
     xs, ys = np.meshgrid(np.linspace(0.0, 0.381, 7), np.linspace(0.0, 0.381, 7))
     keep = xs >= ys
@@ -200,8 +198,6 @@ def _moved(xy, dx):
 def test_build_refuses_exactly_what_the_aero_fmu_refuses(label, xy):
     """The build runs the FMU's own interface set-up (Interface.for_lattice on the
     configured lattice), so it refuses a node cloud if and only if the FMU would."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     from fmus.vlm_aero import Interface, VlmError, VortexLattice
     from master.fmi.build import _aero_build_data
 
@@ -226,8 +222,6 @@ def test_build_refuses_exactly_what_the_aero_fmu_refuses(label, xy):
 
 def test_build_refuses_nodes_far_outside_before_writing(tmp_path, capsys):
     """Before: a CSV in millimetres built, and the aero FMU failed when it initialised."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     import time
 
     from master.fmi.build import build_fmus
@@ -252,8 +246,6 @@ def test_lattice_below_two_by_two_fails_in_the_core_and_is_refused_by_the_config
     """One panel along the chord or the span leaves the pressure points collinear: the
     aero FMU's interface set-up fails (a QhullError at initialisation, before). The
     config refuses it now, naming the field and the minimum."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     from scipy.spatial import QhullError
 
     from fmus.vlm_aero import VlmError, VortexLattice
@@ -272,8 +264,6 @@ def test_lattice_below_two_by_two_fails_in_the_core_and_is_refused_by_the_config
 def test_smallest_allowed_lattice_runs_in_fmpy(tmp_path):
     """2 x 2 is the real minimum: its FMU initialises, steps and gives finite pressure
     with the lift of a positive angle of attack."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     import dataclasses
 
     from fmpy import simulate_fmu
@@ -295,8 +285,6 @@ def test_smallest_allowed_lattice_runs_in_fmpy(tmp_path):
 
 def test_aero_build_file_starts_at_a_speed_of_the_papers_range():
     """Before: U_inf started at 0, so the aero FMU's default experiment did nothing."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     from master.fmi.build import _aero_build_data
 
     assert _aero_build_data(TEST_CONFIG, None)["defaults"]["U_inf"] == 25.0
@@ -332,8 +320,6 @@ def test_build_out_that_cannot_be_a_folder_is_one_line(out, capsys):
 ])
 def test_planform_check_alone_gives_the_fmus_refusal(monkeypatch, label, xy):
     """Above SLOW_NODES the build runs only the planform check: same verdict and words."""
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     import master.fmi.build as build
     from fmus.vlm_aero import Interface, VlmError
     from master.models import vortex_lattice
@@ -347,8 +333,6 @@ def test_planform_check_alone_gives_the_fmus_refusal(monkeypatch, label, xy):
 
 
 def test_interface_cloud_above_the_node_limit_is_refused():
-    if not aero_core_available():
-        pytest.skip("the vortex-lattice core is not available yet")
     from fmus.shell_structure.mesh import MAX_NODES
     from master.fmi.build import _aero_build_data
 
