@@ -9,8 +9,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmu_fixtures import (TEST_CONFIG, aero_fmu, shell_fmu, standin_shell,  # noqa: F401
-                          aero_core_available)
+from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu, standin_shell  # noqa: F401
 from master.fmi.build import (_shell_build_data, build_fmu, fix_pythonfmu_binary,
                           read_interface_nodes)
 from master.errors import ConfigError
