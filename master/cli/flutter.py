@@ -20,6 +20,7 @@ import numpy as np
 
 from master import inputs as arguments
 from master.config import ROOT_BCS, THEORIES, load_config
+from master.errors import ConfigError
 from master.files import write_json
 from master.flutter.sweep import DEFAULT_MODES, DEFAULT_SPEEDS, FlutterResult, flutter
 
@@ -48,6 +49,8 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``aefmu flutter`` from parsed arguments; returns the exit status."""
+    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ConfigError(f"--out {args.out}: exists and is not a folder")
     config = load_config(getattr(args, "config", None))
     alpha = 0.0 if args.alpha is None else args.alpha
     speeds = DEFAULT_SPEEDS if args.speeds is None else args.speeds

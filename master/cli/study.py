@@ -24,6 +24,7 @@ from master.errors import AefmuError
 from master.study.grid import (DOWN_CASES, DWELL, FLUTTER_SPEEDS, FLUTTER_SPEEDS_ABOVE_100,
                                FLUTTER_SPEEDS_VK_FIXED, N_SPEEDS, SPAN, TOL, StudyError,
                                case_default, case_grid, select_cases)
+from master.study.executors import make_executor
 from master.study.lock import StudyLock
 from master.study.run import StudyResult, run_study
 
@@ -121,11 +122,36 @@ def run(args) -> int:
         return 0
     selected = select_cases(grid, args.cases)
     thickness = _thickness(config_path)
-    with StudyLock(args.out):
-        return _study_command(args, selected, thickness)
+    _check_convergence(args.convergence)
+    if args.out.exists() and not args.out.is_dir():
+        raise StudyError(f"--out {args.out}: exists and is not a folder")
+    # the workers (and a scheduler's address) are checked before --out is claimed
+    runs_cases = not (args.reanalyse or args.report_only or args.convergence is not None)
+    executor = make_executor(args.workers, args.scheduler) if runs_cases else None
+    interrupted = False
+    try:
+        with StudyLock(args.out):
+            return _study_command(args, selected, thickness, executor)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        if executor is not None:
+            executor.close(interrupted=interrupted)
 
 
-def _study_command(args, selected, thickness) -> int:
+def _check_convergence(names) -> None:
+    """``--convergence`` names only studies that exist."""
+    if not names:
+        return
+    from master.study.sensitivity import studies
+    unknown = [n for n in names if n not in studies() and n != "deformed_modes"]
+    if unknown:
+        raise StudyError(f"--convergence {', '.join(unknown)}: no such study; valid "
+                         f"names: {', '.join(studies())}, deformed_modes")
+
+
+def _study_command(args, selected, thickness, executor) -> int:
     """The body of ``aefmu study`` once the arguments are checked and --out is claimed."""
     if args.reanalyse:
         from master.study.reanalyse import reanalyse_study
@@ -133,20 +159,14 @@ def _study_command(args, selected, thickness) -> int:
         return _report(args.out, thickness)
     if args.convergence is not None:
         from master.study.sensitivity import run as run_convergence
-        from master.study.sensitivity import studies
-        unknown = [n for n in args.convergence if n not in studies()
-                   and n != "deformed_modes"]
-        if unknown:
-            raise StudyError(f"--convergence {', '.join(unknown)}: no such study; valid "
-                             f"names: {', '.join(studies())}, deformed_modes")
         t0 = time.perf_counter()
         run_convergence(args.out, args.convergence)
         print(f"convergence studies: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         return _report(args.out, thickness)
     if args.report_only:
         return _report(args.out, thickness)
-    result = study_and_report(selected, args.out, thickness=thickness, workers=args.workers,
-                              scheduler=args.scheduler, n_speeds=args.n_speeds)
+    result = study_and_report(selected, args.out, thickness=thickness, scheduler=args.scheduler,
+                              n_speeds=args.n_speeds, executor=executor)
     print(f"study: {len(result.ran)} run, {len(result.skipped)} kept, {len(result.errors)} "
           f"failed in {result.wall_seconds:.0f} s", file=sys.stderr)
     print(f"wrote {result.report['readme'] if result.report else args.out}")
