@@ -7,8 +7,9 @@ drilling stiffness, lumped mass; Newmark-Newton dynamics as a pure step function
 
 from .errors import ConvergenceError, ShellError, ShellInputError
 from .mesh import Mesh, delta_wing_mesh, rectangle_mesh
-from .model import (THEORIES, ShellModel, ShellState, StepInfo, pseudo_acceleration,
-                    state_from_arrays, state_to_arrays)
+from .model import THEORIES, ShellModel
+from .state import (ShellState, StepInfo, pseudo_acceleration, state_from_arrays,
+                    state_to_arrays)
 from .presets import ROOT_BCS, apply_root_bc, delta_wing_model
 
 __all__ = [

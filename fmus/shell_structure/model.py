@@ -5,7 +5,9 @@
 - :meth:`ShellModel.step` one time step with Newton-Raphson, a pure function of a
   :class:`ShellState`: Newmark's constant average acceleration (``rho_infinity = 1``, the
   default) or the generalized-alpha method with numerical damping of the high frequencies
-  (``rho_infinity < 1``).
+  (``rho_infinity < 1``). The step itself lives in :mod:`.time_integration`, the LU
+  factors of its iteration matrices and their reuse in :mod:`.linear_solve`, the state
+  and its serialisation in :mod:`.state`.
 
 Global dofs are node-major [ux, uy, uz, rx, ry, rz]. For the corotational theory the
 rotational part of a displacement is the rotation vector of the finite nodal rotation; for
@@ -14,27 +16,24 @@ rotational part of a displacement is the rotation vector of the finite nodal rot
 
 from __future__ import annotations
 
-import logging
-from collections import OrderedDict
-from dataclasses import dataclass, replace
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import corotational as cr
-from . import theories
+from . import theories, time_integration
 from .assembly import DOF_NAMES, ReducedAssembler
 from .compiled_tangent import prepare_compiled_tangent
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
+from .linear_solve import FactorCache
+from .linear_solve import factorize  # noqa: F401 (imported from here by master.flutter, benchmarks)
 from .loads import (prepare_compiled_pressure, pressure_forces, reference_pressure_forces,
                     reference_pressure_matrix)
 from .parameters import parameter_error
 from .rotations import rotation_matrix, rotation_vector
+from .state import ShellState
 from .von_karman import VonKarmanElements
-
-log = logging.getLogger(__name__)
 
 THEORIES = ("corotational", "von_karman", "linear")
 #: strain measure of the corotational local element: linear (small deformational
@@ -42,260 +41,9 @@ THEORIES = ("corotational", "von_karman", "linear")
 LOCAL_STRAINS = ("linear", "von_karman")
 
 
-@dataclass(frozen=True)
-class ShellState:
-    """Everything a time step needs; a copy is an exact checkpoint.
-
-    u, v, a: (n_nodes, 6) displacement (rotation vector for rotations), velocity (angular
-    velocity, spatial) and acceleration. ``tangent_*`` record the configuration at which the
-    iteration matrix of the modified Newton method was formed, so a restored state reuses
-    (or rebuilds) exactly the same matrix and repeats a step bit for bit.
-    """
-
-    t: float
-    u: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    tangent_u: np.ndarray
-    tangent_v: np.ndarray
-    tangent_p: np.ndarray
-    tangent_dt: float = 0.0          # 0: no iteration matrix yet
-    #: the generalized-alpha pseudo-acceleration (n_nodes, 6); None where it equals ``a``
-    #: (Newmark's average acceleration, rho_infinity = 1, and every initial state)
-    a_hat: np.ndarray | None = None
-
-
 #: corrections below this many times eps times the element size are round-off
 #: (:meth:`ShellModel._small_correction`)
 ROUND_OFF_CORRECTION = 16.0
-
-STATE_FIELDS = ("t", "u", "v", "a", "tangent_u", "tangent_v", "tangent_p", "tangent_dt")
-
-
-def state_to_arrays(state: ShellState) -> dict[str, np.ndarray]:
-    """Flat dict of numpy arrays (for np.savez without pickle); ``a_hat`` is ``a`` where
-    unset, so that every state has the same entries."""
-    arrays = {name: np.array(getattr(state, name), dtype=float) for name in STATE_FIELDS}
-    arrays["a_hat"] = np.array(pseudo_acceleration(state), dtype=float)
-    return arrays
-
-
-def pseudo_acceleration(state: ShellState) -> np.ndarray:
-    """The state's generalized-alpha pseudo-acceleration (its acceleration where unset)."""
-    return state.a if state.a_hat is None else state.a_hat
-
-
-def state_from_arrays(arrays, n_nodes: int | None = None) -> ShellState:
-    """Inverse of :func:`state_to_arrays`, with shape checks (a state saved before
-    ``a_hat`` existed, without it, is Newmark's, whose pseudo-acceleration is ``a``)."""
-    missing = [k for k in STATE_FIELDS if k not in arrays]
-    if missing:
-        raise ShellInputError(f"shell state lacks {', '.join(missing)}")
-    values = {k: np.array(arrays[k], dtype=float) for k in STATE_FIELDS}
-    n = values["u"].shape[0] if n_nodes is None else n_nodes
-    for k in ("u", "v", "a", "tangent_u", "tangent_v"):
-        if values[k].shape != (n, 6):
-            raise ShellInputError(f"shell state field {k} has shape {values[k].shape}, "
-                                  f"expected ({n}, 6)")
-    if values["tangent_p"].shape != (n,):
-        raise ShellInputError(f"shell state field tangent_p has shape "
-                              f"{values['tangent_p'].shape}, expected ({n},)")
-    for k in ("t", "tangent_dt"):
-        if values[k].shape != ():
-            raise ShellInputError(f"shell state field {k} must be a scalar")
-        values[k] = float(values[k])
-    if "a_hat" in arrays:
-        values["a_hat"] = np.array(arrays["a_hat"], dtype=float)
-        if values["a_hat"].shape != (n, 6):
-            raise ShellInputError(f"shell state field a_hat has shape "
-                                  f"{values['a_hat'].shape}, expected ({n}, 6)")
-    for k, val in values.items():
-        if not np.all(np.isfinite(val)):
-            raise ShellInputError(f"shell state field {k} holds NaN or infinity")
-    return ShellState(**values)
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    newton_iterations: int
-    converged: bool
-    residual: float                 # relative residual at the last evaluation: the final
-                                    # iterate's, or where a negligible correction ended the
-                                    # iteration, the iterate's before that correction
-    refactorizations: int
-
-
-class _SinglePrecisionLU:
-    """A float32 SuperLU factor that solves float64 right-hand sides (n,) -> (n,); with
-    ``order`` the factor is of the symmetrically permuted K[order][:, order]."""
-
-    def __init__(self, lu, order: np.ndarray | None = None):
-        self.lu, self.order = lu, order
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        if self.order is None:
-            return self.lu.solve(rhs.astype(np.float32)).astype(np.float64)
-        x = np.empty(len(rhs))
-        x[self.order] = self.lu.solve(rhs[self.order].astype(np.float32))
-        return x
-
-
-class _PatternOrdering:
-    """The fill-reducing ordering of one sparsity pattern, found once.
-
-    SuperLU computes its minimum-degree ordering on A + A^T at every factorization: about
-    a sixth of the 12 ms a float32 factor of the paper's wing takes. The iteration matrix
-    keeps one pattern for the whole run, so the ordering SuperLU chose the first time is
-    kept, K is permuted with it (a gather of its data through a precomputed index) and
-    factored in its natural order: the same fill, 2 ms less per factorization.
-    """
-
-    def __init__(self, K: sp.csc_matrix, lu) -> None:
-        n = K.shape[0]
-        self.order = np.argsort(lu.perm_c)
-        # where each entry of the permuted matrix comes from in K.data
-        tagged = sp.csc_matrix((np.arange(1, K.nnz + 1, dtype=np.float64), K.indices,
-                                K.indptr), shape=(n, n))
-        permuted = tagged[self.order][:, self.order].tocsc()
-        permuted.sort_indices()
-        self.indices, self.indptr = permuted.indices, permuted.indptr
-        self.source = permuted.data.astype(np.int64) - 1
-
-    def permute(self, K: sp.csc_matrix) -> sp.csc_matrix:
-        n = K.shape[0]
-        return sp.csc_matrix((K.data[self.source].astype(np.float32), self.indices,
-                              self.indptr), shape=(n, n))
-
-
-#: orderings of the patterns seen (a model's iteration matrices share one): key -> ordering
-_ORDERINGS: OrderedDict = OrderedDict()
-
-
-def _pattern_key(K: sp.csc_matrix) -> tuple:
-    return (K.shape, K.nnz, hash(K.indptr.tobytes()), hash(K.indices.tobytes()))
-
-
-#: largest relative error (max norm) of a single-precision solve, estimated by one step of
-#: iterative refinement, for which the float32 factor is kept
-SINGLE_PRECISION_ERROR = 1e-4
-
-
-def _single_precision_factor(K: sp.csc_matrix) -> _SinglePrecisionLU | None:
-    """Float32 LU of K (symmetric mode), or None where it is too inaccurate or fails."""
-    probe = np.cos(0.7 * np.arange(K.shape[0])) + 1.5     # deterministic, of one sign
-    options = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    key = _pattern_key(K) if K.has_sorted_indices else None
-    ordering = _ORDERINGS.get(key) if key is not None else None
-    try:
-        if ordering is None:
-            lu = _SinglePrecisionLU(spla.splu(K.astype(np.float32),
-                                              permc_spec="MMD_AT_PLUS_A", **options))
-            if key is not None:
-                # the first factor of a pattern only finds its ordering: every factor is
-                # then formed alike, so a step gives the same bits whether or not the
-                # process has factored this pattern before (a resumed run repeats)
-                ordering = _ORDERINGS[key] = _PatternOrdering(K, lu.lu)
-                while len(_ORDERINGS) > 4:
-                    _ORDERINGS.popitem(last=False)
-        if ordering is not None:
-            lu = _SinglePrecisionLU(spla.splu(ordering.permute(K), permc_spec="NATURAL",
-                                              **options), ordering.order)
-    except RuntimeError:
-        return None
-    x = lu.solve(probe)
-    error = np.abs(lu.solve(probe - K @ x)).max() / np.abs(x).max()
-    return lu if np.isfinite(error) and error < SINGLE_PRECISION_ERROR else None
-
-
-#: largest error of the symmetric-mode factor's solve of a probe of ones (K x = 1) that
-#: is taken for round-off rather than a breakdown of its diagonal pivots
-SYMMETRIC_MODE_ERROR = 1e-6
-
-
-def factorize(K: sp.csc_matrix, single: bool = False):
-    """LU of an iteration matrix; with ``single``, in single precision where that is
-    accurate enough.
-
-    The Newmark iteration matrix is symmetric up to the small follower-load and
-    geometric asymmetries and has a strong diagonal, so SuperLU's symmetric mode (minimum
-    degree on A + A^T, diagonal pivots) is tried first: about half the fill of the default
-    COLAMD ordering and a 40 % faster solve on the wing. A factor that breaks down
-    (its solve of a probe errs by more than SYMMETRIC_MODE_ERROR, or SuperLU fails)
-    falls back to the default, pivoting factorization. That bound catches a failed
-    diagonal pivot, not round-off: on the static tangent of the wing at 4 deg and 25 m/s
-    (no mass term, condition number of order 1e9) the symmetric factor errs by 4.5e-8
-    and the pivoting one by 9.0e-8, with 70 % more fill (a bound of 1e-8 used to reject
-    the better factor there).
-
-    The factor only drives the modified Newton iteration (convergence is judged on the
-    float64 residual), and a stale matrix already errs by far more than single precision
-    does on a well-conditioned Newmark matrix (K + 4/dt^2 M). So with ``single`` the float32
-    factor, about 40 % cheaper to form and 25 % cheaper to apply (half the memory
-    traffic), is used where one step of iterative refinement estimates its solve error
-    below SINGLE_PRECISION_ERROR; otherwise (ill-conditioned matrices, e.g. a long dt)
-    float64. Not for a linear theory, whose exact matrix ends a step in one solve.
-    """
-    if single:
-        lu = _single_precision_factor(K)
-        if lu is not None:
-            return lu
-    try:
-        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
-        probe = np.ones(K.shape[0])
-        error = np.abs(K @ lu.solve(probe) - probe).max()
-        if np.isfinite(error) and error < SYMMETRIC_MODE_ERROR:
-            return lu
-    except RuntimeError:
-        pass
-    return spla.splu(K, permc_spec="COLAMD")
-
-
-class _AndersonMixing:
-    """Anderson acceleration of the modified Newton iteration (Walker & Ni 2011, SINUM 49).
-
-    With a stale iteration matrix K_s the correction g = -K_s^{-1} r is a fixed-point map
-    whose contraction is poor where the tangent has changed since K_s was formed (at large
-    amplitude the membrane-bending coupling turns with the slope). Anderson mixing applies
-    the combination of the last corrections that minimises the weighted norm of g; on a
-    linear map that is GMRES preconditioned by K_s, for a few vector operations per
-    iteration. Convergence is still judged on the true residual.
-
-    weights (n_free,) scale the dofs in the least-squares norm (rotations against
-    translations); depth is the number of correction differences kept.
-    """
-
-    def __init__(self, weights: np.ndarray, depth: int = 5):
-        self.weights, self.depth = weights, depth
-        # ring buffers of the last differences; their order does not matter to the fit
-        self._dg = np.empty((depth, len(weights)))
-        self._dx = np.empty((depth, len(weights)))
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the history (the fixed-point map changes with a new matrix)."""
-        self.mixed = 0              # number of correction differences the last step combined
-        self._next = 0
-        self._g = None
-        self._step = None
-
-    def step(self, g: np.ndarray) -> np.ndarray:
-        """Modified-Newton correction g (n_free,) at the current iterate -> the correction
-        to apply (g itself on the first call after a reset)."""
-        step = g
-        if self._g is not None:
-            np.subtract(g, self._g, out=self._dg[self._next])
-            self._dx[self._next] = self._step
-            self._next = (self._next + 1) % self.depth
-            self.mixed = min(self.mixed + 1, self.depth)
-            dg, dx = self._dg[:self.mixed], self._dx[:self.mixed]
-            wdg = dg * self.weights
-            # least squares min |w (g - dg^T gamma)| through its small normal equations
-            gram = wdg @ wdg.T
-            gamma = np.linalg.lstsq(gram, wdg @ (self.weights * g), rcond=1e-12)[0]
-            step = g - gamma @ (dx + dg)
-        self._g, self._step = g, step
-        return step
 
 
 def _parse_dofs(dofs) -> np.ndarray:
@@ -413,7 +161,7 @@ class ShellModel:
         self.springs = np.zeros(self.n_dof)
         self._rotational_springs = False
         self._assembler: ReducedAssembler | None = None
-        self._factor_cache: OrderedDict = OrderedDict()
+        self._factor_cache = FactorCache()
 
     # ------------------------------------------------------------------ boundary conditions
     def _node_dofs(self, node_ids, dofs) -> np.ndarray:
@@ -621,7 +369,6 @@ class ShellModel:
         if int(steps) != steps or steps < 1:
             raise ShellInputError(f"steps = {steps!r}: must be an integer >= 1")
         self._require_supported("static solve")
-        asm = self.assembler
         u = np.zeros((self.n_nodes, 6)) if u0 is None else np.array(u0, dtype=float)
         R = rotation_matrix(u[:, 3:]) if self.theory == "corotational" else None
         level, increment, halvings = 0.0, 1.0 / steps, 0
@@ -731,39 +478,10 @@ class ShellModel:
     @property
     def integrator(self) -> tuple[float, float, float, float]:
         """(alpha_m, alpha_f, beta, gamma) of the generalized-alpha method for
-        ``rho_infinity`` (Chung & Hulbert, J. Appl. Mech. 60, 1993): second-order accurate,
-        with spectral radius rho_infinity at infinite frequency. rho_infinity = 1 is
+        ``rho_infinity`` (:func:`time_integration.generalized_alpha`): rho_infinity = 1 is
         Newmark's average acceleration (alpha_m = alpha_f = 1/2, beta = 1/4, gamma = 1/2).
         """
-        r = self.rho_infinity
-        alpha_m, alpha_f = (2.0 * r - 1.0) / (r + 1.0), r / (r + 1.0)
-        gamma = 0.5 + alpha_f - alpha_m
-        return alpha_m, alpha_f, 0.25 * (gamma + 0.5) ** 2, gamma
-
-    def _newmark_coefficients(self, dt: float) -> tuple[float, float]:
-        """(d a/d u, d v/d u) of the step's end state: the mass and damping coefficients of
-        the iteration matrix; (4/dt^2, 2/dt) for the average acceleration."""
-        if self.rho_infinity == 1.0:
-            return 4.0 / dt**2, 2.0 / dt
-        alpha_m, alpha_f, beta_n, gamma = self.integrator
-        return (1.0 - alpha_m) / ((1.0 - alpha_f) * beta_n * dt**2), gamma / (beta_n * dt)
-
-    def _iteration_matrix(self, u, v, p, dt):
-        """LU of K_t + c_v C + c_a M at (u, v, p), c_a and c_v of
-        :meth:`_newmark_coefficients`; cached by the exact arguments."""
-        key = (u.tobytes(), v.tobytes(), p.tobytes(), float(dt))
-        lu = self._factor_cache.get(key)
-        if lu is not None:
-            self._factor_cache.move_to_end(key)
-            return lu
-        mass_coef, damping_coef = self._newmark_coefficients(dt)
-        K = self.tangent_matrix(u, v, p, mass_coef=mass_coef, damping_coef=damping_coef)
-        # single precision where Newton iterates anyway: the nonlinear theories
-        lu = factorize(K, single=self.theory != "linear")
-        self._factor_cache[key] = lu
-        while len(self._factor_cache) > 4:
-            self._factor_cache.popitem(last=False)
-        return lu
+        return time_integration.generalized_alpha(self.rho_infinity)
 
     def step(self, state: ShellState, pressure, dt: float, tol: float = 1e-6,
              max_iterations: int = 25, guess: ShellState | None = None):
@@ -772,8 +490,9 @@ class ShellModel:
 
         Newton starts from the unchanged-(pseudo-)acceleration predictor, or, where that
         predictor's relative residual exceeds 1, from the unchanged velocity or the
-        unchanged position if either has a smaller residual (see the predictor below).
-        Modified Newton with Anderson mixing of the corrections (:class:`_AndersonMixing`):
+        unchanged position if either has a smaller residual (see the predictor in
+        :func:`.time_integration._newmark_step`).
+        Modified Newton with Anderson mixing of the corrections (:class:`.time_integration._AndersonMixing`):
         the iteration matrix of the state is reused while the residual contracts by at least
         0.3 per iteration once three corrections are mixed, and rebuilt at the current
         iterate where it does not (or where the residual grows). Convergence:
@@ -784,216 +503,15 @@ class ShellModel:
         dt, another pressure), as the coupling's subiterations produce after a rollback.
         Newton then starts from its displacement instead of the predictor, with the
         iteration matrix it ended with (recorded in its ``tangent_*``, normally still in the
-        LU cache) instead of the start state's; see :meth:`_check_guess` for what is
-        checked. Where Newton fails from the guess, the step is solved again without it
+        LU cache) instead of the start state's; see :func:`.time_integration.check_guess` for
+        what is checked. Where Newton fails from the guess, the step is solved again without it
         (StepInfo's newton_iterations then counts both attempts). The result is
         a pure function of (state, pressure, dt, tol, guess); without a guess it is the
         cold step, bit for bit.
         Raises ConvergenceError; never returns NaN. ``state`` and ``guess`` are not modified.
-        """
-        if not (np.isfinite(dt) and dt > 0):
-            raise ShellInputError(f"dt = {dt!r}: must be finite and > 0")
-        p = self._check_pressure(pressure)
-        if guess is None:
-            return self._newmark_step(state, p, dt, tol, max_iterations, None)
-        self._check_guess(guess, state, dt)
-        try:
-            return self._newmark_step(state, p, dt, tol, max_iterations, guess)
-        except ConvergenceError as err:
-            log.info("step at t = %.6g s: warm start failed (%s); solving from the predictor",
-                     state.t, err)
-            failed_iterations = err.iterations or 0
-        new_state, info = self._newmark_step(state, p, dt, tol, max_iterations, None)
-        return new_state, replace(info,
-                                  newton_iterations=info.newton_iterations + failed_iterations)
+    """
+        return time_integration.step(self, state, pressure, dt, tol, max_iterations, guess)
 
-    def _newmark_step(self, state: ShellState, p: np.ndarray, dt: float, tol: float,
-                      max_iterations: int, guess: ShellState | None):
-        """:meth:`step` with checked inputs; p (n_nodes,) Pa."""
-        asm = self.assembler
-        free = asm.free_ids
-        u_n, v_n, a_n = state.u, state.v, state.a
-        if self.theory == "corotational":
-            R_n = rotation_matrix(u_n[:, 3:])
-            R_n_t = np.ascontiguousarray(R_n.transpose(0, 2, 1))   # a transposed view
-                                                                  # would slow each product
-        c_a = 4.0 / dt**2
-        average = self.rho_infinity == 1.0          # Newmark's average acceleration
-        if not average:
-            # generalized alpha in the form of Arnold & Bruls (Multibody Syst. Dyn. 18, 2007),
-            # valid on the rotation group: equilibrium at the step's end, the update
-            # through the pseudo-acceleration a_hat,
-            #   delta = dt v_n + dt^2 ((1/2 - beta) a_hat_n + beta a_hat),
-            #   v = v_n + dt ((1 - gamma) a_hat_n + gamma a_hat),
-            #   (1 - alpha_m) a_hat + alpha_m a_hat_n = (1 - alpha_f) a + alpha_f a_n
-            alpha_m, alpha_f, beta_n, gamma = self.integrator
-            ah_n = pseudo_acceleration(state)
-            ah_known = dt * v_n + (0.5 - beta_n) * dt**2 * ah_n
-            v_known = v_n + (1.0 - gamma) * dt * ah_n
-
-        corotational = self.theory == "corotational"
-
-        def end_state(delta):
-            """(a, v, u, a_hat) at the step's end for the increment delta (the
-            integrator's update; u's rotation vectors are left at u_n's for the
-            corotational theory, which carries the rotations in R; a_hat None for the
-            average acceleration)."""
-            a_hat = None
-            if average:
-                a = c_a * (delta - dt * v_n) - a_n
-                v = v_n + 0.5 * dt * (a_n + a)
-            else:
-                a_hat = (delta - ah_known) / (beta_n * dt**2)
-                a = ((1.0 - alpha_m) * a_hat + alpha_m * ah_n - alpha_f * a_n) / (1.0 - alpha_f)
-                v = v_known + gamma * dt * a_hat
-            if corotational:
-                u = np.concatenate([u_n[:, :3] + delta[:, :3], u_n[:, 3:]], axis=1)
-            else:
-                u = u_n + delta
-            return a, v, u, a_hat
-
-        def residual(a, v, u, R):
-            """(free-dof residual, its norm relative to max(|load|, |inertia|, floor))."""
-            if corotational:
-                f_int, _, _ = self.internal_forces(u, v, R=R)
-            else:
-                f_int, _, _ = self.internal_forces(u, v)
-            f_p, _ = self.pressure_forces(u, p)
-            inertia = self.mass * a.ravel()
-            r = (inertia + f_int - f_p)[free]
-            scale = max(np.abs(f_p[free]).max(), np.abs(inertia[free]).max(), self._force_scale())
-            return r, np.abs(r).max() / scale
-
-        first = None                    # the first iterate's residual, where already known
-        if guess is None:
-            # predictor: unchanged (pseudo-)acceleration
-            delta = dt * v_n + 0.5 * dt**2 * (a_n if average else ah_n)
-            delta.reshape(-1)[self.fixed] = 0.0
-            if corotational:
-                # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
-                # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
-                # of the step's incremental rotation R R_n^T
-                R = rotation_matrix(delta[:, 3:]) @ R_n
-            first = residual(*end_state(delta)[:3], R if corotational else None)
-            if first[1] > 1.0:
-                # the predictor's residual exceeds the load and inertia themselves: the
-                # unchanged acceleration carries the undamped high-frequency content the
-                # average acceleration keeps (membrane and drilling modes far above 1/dt,
-                # in a large LCO). Also try the unchanged velocity and the unchanged
-                # position, and start from the smallest residual of the three (on the
-                # 16-element wing in its LCO at 28 m/s: 3e3, then about 1; the first
-                # Newton pass's iterations 13.7 -> 7.2, refactorizations 3.7 -> 1.3, no
-                # discarded steps instead of one in 18)
-                for candidate in (dt * v_n, np.zeros_like(v_n)):
-                    candidate.reshape(-1)[self.fixed] = 0.0
-                    R_c = rotation_matrix(candidate[:, 3:]) @ R_n if corotational else None
-                    trial = residual(*end_state(candidate)[:3], R_c)
-                    if trial[1] < first[1]:
-                        delta, R, first = candidate, R_c, trial
-            if state.tangent_dt == dt:
-                ref = (state.tangent_u, state.tangent_v, state.tangent_p)
-            else:
-                ref = (u_n, v_n, p)
-        else:
-            delta = guess.u - u_n
-            if corotational:
-                R = rotation_matrix(guess.u[:, 3:])
-                delta[:, 3:] = rotation_vector(R @ R_n_t)
-            delta.reshape(-1)[self.fixed] = 0.0
-            ref = (guess.tangent_u, guess.tangent_v, guess.tangent_p)
-        lu = self._iteration_matrix(*ref, dt)
-        refactorizations = 0
-        prev_norm = np.inf
-        iterations = 0
-        last_correction = last_newton_correction = None
-        anderson = _AndersonMixing(self._correction_weights())
-        while True:
-            a, v, u, a_hat = end_state(delta)
-            if (self._small_correction(last_correction, delta, tol)
-                    and self._small_correction(last_newton_correction, delta, tol)):
-                # accepted whatever its residual, so that residual is not evaluated
-                break
-            if first is not None:
-                (r, norm), first = first, None
-            else:
-                r, norm = residual(a, v, u, R if corotational else None)
-            if not np.isfinite(norm):
-                raise ConvergenceError(f"step at t = {state.t:.6g} s: residual is not finite",
-                                       iterations=iterations)
-            log.debug("t = %.6g s, Newton %d: relative residual %.3e", state.t, iterations, norm)
-            if norm <= tol:
-                break
-            if iterations >= max_iterations:
-                raise ConvergenceError(f"step at t = {state.t:.6g} s, dt = {dt:.3g} s: Newton did "
-                                       f"not converge in {iterations} iterations (relative "
-                                       f"residual {norm:.3g} > {tol:.3g})", iterations=iterations)
-            # a stale matrix is kept while the residual contracts by 0.3 per iteration, or
-            # worse only until Anderson mixing has three corrections to combine: one slow
-            # iteration is typical after the first correction, and mixing mends it at a
-            # fraction of the cost of a new matrix
-            if iterations > 0 and (norm > prev_norm or (norm > 0.3 * prev_norm
-                                                        and anderson.mixed >= 2)):
-                u_here = u.copy()
-                if corotational:
-                    u_here[:, 3:] = rotation_vector(R)
-                ref = (u_here, v, p)
-                lu = self._iteration_matrix(u_here, v, p, dt)
-                refactorizations += 1
-                anderson.reset()
-            newton_correction = lu.solve(-r)
-            # the displacement criterion asks both the applied (mixed) correction and the
-            # plain modified-Newton one to be negligible
-            last_newton_correction = np.zeros(self.n_dof)
-            last_newton_correction[free] = newton_correction
-            last_newton_correction = last_newton_correction.reshape(self.n_nodes, 6)
-            correction = np.zeros(self.n_dof)
-            correction[free] = anderson.step(newton_correction)
-            correction = correction.reshape(self.n_nodes, 6)
-            last_correction = correction
-            if corotational:
-                delta[:, :3] += correction[:, :3]
-                R = rotation_matrix(correction[:, 3:]) @ R
-                delta[:, 3:] = rotation_vector(R @ R_n_t)
-            else:
-                delta = delta + correction
-            prev_norm = norm
-            iterations += 1
-        if corotational:
-            u[:, 3:] = rotation_vector(R)
-        new_state = ShellState(state.t + dt, u, v, a, ref[0], ref[1], ref[2], float(dt),
-                               None if average else a_hat)
-        return new_state, StepInfo(iterations, True, float(norm), refactorizations)
-
-    def _check_guess(self, guess, state: ShellState, dt: float) -> None:
-        """Refuse a warm start that cannot be an earlier attempt of this step.
-
-        Checked: the type, the shapes, finite values, the end time state.t + dt (bitwise,
-        as a step computes it) and the iteration matrix's dt. Not checked (it would need the
-        start state inside the guess): that the attempt started from this very state; a
-        guess from another start state is still a valid first iterate, only a worse one.
-        """
-        if not isinstance(guess, ShellState):
-            raise ShellInputError(f"guess is a {type(guess).__name__}: expected the "
-                                  f"ShellState an earlier attempt of this step returned")
-        for name in ("u", "v", "a", "tangent_u", "tangent_v"):
-            shape = np.shape(getattr(guess, name))
-            if shape != (self.n_nodes, 6):
-                raise ShellInputError(f"guess.{name} has shape {shape}: expected "
-                                      f"({self.n_nodes}, 6)")
-        if np.shape(guess.tangent_p) != (self.n_nodes,):
-            raise ShellInputError(f"guess.tangent_p has shape {np.shape(guess.tangent_p)}: "
-                                  f"expected ({self.n_nodes},)")
-        if guess.t != state.t + dt:
-            raise ShellInputError(f"guess.t = {guess.t!r} s: a guess must end where this step "
-                                  f"ends, state.t + dt = {state.t + dt!r} s (an attempt of "
-                                  f"another step, or of another dt)")
-        if guess.tangent_dt != dt:
-            raise ShellInputError(f"guess.tangent_dt = {guess.tangent_dt!r} s: its iteration "
-                                  f"matrix must be for this step's dt = {dt!r} s")
-        if not (np.all(np.isfinite(guess.u)) and np.all(np.isfinite(guess.tangent_u))
-                and np.all(np.isfinite(guess.tangent_v))
-                and np.all(np.isfinite(guess.tangent_p))):
-            raise ShellInputError("guess holds NaN or infinity")
 
     # ------------------------------------------------------------------ outputs
     def displacements(self, state: ShellState) -> np.ndarray:

@@ -13,7 +13,7 @@ from fmus.shell_structure import (ConvergenceError, ShellInputError, ShellModel,
                                   delta_wing_mesh, delta_wing_model, rectangle_mesh,
                                   state_from_arrays, state_to_arrays)
 from fmus.shell_structure.rotations import rotation_matrix, rotation_vector
-from fmus.shell_structure import model as shell_model_module
+from fmus.shell_structure import linear_solve
 
 PLEXIGLAS = dict(thickness=1.6e-3, E=3.3e9, nu=0.35, rho=1299.0)
 
@@ -304,7 +304,7 @@ def test_step_is_pure_and_repeatable_bitwise():
     for name, value in state_to_arrays(state).items():
         np.testing.assert_array_equal(value, frozen[name])      # input untouched
     model._factor_cache.clear()                                 # a fresh process, in effect
-    shell_model_module._ORDERINGS.clear()
+    linear_solve._ORDERINGS.clear()
     b, _ = model.step(state_from_arrays(state_to_arrays(saved)), p, 1e-3)
     for name, value in state_to_arrays(a).items():
         np.testing.assert_array_equal(value, state_to_arrays(b)[name])
