@@ -23,9 +23,11 @@ zero acceleration (a master uses this to start a speed ramp from the static aero
 equilibrium). ``blas_threads`` (default 1) limits the BLAS threads of the set-up and of
 every step (threadpoolctl; the host's setting is restored after each call).
 
-Time stepping: a communication step h is split into ``ceil(h / max_substep)`` equal
-Newmark steps; the pressure input is held constant over the communication step.
-``newton_iterations`` is the total over the substeps of the last communication step.
+Time stepping (the core's ``stepping.py``): a communication step h is split into
+``ceil(h / max_substep)`` equal Newmark steps; the pressure input is held constant over the
+communication step. ``newton_iterations`` is the total over the substeps of the last
+communication step. A retry from the same state (after fmi2SetFMUstate) is warm-started
+from the previous attempt, or repeats it bitwise for identical inputs.
 
 Bad input never raises into pythonfmu (which would return fmi2Fatal and make libcosim
 abort, see ``fmi_common``): a parameter value outside its range is refused at set time
@@ -40,34 +42,25 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
-import traceback
 from pathlib import Path
 
 import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.enums import Fmi2Status
 
 if __package__:                       # imported from the project (fmus.shell_structure)
     from .. import fmi_common
-    from . import (
-        ROOT_BCS,
-        THEORIES,
-        delta_wing_model,
-        pseudo_acceleration,
-        state_from_arrays,
-        state_to_arrays,
-    )
+    from . import ROOT_BCS, THEORIES, delta_wing_model, state_from_arrays, state_to_arrays
     from .errors import ShellError
     from .parameters import PARAMETERS, parameter_error
+    from .stepping import Stepper
 else:                                 # inside the FMU, imported by file name
     import importlib
     _prefix = __name__[:-len("slave")]          # aefmu_shell_<code tag>_ (see master.fmi.build)
     _core = importlib.import_module(_prefix + "core")
     delta_wing_model = _core.delta_wing_model
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
-    pseudo_acceleration = _core.pseudo_acceleration
     THEORIES, ROOT_BCS = _core.THEORIES, _core.ROOT_BCS
+    Stepper = importlib.import_module(_prefix + "core.stepping").Stepper
     ShellError = importlib.import_module(_prefix + "core.errors").ShellError
     _parameters = importlib.import_module(_prefix + "core.parameters")
     PARAMETERS, parameter_error = _parameters.PARAMETERS, _parameters.parameter_error
@@ -111,7 +104,8 @@ def _checker(name: str):
     return lambda value: parameter_error(name, value)
 
 
-class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave):
+class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
+                        fmi_common.FmuStateMixin, Fmi2Slave):
     """Corotational shell plate; all heavy set-up happens in exit_initialization_mode."""
 
     KIND = KIND
@@ -171,11 +165,11 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
 
         self._model = None
         self._state = None
-        # (start state, dt, pressure, tol, substep results, iterations) of the last
-        # do_step: a retry from the same state after fmi2SetFMUstate starts Newton from
-        # it (warm start), or returns it outright for identical inputs (bitwise repeat).
-        # Deliberately not part of the FMU state: it only speeds up a retry.
-        self._last_attempt = None
+        # the substeps of a communication step and the last attempt of one: a retry from
+        # the same state after fmi2SetFMUstate starts Newton from it (warm start), or
+        # returns it outright for identical inputs (bitwise repeat). Deliberately not part
+        # of the FMU state: it only speeds up a retry (see the core's stepping.py).
+        self._stepper = None
         self._blas = None
 
     def _register_parameters(self, parameters, defaults) -> None:
@@ -205,7 +199,7 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
     SETUP_ERRORS = (ShellError, fmi_common.PortError)
 
     def _clear_core(self) -> None:
-        self._model = self._state = None
+        self._model = self._state = self._stepper = None
 
     def _set_up(self) -> None:
         get = self.ports.get
@@ -231,85 +225,31 @@ class ShellStructureFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi
             self.report(f"initial_state = 'static': static equilibrium under the start "
                         f"pressure, tip uz = {u[self._tip, 2]:.6g} m")
         self._model, self._state = model, state
+        self._stepper = Stepper(model, state_to_arrays)
         self._write_outputs(state)
 
-    # time stepping ----------------------------------------------------------------------
-    def do_step(self, current_time, step_size):
-        if self._refuse_step(current_time):
-            return False
-        if self._model is None:
-            self.report("do_step before exitInitializationMode", Fmi2Status.error)
-            return False
-        start_state, start_values = self._state, self.ports.values.copy()
-        start_iterations = self._newton_iterations
-        try:
-            if not (math.isfinite(step_size) and step_size > 0.0):
-                raise fmi_common.PortError(f"communication step {step_size!r} must be > 0")
-            pressure = self.ports["p"].copy()
-            if not np.isfinite(pressure).all():
-                bad = int(np.flatnonzero(~np.isfinite(pressure))[0])
-                raise fmi_common.PortError(f"pressure input p[{bad + 1}] = "
-                                           f"{pressure[bad]!r}: must be finite")
-            n_sub = max(1, math.ceil(step_size / self.ports.get("max_substep") - 1e-9))
-            dt = step_size / n_sub
-            tol = self.ports.get("newton_tol")
-            guesses, repeat = self._warm_start(start_state, dt, n_sub, pressure, tol)
-            self._last_attempt = None
-            if repeat is not None:
-                results, iterations = repeat
-            else:
-                state, iterations, results = self._state, 0, []
-                with self._blas:
-                    for k in range(n_sub):
-                        state, info = self._model.step(
-                            state, pressure, dt, tol=tol,
-                            guess=None if guesses is None else guesses[k])
-                        iterations += int(info.newton_iterations)
-                        if not info.converged:
-                            raise ShellError(f"Newton did not converge in a substep of "
-                                             f"{dt:.3g} s")
-                        results.append(state)
-            state = results[-1]
-            self._last_attempt = (start_state, dt, pressure, tol, results, iterations)
-            if not (np.isfinite(state.u).all() and np.isfinite(state.v).all()
-                    and np.isfinite(state.a).all()):
-                raise ShellError("the step produced NaN or inf displacements")
-            self._state = state
-            self._newton_iterations = iterations
-            self._write_outputs(state)
-            return True
-        # The FMI boundary: whatever the core raises must become fmi2Discard with the
-        # state untouched, never an exception escaping into pythonfmu (that is fmi2Fatal).
-        except Exception as err:  # noqa: BLE001
-            self._state = start_state
-            self.ports.values[:] = start_values
-            self._newton_iterations = start_iterations
-            detail = "" if isinstance(err, (ShellError, fmi_common.PortError)) else (
-                "\n" + traceback.format_exc(limit=6))
-            self.report(f"step t = {current_time:.9g} s, h = {step_size:.3g} s discarded, "
-                        f"state rolled back: {type(err).__name__}: {err}{detail}",
-                        Fmi2Status.discard)
-            return False
+    # time stepping (the guard: fmi_common.StepGuardMixin.do_step) -----------------------
+    STEP_ERRORS = (ShellError, fmi_common.PortError)
 
-    def _warm_start(self, start, dt: float, n_sub: int, pressure, tol: float):
-        """(guesses, repeat) from the last attempt if it started from a bitwise equal state
-        with the same substeps (a retry after fmi2SetFMUstate): ``repeat`` = its (results,
-        iterations) when the pressure and tolerance are identical too, else ``guesses`` =
-        its substep results as Newton starting points; (None, None) otherwise."""
-        last = self._last_attempt
-        if last is None:
-            return None, None
-        last_start, last_dt, last_p, last_tol, results, iterations = last
-        same = (last_dt == dt and len(results) == n_sub and last_start.t == start.t
-                and all(np.array_equal(getattr(last_start, name), getattr(start, name))
-                        for name in ("u", "v", "a", "tangent_u", "tangent_v", "tangent_p"))
-                and np.array_equal(pseudo_acceleration(last_start), pseudo_acceleration(start))
-                and last_start.tangent_dt == start.tangent_dt)
-        if not same:
-            return None, None
-        if last_tol == tol and np.array_equal(last_p, pressure):
-            return None, (results, iterations)
-        return results, None
+    def _core_snapshot(self):
+        return self._state, self._newton_iterations
+
+    def _core_rollback(self, snapshot) -> None:
+        self._state, self._newton_iterations = snapshot
+
+    def _advance(self, step_size: float) -> None:
+        pressure = self.ports["p"].copy()
+        if not np.isfinite(pressure).all():
+            bad = int(np.flatnonzero(~np.isfinite(pressure))[0])
+            raise fmi_common.PortError(f"pressure input p[{bad + 1}] = "
+                                       f"{pressure[bad]!r}: must be finite")
+        with self._blas:
+            state, iterations = self._stepper.advance(
+                self._state, pressure, step_size, self.ports.get("max_substep"),
+                self.ports.get("newton_tol"))
+        self._state = state
+        self._newton_iterations = iterations
+        self._write_outputs(state)
 
     def _write_outputs(self, state) -> None:
         u, v, a = state.u, state.v, state.a        # (n, 6) each; rotations in 3:6

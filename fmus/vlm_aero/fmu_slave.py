@@ -51,12 +51,10 @@ from __future__ import annotations
 
 import json
 import math
-import traceback
 from pathlib import Path
 
 import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.enums import Fmi2Status
 
 if __package__:                       # imported from the project (fmus.vlm_aero)
     from . import VortexLattice
@@ -116,7 +114,8 @@ def wake_rows(U: float, dt: float, wake_chords: float, chord: float) -> float:
     return math.ceil(wake_chords * chord / (U * dt)) if U * dt > 0 else math.inf
 
 
-class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave):
+class VlmAeroFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
+                 fmi_common.FmuStateMixin, Fmi2Slave):
     """Unsteady vortex lattice of the delta wing on a fixed interface node cloud."""
 
     KIND = KIND
@@ -255,50 +254,38 @@ class VlmAeroFmu(fmi_common.ReportingMixin, fmi_common.FmuStateMixin, Fmi2Slave)
         n = max(1, math.ceil(step_size / dt))
         return n, step_size / n
 
-    def do_step(self, current_time, step_size):
-        if self._refuse_step(current_time):
-            return False
-        if self._vl is None:
-            self.report("do_step before exitInitializationMode", Fmi2Status.error)
-            return False
-        start_state, start_values = self._state, self.ports.values.copy()
-        try:
-            if not (math.isfinite(step_size) and step_size > 0.0):
-                raise fmi_common.PortError(f"communication step {step_size!r} must be > 0")
-            U = self.ports.get("U_inf")
-            if not (math.isfinite(U) and U > 0.0):
-                raise fmi_common.PortError(f"U_inf = {U!r}: must be finite and > 0 to step")
-            n_sub, dt = self._substeps(step_size)
-            if n_sub > 1_000_000:
-                raise fmi_common.PortError(
-                    f"communication step {step_size!r} s is {n_sub} aero steps of "
-                    f"aero_dt = {self.ports.get('aero_dt')!r} s: more than 1e6")
-            self._check_wake_size(U, dt)
-            rho = self.ports.get("rho_air")
-            with self._blas:
-                inputs = self._interface.step_inputs(
-                    U, rho, math.radians(self.ports.get("alpha_deg")),
-                    self.ports["uz"].copy(), self.ports["vz"].copy())
-                state = self._state
-                for _ in range(n_sub):
-                    state, outputs = self._vl.step(state, inputs, dt)
-                if not (np.isfinite(outputs.dp).all() and math.isfinite(outputs.lift)):
-                    raise VlmError("the step produced NaN or inf pressures")
-                self._write_outputs(self._interface, outputs.dp, outputs.lift, outputs.CL,
-                                    U, rho)
-            self._state = state
-            return True
-        # The FMI boundary: whatever the core raises must become fmi2Discard with the
-        # state untouched, never an exception escaping into pythonfmu (that is fmi2Fatal).
-        except Exception as err:  # noqa: BLE001
-            self._state = start_state
-            self.ports.values[:] = start_values
-            detail = "" if isinstance(err, (VlmError, fmi_common.PortError)) else (
-                "\n" + traceback.format_exc(limit=6))
-            self.report(f"step t = {current_time:.9g} s, h = {step_size:.3g} s discarded, "
-                        f"state rolled back: {type(err).__name__}: {err}{detail}",
-                        Fmi2Status.discard)
-            return False
+    STEP_ERRORS = (VlmError, fmi_common.PortError)
+
+    def _core_snapshot(self):
+        return self._state
+
+    def _core_rollback(self, snapshot) -> None:
+        self._state = snapshot
+
+    def _advance(self, step_size: float) -> None:
+        """One communication step (the guard: fmi_common.StepGuardMixin.do_step)."""
+        U = self.ports.get("U_inf")
+        if not (math.isfinite(U) and U > 0.0):
+            raise fmi_common.PortError(f"U_inf = {U!r}: must be finite and > 0 to step")
+        n_sub, dt = self._substeps(step_size)
+        if n_sub > 1_000_000:
+            raise fmi_common.PortError(
+                f"communication step {step_size!r} s is {n_sub} aero steps of "
+                f"aero_dt = {self.ports.get('aero_dt')!r} s: more than 1e6")
+        self._check_wake_size(U, dt)
+        rho = self.ports.get("rho_air")
+        with self._blas:
+            inputs = self._interface.step_inputs(
+                U, rho, math.radians(self.ports.get("alpha_deg")),
+                self.ports["uz"].copy(), self.ports["vz"].copy())
+            state = self._state
+            for _ in range(n_sub):
+                state, outputs = self._vl.step(state, inputs, dt)
+            if not (np.isfinite(outputs.dp).all() and math.isfinite(outputs.lift)):
+                raise VlmError("the step produced NaN or inf pressures")
+            self._write_outputs(self._interface, outputs.dp, outputs.lift, outputs.CL,
+                                U, rho)
+        self._state = state
 
     @staticmethod
     def _load_balance_weights(interface) -> tuple[np.ndarray, np.ndarray]:
