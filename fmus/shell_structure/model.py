@@ -491,27 +491,26 @@ class ShellModel:
         Newton starts from the unchanged-(pseudo-)acceleration predictor, or, where that
         predictor's relative residual exceeds 1, from the unchanged velocity or the
         unchanged position if either has a smaller residual (see the predictor in
-        :func:`.time_integration._newmark_step`).
-        Modified Newton with Anderson mixing of the corrections (:class:`.time_integration._AndersonMixing`):
-        the iteration matrix of the state is reused while the residual contracts by at least
-        0.3 per iteration once three corrections are mixed, and rebuilt at the current
-        iterate where it does not (or where the residual grows). Convergence:
-        max |residual| <= tol * max(|load|, |inertia|, floor), or the last correction, mixed
-        and unmixed, below tol of the step's increment.
+        :func:`.time_integration._newmark_step`). Modified Newton with Anderson mixing of
+        the corrections (:class:`.time_integration._AndersonMixing`): the iteration matrix
+        of the state is reused while the residual contracts by at least 0.3 per iteration
+        once three corrections are mixed, and rebuilt at the current iterate where it does
+        not (or where the residual grows). Convergence: max |residual| <= tol *
+        max(|load|, |inertia|, floor), or the last correction, mixed and unmixed, below tol
+        of the step's increment.
 
         ``guess``: the new state of an earlier attempt of this step (same start state and
         dt, another pressure), as the coupling's subiterations produce after a rollback.
         Newton then starts from its displacement instead of the predictor, with the
         iteration matrix it ended with (recorded in its ``tangent_*``, normally still in the
-        LU cache) instead of the start state's; see :func:`.time_integration.check_guess` for
-        what is checked. Where Newton fails from the guess, the step is solved again without it
-        (StepInfo's newton_iterations then counts both attempts). The result is
+        LU cache) instead of the start state's; see :func:`.time_integration.check_guess`
+        for what is checked. Where Newton fails from the guess, the step is solved again
+        without it (StepInfo's newton_iterations then counts both attempts). The result is
         a pure function of (state, pressure, dt, tol, guess); without a guess it is the
         cold step, bit for bit.
         Raises ConvergenceError; never returns NaN. ``state`` and ``guess`` are not modified.
-    """
+        """
         return time_integration.step(self, state, pressure, dt, tol, max_iterations, guess)
-
 
     # ------------------------------------------------------------------ outputs
     def displacements(self, state: ShellState) -> np.ndarray:
