@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from fmus.shell_structure import delta_wing_model
-from fmus.shell_structure.model import factorize
+from fmus.shell_structure.linear_solve import factorize
 from fmus.shell_structure.rotations import rotation_matrix
 from machine import machine_info   # benchmarks/machine.py, this script's folder
 

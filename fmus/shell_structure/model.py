@@ -27,7 +27,6 @@ from .compiled_tangent import prepare_compiled_tangent
 from .elements import check_element_shapes, local_stiffness, lumped_mass
 from .errors import ConvergenceError, ShellInputError
 from .linear_solve import FactorCache
-from .linear_solve import factorize  # noqa: F401 (imported from here by master.flutter, benchmarks)
 from .loads import (prepare_compiled_pressure, pressure_forces, reference_pressure_forces,
                     reference_pressure_matrix)
 from .parameters import parameter_error

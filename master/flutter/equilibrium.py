@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from fmus.shell_structure.model import factorize
+from fmus.shell_structure.linear_solve import factorize
 
 from master.config import Config
 from master.errors import AefmuError
