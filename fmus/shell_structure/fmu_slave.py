@@ -2,8 +2,8 @@
 
 Built by ``master.fmi.build`` with pythonfmu. Inside the FMU this file is
 ``resources/aefmu_shell_<tag>_slave.py``, the core package
-``resources/aefmu_shell_<tag>_core`` and the FMI helpers
-``resources/aefmu_shell_<tag>_fmi.py`` (unique names, ``<tag>`` a hash of the code:
+``resources/aefmu_shell_<tag>_core`` and the FMI helpers package ``fmus/fmi_common``
+``resources/aefmu_shell_<tag>_fmi`` (unique names, ``<tag>`` a hash of the code:
 pythonfmu imports by file name and caches modules per interpreter). The build also writes
 ``resources/aefmu_shell_build.json``: the mesh definition, the node coordinates it gives
 and the parameter defaults of the wing configuration.
@@ -30,11 +30,11 @@ communication step. A retry from the same state (after fmi2SetFMUstate) is warm-
 from the previous attempt, or repeats it bitwise for identical inputs.
 
 Bad input never raises into pythonfmu (which would return fmi2Fatal and make libcosim
-abort, see ``fmi_common``): a parameter value outside its range is refused at set time
-with an error message naming the variable, the value and the range (sent to the host's
-logger whatever its debug-logging setting); an instance whose set-up failed, or on which
-a fixed parameter was set after initialization, returns fmi2Discard from every step with
-the reason. A failed step (Newton divergence, non-finite input or output) is fmi2Discard
+abort, see ``fmi_common.reporting``): a parameter value outside its range is refused at
+set time with an error message naming the variable, the value and the range (sent to the
+host's logger whatever its debug-logging setting); an instance whose set-up failed, or on
+which a fixed parameter was set after initialization, returns fmi2Discard from every step
+with the reason. A failed step (Newton divergence, non-finite input or output) is fmi2Discard
 with the state rolled back.
 """
 

@@ -2,8 +2,9 @@
 
 Built by ``master.fmi.build`` with pythonfmu. Inside the FMU this file is
 ``resources/aefmu_vlm_<tag>_slave.py``, the core package ``resources/aefmu_vlm_<tag>_core``
-and the FMI helpers ``resources/aefmu_vlm_<tag>_fmi.py`` (unique names, ``<tag>`` a hash
-of the code: pythonfmu imports by file name and caches modules per interpreter).
+and the FMI helpers package ``fmus/fmi_common`` ``resources/aefmu_vlm_<tag>_fmi`` (unique
+names, ``<tag>`` a hash of the code: pythonfmu imports by file name and caches modules per
+interpreter).
 ``resources/aefmu_vlm_build.json`` holds the wing, the lattice size, the aerodynamic time
 step and the interface node cloud fixed at build time (the shell mesh nodes by default,
 or any x, y cloud from a CSV).
@@ -44,7 +45,7 @@ outputs would not be finite is discarded. ``blas_threads`` (default 1) limits th
 threads of the set-up and of every step (threadpoolctl).
 
 Bad input never raises into pythonfmu (fmi2Fatal, and an abort of libcosim): see
-``fmi_common`` and the shell adapter's docstring.
+``fmi_common.reporting`` and the shell adapter's docstring.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ FMU (``<id>`` = ``shell`` or ``vlm``)::
     binaries/linux64/<model id>.so       pythonfmu's FMI export library (also win64)
     resources/slavemodule.txt            name of the slave module for pythonfmu's loader
     resources/aefmu_<id>_<tag>_slave.py  the adapter (fmus/<core>/fmu_slave.py)
-    resources/aefmu_<id>_<tag>_fmi.py    fmus/fmi_common.py under a unique name
+    resources/aefmu_<id>_<tag>_fmi/      the fmus/fmi_common package under a unique name
     resources/aefmu_<id>_<tag>_core/     the physics core package (relative imports only)
     resources/aefmu_<id>_build.json      mesh / interface nodes and parameter defaults
     resources/pythonfmu/                 pythonfmu's Python part (as pythonfmu bundles it)
@@ -326,16 +326,18 @@ def _copy_package(src: Path, dest: Path) -> None:
 def _stage(model_id: str, build_data: dict, stage: Path, core_dir: Path) -> str:
     """Write the resources of one FMU into ``stage``; return the slave module name.
 
-    The bundled modules are named ``aefmu_<id>_<code tag>_{slave,fmi,core}``, the tag a
-    hash of the code they contain: two FMUs whose code differs (another version, a
-    stand-in core) never share a module in one interpreter, while instances of FMUs with
-    the same code do. The GUID hashes the code and the build data.
+    The bundled modules are named ``aefmu_<id>_<code tag>_{slave,fmi,core}`` (``fmi``
+    and ``core`` are packages, copied as folders without ``__pycache__``), the tag a
+    hash of every file of the code they contain: two FMUs whose code differs (another
+    version, a stand-in core) never share a module in one interpreter, while instances
+    of FMUs with the same code do. The GUID hashes the code and the build data.
     """
     short, package = FMUS[model_id]
     code = tempfile.mkdtemp(dir=stage.parent, prefix="code_")
     code = Path(code)
     shutil.copyfile(REPO_FMUS / package / "fmu_slave.py", code / "slave.py")
-    shutil.copyfile(REPO_FMUS / "fmi_common.py", code / "fmi.py")
+    shutil.copytree(REPO_FMUS / "fmi_common", code / "fmi",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     _copy_package(core_dir, code / "core")
     import pythonfmu
     (code / "pythonfmu").mkdir()
@@ -348,7 +350,7 @@ def _stage(model_id: str, build_data: dict, stage: Path, core_dir: Path) -> str:
     prefix = f"aefmu_{short}_{code_digest.hexdigest()[:10]}"
     slave_module = f"{prefix}_slave"
     shutil.move(code / "slave.py", stage / f"{slave_module}.py")
-    shutil.move(code / "fmi.py", stage / f"{prefix}_fmi.py")
+    shutil.move(code / "fmi", stage / f"{prefix}_fmi")
     shutil.move(code / "core", stage / f"{prefix}_core")
     shutil.move(code / "pythonfmu", stage / "pythonfmu")
     code.rmdir()

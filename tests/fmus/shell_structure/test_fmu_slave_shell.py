@@ -1,4 +1,5 @@
-"""shell_structure.fmu alone in fmpy: physics against the core, rollback, instances."""
+"""shell_structure.fmu alone in fmpy: physics against the core, rollback, instances, the
+static initial state and the az output."""
 
 from __future__ import annotations
 
@@ -197,3 +198,43 @@ def test_fixed_parameter_cannot_change_after_initialization(standin_shell):
         assert fmu.get("E") != 1e9
         assert "E = 1000000000.0 refused: E is a fixed parameter" in fmu.messages[-1][1]
         assert fmu.do_step(1e-3, 1e-3) is False            # ... and the FMU stops
+
+
+# ------------------------------------------------- the FMU as a new user meets it
+# (issue 7 section 2, issue 8; moved from test_fmi_common_errors.py)
+
+
+def test_shell_static_initial_state_starts_in_equilibrium(shell_fmu):
+    pressure = 25.0
+    mesh, model = core_model()
+    n = len(mesh.nodes)
+    static_uz = model.static(pressure=np.full(n, pressure))[:, 2]
+    with FmuHandle(shell_fmu, "static") as fmu:
+        fmu.initialize(parameters={"initial_state": "static"},
+                       start_values={"p": np.full(n, pressure)})
+        np.testing.assert_allclose(fmu.get_array("uz"), static_uz, rtol=0,
+                                   atol=1e-9 * np.abs(static_uz).max())
+        assert np.abs(fmu.get_array("az")).max() == 0.0
+        for k in range(5):                                   # held load: it stays there
+            assert fmu.do_step(k * 2e-3, 2e-3)
+        drift = np.abs(fmu.get_array("uz") - static_uz).max()
+    assert np.abs(static_uz).max() > 1e-4
+    assert drift < 1e-5 * np.abs(static_uz).max(), drift
+
+
+def test_az_is_the_newmark_acceleration(shell_fmu):
+    h = 2.0e-3
+    with FmuHandle(shell_fmu, "az") as fmu:
+        fmu.initialize(parameters={"max_substep": h, "theory": "linear"})
+        pressure = np.zeros(fmu.array_size("p"))
+        pressure[-1] = 200.0
+        fmu.set_array("p", pressure)
+        history = []
+        for k in range(4):
+            assert fmu.do_step(k * h, h)
+            history.append((fmu.get_array("vz"), fmu.get_array("az")))
+        assert fmu.get_array("az")[-1] == fmu.get_real("tip_az")
+    for (v0, a0), (v1, a1) in zip(history, history[1:]):       # gamma = 1/2
+        np.testing.assert_allclose(v1 - v0, 0.5 * h * (a0 + a1), rtol=0,
+                                   atol=1e-9 * np.abs(v1).max())
+    assert np.abs(history[-1][1]).max() > 1.0

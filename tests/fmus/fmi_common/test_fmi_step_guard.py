@@ -1,6 +1,6 @@
 """fmi_common's step guard (StepGuardMixin.do_step) on a small stand-in adapter, without
 an FMU: what each outcome returns, restores and reports. (The FMU-level behaviour of both
-adapters: test_fmi_common_errors.py, test_fmu_slave_shell.py, test_fmu_slave_aero.py.)"""
+adapters: test_fmi_reporting.py, test_fmu_slave_shell.py, test_fmu_slave_aero.py.)"""
 
 from __future__ import annotations
 
