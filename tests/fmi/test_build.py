@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,15 +101,19 @@ def test_bundled_modules_have_unique_names(shell_fmu, standin_shell):
             names = zf.namelist()
             assert not any("__pycache__" in n or n.endswith("fmu_slave.py") for n in names)
             slave = zf.read("resources/slavemodule.txt").decode()
-        return slave, {n.split("/")[1] for n in names if n.startswith("resources/")}
+        return slave, {n.split("/")[1] for n in names if n.startswith("resources/")}, names
 
-    slave, top = top_level(shell_fmu)
+    slave, top, names = top_level(shell_fmu)
     prefix = slave[:-len("slave")]
     assert prefix.startswith("aefmu_shell_") and len(prefix) == len("aefmu_shell_") + 11
-    assert top == {f"{slave}.py", f"{prefix}fmi.py", f"{prefix}core",
+    assert top == {f"{slave}.py", f"{prefix}fmi", f"{prefix}core",
                    "aefmu_shell_build.json", "pythonfmu", "slavemodule.txt"}
+    # the fmi_common package, every module of it, as the folder <prefix>fmi
+    package = Path(__file__).resolve().parents[2] / "fmus" / "fmi_common"
+    assert {n.split("/", 2)[2] for n in names if n.startswith(f"resources/{prefix}fmi/")} == {
+        f.name for f in package.glob("*.py")}
     # another core (the stand-in) gets other module names: both can live in one process
-    other, _ = top_level(standin_shell)
+    other, _, _ = top_level(standin_shell)
     assert other != slave and other.startswith("aefmu_shell_")
 
 
