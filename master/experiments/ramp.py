@@ -63,7 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.signals import postprocess as pp
+from master import signals as pp
 from master.experiments.case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from master.config import Config
 from master.coupling.engine import Coupling, CoupledRun, CouplingSettings, reference_scales

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from master.errors import AefmuError
-from master.signals.postprocess import RIPPLE_FRACTION
+from master.signals.cycles import RIPPLE_FRACTION
 
 log = logging.getLogger(__name__)
 

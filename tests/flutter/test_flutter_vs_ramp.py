@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmu_fixtures import TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
 
-from master.signals import postprocess as pp
+from master import signals as pp
 from master.experiments.case import Case
 from master.coupling.engine import CouplingSettings
 from master.flutter.analysis import flutter
