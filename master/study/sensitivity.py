@@ -40,7 +40,7 @@ import numpy as np
 from master.errors import AefmuError
 from master.experiments.folder import RunFolder
 from master.files import read_json, write_json
-from master.signals.postprocess import RIPPLE_FRACTION
+from master.signals.cycles import RIPPLE_FRACTION
 
 log = logging.getLogger(__name__)
 
