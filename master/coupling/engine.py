@@ -29,13 +29,16 @@ import collections
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from master.coupling.acceleration import make_accelerator
 from master.coupling.convergence import ConvergenceTest, FieldMeasure
-from master.errors import CouplingError
 from master.coupling.predictors import PREDICTORS, TaylorPredictor
+from master.coupling.time_grid import TimeGrid
+from master.errors import ConfigError, CouplingError
+from master.inputs import check_tolerance
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +70,7 @@ class CouplingSettings:
     tol: float = 1e-6
     criterion: str = "change"
     min_iterations: int = 1
-    max_iterations: int = 25
+    max_subiterations: int = 25
     floors: tuple[float, float, float] | None = None
     relaxation: float = 0.5
     reuse: int = 8
@@ -88,24 +91,37 @@ class CouplingSettings:
             bad("predictor", self.predictor, f"must be one of {', '.join(PREDICTORS)}")
         if self.criterion not in CRITERIA:
             bad("criterion", self.criterion, f"must be one of {', '.join(CRITERIA)}")
-        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
-                and 0.0 < self.tol < 1.0):
-            bad("tol", self.tol, "must be a number in (0, 1)")
+        try:
+            check_tolerance(self.tol)
+        except ConfigError as err:
+            raise CouplingError(str(err)) from None
         if self.floors is not None and (len(self.floors) != 3 or not all(
                 math.isfinite(f) and f >= 0 for f in self.floors)):
             bad("floors", self.floors, "must be three finite numbers >= 0 (uz m, vz m/s, p Pa)")
-        for name in ("min_iterations", "max_iterations", "grow_after", "reuse", "stall_limit",
+        for name in ("min_iterations", "max_subiterations", "grow_after", "reuse", "stall_limit",
                      "stall_window", "stall_slowdown"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= (0 if name == "reuse" else 1)):
                 bad(name, value, "must be an integer >= " + ("0" if name == "reuse" else "1"))
-        if self.min_iterations > self.max_iterations:
+        if self.min_iterations > self.max_subiterations:
             bad("min_iterations", self.min_iterations,
-                f"must not exceed max_iterations = {self.max_iterations}")
+                f"must not exceed max_subiterations = {self.max_subiterations}")
         if not (isinstance(self.max_halvings, int) and 0 <= self.max_halvings <= 30):
             bad("max_halvings", self.max_halvings, "must be an integer in [0, 30]")
         if not (0.0 < self.relaxation <= 1.0):
             bad("relaxation", self.relaxation, "must lie in (0, 1]")
+
+    #: names recorded in older run.json files -> today's field names
+    RENAMED: ClassVar[dict] = {"max_iterations": "max_subiterations"}
+
+    @classmethod
+    def from_dict(cls, recorded: dict) -> "CouplingSettings":
+        """The settings recorded in a run.json (``dataclasses.asdict`` of them), also one
+        written before a field was renamed (:attr:`RENAMED`); ``floors`` back to a tuple."""
+        values = {cls.RENAMED.get(k, k): v for k, v in recorded.items()}
+        if values.get("floors") is not None:
+            values["floors"] = tuple(values["floors"])
+        return cls(**values)
 
 
 @dataclass
@@ -151,18 +167,24 @@ class Coupling:
     ``structure`` takes ``p`` and has outputs ``uz``, ``vz``, ``az`` and the tip channels.
     Both carry N interface nodes in the same order. ``scales`` (u_z m, v_z m/s, p Pa)
     set the default absolute floors (see :class:`CouplingSettings`); change them with
-    :meth:`set_scales` when the speed changes.
+    :meth:`set_scales` when the speed changes. ``external_pressure``: an optional
+    ``f(t) -> Pa`` (scalar or (N,)) added to the structure's pressure input at the end of
+    each step (the ramp's disturbance pulse; None or 0 adds nothing).
+
+    What an experiment needs of it are methods: :meth:`start`, :meth:`set_scales`,
+    :meth:`reset_acceleration`, :meth:`checkpoint` and :meth:`restore`.
     """
 
     def __init__(self, aero, structure, n_nodes: int, settings: CouplingSettings,
-                 scales: tuple[float, float, float] = (1e-3, 1e-1, 1e2)) -> None:
+                 scales: tuple[float, float, float] = (1e-3, 1e-1, 1e2), *,
+                 external_pressure=None) -> None:
         self.aero, self.structure, self.n = aero, structure, int(n_nodes)
         self.settings = settings
         n = self.n
         self._fields = (("uz", slice(0, n)), ("vz", slice(n, 2 * n)))
         self.accelerator = None
         if settings.method != "explicit":
-            options = {"constant": {"omega": settings.relaxation},
+            options = {"constant": {"relaxation": settings.relaxation},
                        "aitken": {"initial_omega": settings.relaxation},
                        "iqn-ils": {"initial_omega": settings.relaxation,
                                    "reuse": settings.reuse,
@@ -173,9 +195,7 @@ class Coupling:
         self.predictor = TaylorPredictor(n, settings.predictor)
         self.stats = CouplingStats()
         self._clock = _Clock()
-        #: optional ``f(t) -> Pa`` (scalar or (N,)) added to the structure's pressure input
-        #: at the end of each step: the ramp's disturbance pulse
-        self.external_pressure = None
+        self.external_pressure = external_pressure
 
     def set_scales(self, scales: tuple[float, float, float]) -> None:
         """The fields' reference scales (u_z m, v_z m/s, p Pa), for the default floors."""
@@ -187,13 +207,23 @@ class Coupling:
              FieldMeasure("vz", st.tol, floors[1], st.criterion),
              FieldMeasure("p", st.tol, floors[2], "change")],
             min_iterations=st.min_iterations,
-            max_iterations=1 if st.method == "explicit" else st.max_iterations)
+            max_iterations=1 if st.method == "explicit" else st.max_subiterations)
 
     # ---------------------------------------------------------------------------------
     def start(self) -> None:
         """Take the predictor's history from the participants' current outputs."""
         s = self.structure
         self.predictor.reset_motion(s.get("uz"), s.get("vz"), s.get("az"), self.aero.get("p"))
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The arrays a resume needs: the predictor's accepted history (the quasi-Newton
+        history is not kept: it is reset at every speed change, see
+        :meth:`reset_acceleration`)."""
+        return dict(self.predictor.to_arrays())
+
+    def restore(self, arrays) -> None:
+        """Take back a :meth:`checkpoint` (extra keys are ignored)."""
+        self.predictor.load_arrays(arrays)
 
     def reset_acceleration(self) -> None:
         """Forget the quasi-Newton history (done at every speed change of a ramp, so that
@@ -322,74 +352,63 @@ class _Clock:
         self._laps = {}
 
 
-class TimeGrid:
-    """Drift-free time: t = t0 + n·δ with δ = h0 / 2**max_halvings and n an integer."""
-
-    def __init__(self, t0: float, h0: float, max_halvings: int) -> None:
-        if not (math.isfinite(h0) and h0 > 0.0):
-            raise CouplingError(f"step = {h0!r}: must be finite and > 0 (s)")
-        self.t0, self.h0, self.max_halvings = float(t0), float(h0), int(max_halvings)
-        self.unit = 1 << self.max_halvings      # ticks in one full step
-        self.n = 0                               # ticks since t0
-        self.level = 0                           # current step = h0 / 2**level
-        self.successes = 0
-
-    @property
-    def t(self) -> float:
-        return self.t0 + self.n * (self.h0 / self.unit)
-
-    @property
-    def h(self) -> float:
-        return self.h0 / (1 << self.level)
-
-    def time_at(self, n: int) -> float:
-        return self.t0 + n * (self.h0 / self.unit)
-
-    def ticks(self) -> int:
-        return self.unit >> self.level
-
-    def advance(self) -> None:
-        self.n += self.ticks()
-        self.successes += 1
-        if self.level and self.successes >= self._grow_after \
-                and self.n % (self.unit >> (self.level - 1)) == 0:
-            self.level -= 1
-            self.successes = 0
-
-    def halve(self) -> bool:
-        if self.level >= self.max_halvings:
-            return False
-        self.level += 1
-        self.successes = 0
-        return True
-
-    _grow_after = 8
-
-
 class CoupledRun:
     """The coupled time loop with step rejection, recording every accepted step.
 
     ``speed(t)`` gives U∞ (m/s) for the step starting at t. ``on_failure(t, norms)`` is
     called when the step cannot be reduced further, before :class:`CouplingError` is
     raised; it returns the path of the saved last accepted state (or None).
+    ``after_step(record)``, optional, is called after every accepted step (e.g. VTU
+    snapshots).
+
+    An experiment drives it through methods: :meth:`step`, :meth:`run_until`,
+    :meth:`take_records` (the accepted steps since the last call), :meth:`checkpoint`
+    and :meth:`restore` (the time grid, the stall window and the coupling's arrays).
     """
 
-    def __init__(self, coupling: Coupling, h0: float, t0: float = 0.0, on_failure=None):
+    def __init__(self, coupling: Coupling, h0: float, t0: float = 0.0, on_failure=None,
+                 after_step=None):
         self.coupling = coupling
-        self.grid = TimeGrid(t0, h0, coupling.settings.max_halvings)
-        self.grid._grow_after = coupling.settings.grow_after
+        settings = coupling.settings
+        self.grid = TimeGrid(t0, h0, settings.max_halvings, settings.grow_after)
         self.records: list[StepRecord] = []
         self.on_failure = on_failure
+        self.after_step = after_step
         self._recent_rejections: collections.deque = collections.deque(
-            maxlen=coupling.settings.stall_window)
+            maxlen=settings.stall_window)
         self._recent_steps: collections.deque = collections.deque(
-            maxlen=coupling.settings.stall_window)
-        #: optional ``f(record)`` called after every accepted step (e.g. VTU snapshots)
-        self.after_step = None
+            maxlen=settings.stall_window)
 
     @property
     def t(self) -> float:
         return self.grid.t
+
+    def take_records(self) -> list[StepRecord]:
+        """The steps accepted since the last call, oldest first; the run keeps none."""
+        records, self.records = self.records, []
+        return records
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The arrays a resume needs, to hand back to :meth:`restore`: the coupling's
+        (:meth:`Coupling.checkpoint`), the grid's position (``grid``: n, level, successes)
+        and the stall window (``stall``: (2, k) step sizes and rejections)."""
+        arrays = self.coupling.checkpoint()
+        arrays["grid"] = self.grid.position()
+        arrays["stall"] = np.array([list(self._recent_steps),
+                                    list(self._recent_rejections)], dtype=float)
+        return arrays
+
+    def restore(self, arrays) -> None:
+        """Continue from a :meth:`checkpoint` (the participants are restored by the
+        caller). One written before the stall window was kept starts it empty."""
+        self.coupling.restore(arrays)
+        self.grid.set_position(arrays["grid"])
+        self._recent_steps.clear()
+        self._recent_rejections.clear()
+        if "stall" in arrays:
+            steps, rejections = np.asarray(arrays["stall"], float).reshape(2, -1)
+            self._recent_steps.extend(float(h) for h in steps)
+            self._recent_rejections.extend(int(r) for r in rejections)
 
     def step(self, U: float) -> StepRecord:
         """Advance one accepted step at speed U (rejecting and halving as needed)."""

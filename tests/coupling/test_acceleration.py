@@ -125,7 +125,7 @@ def error_bound(J, x_tilde, units, tol):
 
 
 SCHEMES = {
-    "constant": dict(method="constant", omega=0.6),
+    "constant": dict(method="constant", relaxation=0.6),
     "aitken": dict(method="aitken"),
     "iqn-ils": dict(method="iqn-ils"),
 }
@@ -142,7 +142,7 @@ def build(scheme, fields, **extra):
 def test_plain_gauss_seidel_diverges_on_the_divergent_stand_in():
     problem = linear_stand_in(DIVERGENT)
     assert max(abs(np.linalg.eigvals(problem.A))) == pytest.approx(1.8, rel=1e-9)
-    acc = ConstantRelaxation(problem.fields, omega=1.0)
+    acc = ConstantRelaxation(problem.fields, relaxation=1.0)
     _, passes, status = run_window(acc, problem, np.zeros(2 * N_NODE), N_NODE,
                                    max_iterations=60)
     assert status == "give_up"
@@ -619,7 +619,7 @@ class CubicStandIn:
         return np.repeat([1e-3, 1.0], self.n)
 
 
-@pytest.mark.parametrize("scheme,options", [("constant", dict(omega=0.25)), ("aitken", {}),
+@pytest.mark.parametrize("scheme,options", [("constant", dict(relaxation=0.25)), ("aitken", {}),
                                             ("iqn-ils", {})])
 def test_nonlinear_cubic_stand_in_converges_with_every_scheme(scheme, options):
     toy = CubicStandIn()
@@ -673,12 +673,12 @@ def test_factory_builds_each_method_with_its_defaults():
     ("anderson", {}, "method = 'anderson'.*constant, aitken, iqn-ils"),
     ("explicit", {}, "explicit.*coupling loop"),
     ("IQN-ILS", {}, "must be one of"),
-    ("constant", {"relaxation": 0.5}, "unknown option.*relaxation.*allowed: omega"),
+    ("constant", {"omega": 0.5}, "unknown option.*omega.*allowed: relaxation"),
     ("iqn-ils", {"reused": 2}, "unknown option.*reused.*reuse"),
-    ("constant", {"omega": 0.0}, r"omega = 0.0.*\(0.0, 1.0\]"),
-    ("constant", {"omega": 1.5}, "omega = 1.5"),
-    ("constant", {"omega": float("nan")}, "omega = nan"),
-    ("constant", {"omega": True}, "omega = True"),
+    ("constant", {"relaxation": 0.0}, r"relaxation = 0.0.*\(0.0, 1.0\]"),
+    ("constant", {"relaxation": 1.5}, "relaxation = 1.5"),
+    ("constant", {"relaxation": float("nan")}, "relaxation = nan"),
+    ("constant", {"relaxation": True}, "relaxation = True"),
     ("aitken", {"max_omega": 0.0}, "max_omega = 0.0"),
     ("aitken", {"initial_omega": 0.8, "max_omega": 0.5}, "max_omega = 0.5.*initial_omega"),
     ("iqn-ils", {"reuse": -1}, "reuse = -1.*integer >= 0"),

@@ -296,7 +296,7 @@ def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus,
             super()._open_case(start)
             self._open.structure.handle.set_real("newton_tol", 1e-15)
 
-    settings = CouplingSettings(max_halvings=1, max_iterations=3)
+    settings = CouplingSettings(max_halvings=1, max_subiterations=3)
     ramp = StrictRamp(TEST_CONFIG, Case(alpha_deg=2.0), RampOptions(
         speeds=(20.0,), dwell=0.02, min_dwell=0.02), settings, tmp_path / "fail", fmus=fmus,
         start_equilibrium=False)

@@ -86,7 +86,7 @@ H = 1e-2
 def run(method: str, steps: int = 20, tol: float = 1e-8, **kw):
     aero, structure = make_participants(kw.pop("discard", None))
     settings = CouplingSettings(method=method, tol=tol, floors=(1e-14, 1e-12, 1e-12),
-                                max_iterations=kw.pop("max_iterations", 60), **kw)
+                                max_subiterations=kw.pop("max_subiterations", 60), **kw)
     coupling = Coupling(aero, structure, N, settings)
     coupling.start()
     loop = CoupledRun(coupling, h0=H)
@@ -192,7 +192,7 @@ def test_non_convergence_triggers_rejection():
     # until max_halvings and the run stops with every field's residual named
     aero, structure = make_participants()
     settings = CouplingSettings(method="constant", tol=1e-12, relaxation=0.3,
-                                max_iterations=2, max_halvings=2)
+                                max_subiterations=2, max_halvings=2)
     coupling = Coupling(aero, structure, N, settings)
     coupling.start()
     with pytest.raises(CouplingError, match=r"not converged in 2 subiterations.*uz .*vz .*p "):
@@ -209,8 +209,8 @@ def test_time_grid_is_drift_free():
 
 @pytest.mark.parametrize("bad, match", [
     ({"tol": 0.0}, "tol"), ({"tol": -1e-6}, "tol"), ({"method": "newton"}, "method"),
-    ({"max_iterations": 0}, "max_iterations"), ({"min_iterations": 5, "max_iterations": 3},
-                                                "min_iterations"),
+    ({"max_subiterations": 0}, "max_subiterations"),
+    ({"min_iterations": 5, "max_subiterations": 3}, "min_iterations"),
     ({"criterion": "energy"}, "criterion"), ({"relaxation": 1.5}, "relaxation"),
 ])
 def test_bad_settings_are_refused(bad, match):
