@@ -11,7 +11,6 @@ run starts in equilibrium.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,8 +20,8 @@ from master.config import ROOT_BCS, THEORIES, Config
 from master.errors import ConfigError, FmuError
 from master.fmi.fmu_handle import FmuHandle
 from master.fmi.participants import FmuParticipant
+from master.inputs import check_alpha
 
-ALPHA_LIMIT_DEG = 15.0
 #: the structure's Newton tolerance relative to the coupling tolerance: the structure's
 #: answer must be converged well below the changes the coupling test resolves
 NEWTON_TOL_FACTOR = 1e-2
@@ -40,10 +39,7 @@ class Case:
     theory: str = "corotational"
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.alpha_deg, (int, float)) and math.isfinite(self.alpha_deg)
-                and abs(self.alpha_deg) <= ALPHA_LIMIT_DEG):
-            raise ConfigError(f"alpha = {self.alpha_deg!r} deg: must lie in "
-                              f"[-{ALPHA_LIMIT_DEG:g}, {ALPHA_LIMIT_DEG:g}]")
+        check_alpha(self.alpha_deg)
         if self.bc not in ROOT_BCS:
             raise ConfigError(f"bc = {self.bc!r}: must be one of {', '.join(ROOT_BCS)}")
         if self.theory not in THEORIES:

@@ -14,6 +14,7 @@ it wrote readable:
 ``diagnostics.csv``  per step: t, h, U, subiterations, rejections, residual_uz/vz/p
 ``checkpoint/``      the FMU states (serialized), the master's history and the schedule
                      position after the last completed speed (``aefmu ramp --resume``)
+``failure_state/``   the same, of the last accepted step before a coupled step failed
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ class RunFolder:
     POINTS = "points.json"
     HISTORY = "history.npz"
     CHECKPOINT = "checkpoint"
+    FAILURE = "failure_state"
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -149,6 +151,10 @@ class RunFolder:
     @property
     def checkpoint_folder(self) -> Path:
         return self.path / self.CHECKPOINT
+
+    @property
+    def failure_folder(self) -> Path:
+        return self.path / self.FAILURE
 
     # -- reading ------------------------------------------------------------------------
     def run_options(self) -> dict:
@@ -201,6 +207,12 @@ class RunFolder:
                         master: dict[str, np.ndarray], meta: dict) -> Path:
         return save_checkpoint(self.checkpoint_folder, aero_blob, structure_blob, master,
                                meta)
+
+    def save_failure_state(self, aero_blob: bytes, structure_blob: bytes,
+                           master: dict[str, np.ndarray], meta: dict) -> Path:
+        """A checkpoint of the last accepted state before a failed step, in
+        ``failure_state/`` (the resume checkpoint stays as it was)."""
+        return save_checkpoint(self.failure_folder, aero_blob, structure_blob, master, meta)
 
     def load_checkpoint(self) -> tuple[bytes, bytes, dict, dict]:
         return load_checkpoint(self.checkpoint_folder)

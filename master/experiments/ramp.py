@@ -28,13 +28,15 @@ is held until the response is steady, then the speed changes to the next one:
   rest, seen over a few cycles: it ends as decayed, LCO or at the dwell), or has settled
   into an **LCO** whose amplitude changes by less than ``lco_change`` (default 0.5 %) per
   cycle over the last ``lco_cycles`` (default 8) cycles with a tip velocity amplitude of
-  at least ``lco_floor_vz`` (default 5 cm/s), or after ``dwell`` seconds (default 2 s);
+  at least ``lco_floor_vz`` (default 5 cm/s), or after ``dwell`` seconds (default 1 s);
   near the onset, where the flutter mode's damping is below 0.005 and the response stays
   small, the hold runs to ``dwell``; no verdict is taken before ``min_dwell`` (default
-  0.3 s), and then one every
+  0.3 s; it and ``dwell`` must hold the change, the pulse and the ``min_record_s``,
+  0.28 s, of record after them that a verdict needs), and then one every
   ``check_interval`` (default 0.02 s, about a third of a cycle: a verdict costs 5–30 ms
   of post-processing, against 1–2 s of wall time for 0.02 s simulated on the paper's
-  mesh);
+  mesh); the verdict, the same for the stopping rule and the hold's summary point, is
+  :func:`master.experiments.hold.verdict`;
 * with ``down`` the speeds are run again from the highest back to the lowest (the
   ``down`` branch), to find LCO hysteresis as wind-tunnel tests do. The down branch ends
   at the first speed where its motion has decayed (or is damped): from there on the wing
@@ -53,7 +55,6 @@ After each speed the FMU states and the master's history are checkpointed, so th
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import math
 import sys
@@ -63,32 +64,44 @@ from pathlib import Path
 
 import numpy as np
 
-from master.signals import postprocess as pp
-from master.experiments.case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from master.config import Config
 from master.coupling.engine import Coupling, CoupledRun, CouplingSettings, reference_scales
 from master.errors import AefmuError, ConfigError
+from master.experiments import hold
+from master.experiments.case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
+from master.experiments.folder import History, RunFolder
+from master.experiments.hold import AT_REST, summarize_point  # noqa: F401 (re-exported)
+from master.experiments.onset import flutter_onsets
+from master.files import FileFormatError
 from master.inputs import check_speeds, parse_speeds  # noqa: F401 (parse_speeds re-exported)
-from master.experiments.folder import (History, load_checkpoint, save_checkpoint, write_history,
-                       write_json)
 
 log = logging.getLogger(__name__)
 
 BRANCHES = ("up", "down")
-#: the states of a hold whose motion has died out
-AT_REST = ("decayed", "damped")
 #: simulated seconds between two progress lines of a hold (and one at its end)
 PROGRESS_INTERVAL = 0.1
 
 
 @dataclass(frozen=True)
 class RampOptions:
-    """The experiment's schedule and its steady-state rules (see the module docstring)."""
+    """The experiment's schedule and its steady-state rules (see the module docstring).
+
+    ``min_record_s``: the shortest record after the speed change and the pulse that a
+    verdict is taken on (default 0.28 s: the record of the committed study's first
+    verdicts, 0.3 s into a hold, less the 10 ms change and the 10 ms pulse; four and a
+    half periods of the wing's 16 Hz flutter mode, for the three complete cycles of the
+    tip velocity and the fit over the record's second half that the damped rule needs).
+    ``dwell`` and ``min_dwell`` must hold at least that record (:meth:`shortest_hold`):
+    a 0.15 s dwell fitted +0.17 at 23 m/s, past the onset. ``min_dwell`` equal to
+    ``dwell`` is a fixed-time hold (``aefmu run``): it ends at ``dwell`` whatever its
+    verdict, and may be as short as wished.
+    """
 
     speeds: tuple[float, ...] = (20.0, 24.0, 28.0)
     down: bool = False
-    dwell: float = 2.0
+    dwell: float = 1.0
     min_dwell: float = 0.3
+    min_record_s: float = 0.28
     decay_floor_vz: float = 5e-3
     lco_floor_vz: float = 5e-2
     lco_change: float = 0.005
@@ -103,10 +116,11 @@ class RampOptions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speeds", check_speeds(self.speeds))
-        for name in ("dwell", "min_dwell", "decay_floor_vz", "lco_floor_vz", "lco_change", "disturbance_s",
-                     "check_interval", "vtu_interval"):
+        for name in ("dwell", "min_dwell", "min_record_s", "decay_floor_vz", "lco_floor_vz",
+                     "lco_change", "disturbance_s", "check_interval", "vtu_interval"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} = {value!r}: must be a finite number > 0")
         if not (isinstance(self.lco_cycles, int) and self.lco_cycles >= 2):
             raise ConfigError(f"lco_cycles = {self.lco_cycles!r}: must be an integer >= 2")
@@ -114,15 +128,31 @@ class RampOptions:
                 isinstance(self.damped_zeta, (int, float)) and 0.0 < self.damped_zeta < 0.2):
             raise ConfigError(f"damped_zeta = {self.damped_zeta!r}: must lie in (0, 0.2), or "
                               f"be None (off)")
-        if self.min_dwell > self.dwell:
-            raise ConfigError(f"min_dwell = {self.min_dwell} s must not exceed dwell = "
-                              f"{self.dwell} s")
         if not (isinstance(self.transition_s, (int, float)) and math.isfinite(self.transition_s)
                 and 0.0 <= self.transition_s < self.min_dwell):
             raise ConfigError(f"transition_s = {self.transition_s!r}: must be a number in "
                               f"[0, min_dwell = {self.min_dwell} s)")
         if not (math.isfinite(self.disturbance_pa) and self.disturbance_pa >= 0):
             raise ConfigError(f"disturbance_pa = {self.disturbance_pa!r}: must be >= 0")
+        if self.min_dwell != self.dwell:            # else a fixed-time hold: no verdicts
+            shortest = self.shortest_hold()
+            why = (f"transition_s {self.transition_s:g} s + disturbance_s "
+                   f"{self.disturbance_s:g} s + min_record_s {self.min_record_s:g} s: the "
+                   f"speed change, the pulse and the record a verdict and the damping fit "
+                   f"need after them")
+            for name in ("dwell", "min_dwell"):
+                value = getattr(self, name)
+                if value < shortest - 1e-9:
+                    raise ConfigError(f"{name} = {value:g} s: must be at least "
+                                      f"{shortest:.6g} s ({why})")
+        if self.min_dwell > self.dwell:
+            raise ConfigError(f"min_dwell = {self.min_dwell:g} s: must not exceed dwell = "
+                              f"{self.dwell:g} s")
+
+    def shortest_hold(self) -> float:
+        """The shortest ``dwell`` and ``min_dwell`` with verdicts, s: the speed change, the
+        pulse and ``min_record_s`` after them."""
+        return self.transition_s + self.disturbance_s + self.min_record_s
 
     def schedule(self) -> list[tuple[float, str]]:
         up = [(u, "up") for u in self.speeds]
@@ -174,178 +204,6 @@ class Progress:
               file=self.stream, flush=True)
 
 
-def summarize_point(t: np.ndarray, tips: dict, U: float, branch: str, thickness: float,
-                    t_start: float, options: RampOptions, iterations: np.ndarray,
-                    rejections: np.ndarray, from_lco: bool = False,
-                    transition: float = 0.0) -> dict:
-    """The summary of one speed hold (the keys of an ``aefmu ramp --json`` point, plus
-    ``state``, ``steady_reason``, ``inplane_component``, ``tip_vz_harmonics``,
-    ``damping_from``, ``damping_amplitude``, ``landau_saturation``, ``t_start``,
-    ``transition_s`` and ``t_end``).
-
-    The samples after the speed change (``transition`` s from ``t_start``) and the
-    disturbance pulse that follows it are resampled onto the base step first: rejected
-    steps leave a record with halved steps in places. ``from_lco``: the hold started in
-    the LCO of the speed before (the previous point's state), so it is not called damped
-    (see the module docstring).
-    """
-    point = {"U": U, "branch": branch, "state": "transient", "steady_reason": "too short",
-             "mean_tip_uz": None, "tip_vz_amplitude": None, "tip_uz_amplitude_over_h": None,
-             "frequency_hz": None, "inplane_frequency_hz": None, "inplane_component": None,
-             "tip_vz_harmonics": None, "damping_ratio": None, "damping_from": None,
-             "damping_amplitude": None, "landau_saturation": None,
-             "subiterations_mean": float(np.mean(iterations)) if len(iterations) else None,
-             "rejected_steps": int(np.sum(rejections)), "t_start": t_start,
-             "transition_s": transition, "t_end": float(t[-1]) if len(t) else t_start}
-    after = t >= t_start + transition + options.disturbance_s - 1e-12
-    if after.sum() < 32:
-        return point
-    ta = t[after]
-    channels = {}
-    for name in ("tip_uz", "tip_vz", "tip_ux", "tip_uy"):
-        ta_u, channels[name] = pp.resample_uniform(ta, tips[name][after])
-    try:
-        numbers = pp.speed_point(ta_u, channels["tip_uz"], channels["tip_vz"],
-                                 channels["tip_ux"], channels["tip_uy"], thickness,
-                                 vz_floor=options.decay_floor_vz,
-                                 lco_change=options.lco_change,
-                                 min_cycles=options.lco_cycles)
-    except pp.PostprocessError as err:
-        point["steady_reason"] = str(err)
-        return point
-    point["state"] = numbers.pop("verdict")
-    point.update(numbers)
-    if point["state"] == "transient" and not from_lco:
-        damped = _damped(ta_u, channels["tip_uz"], channels["tip_vz"], options)
-        if damped is not None and damped.damped:
-            point["state"], point["steady_reason"] = "damped", damped.reason
-    if point["state"] == "decayed" and (point["damping_ratio"] or 0.0) < 0.0:
-        point["state"] = "transient"            # below the floor, but growing
-        point["steady_reason"] += "; but the fitted mode grows"
-    amplitude = point.get("tip_vz_amplitude")
-    if point["state"] == "lco" and (amplitude is None or amplitude < options.lco_floor_vz):
-        point["state"] = "transient"            # near-neutral and small: not an LCO
-        point["steady_reason"] += (f"; but the amplitude is below the LCO floor "
-                                   f"{options.lco_floor_vz:g} m/s")
-        point["tip_vz_amplitude"] = point["tip_uz_amplitude_over_h"] = None
-        point["tip_vz_harmonics"] = None
-    return point
-
-
-def _starts_in_lco(points: list[dict]) -> bool:
-    """Whether the next hold starts in a limit cycle: the last hold's state."""
-    return bool(points) and points[-1]["state"] == "lco"
-
-
-def _damped(t: np.ndarray, uz: np.ndarray, vz: np.ndarray,
-            options: RampOptions) -> pp.DampedResponse | None:
-    """:func:`master.signals.postprocess.damped_response` of a hold's uniformly resampled tip
-    records after the pulse; None where the rule is off or the record too short."""
-    if options.damped_zeta is None:
-        return None
-    return _safe(pp.damped_response, t, uz, vz, zeta_min=options.damped_zeta,
-                 cycles=options.lco_cycles)
-
-
-def _growing(t: np.ndarray, y: np.ndarray, cycles: int = 4) -> bool:
-    """Whether the per-cycle amplitude of the last ``cycles`` cycles grows."""
-    peaks = _safe(pp.cycle_peaks, t, y)
-    if peaks is None or peaks.amplitude.size < 3:
-        return False
-    return pp.amplitude_change_per_cycle(peaks.amplitude[-cycles:]) > 0.0
-
-
-def _safe(fn, *args, **kwargs):
-    try:
-        return fn(*args, **kwargs)
-    except pp.PostprocessError as err:
-        log.info("%s: %s", fn.__name__, err)
-        return None
-
-
-def flutter_onsets(points: list[dict]) -> dict:
-    """Onset from the damping crossing (up branch) and from the LCO amplitude growth.
-
-    The damping crossing uses the speeds whose hold started near rest: a hold that starts
-    inside the LCO of the speed before measures how the motion settles onto the new limit
-    cycle, not the linear damping (the von Karman ``springs`` wing at 2 deg on the reduced
-    mesh shows +0.016 there) -- unless its damping is the zero-amplitude limit of its
-    growth (``damping_from`` "landau", :func:`master.signals.postprocess.landau_fit`), which
-    counts whatever amplitude the hold started at. With such a hold the others' damping
-    ratios are taken to zero amplitude as well, by the Landau law of that growth: a hold
-    fitted at the cycle amplitude A (``damping_amplitude``) has ζ - l A²/ω with l its
-    ``landau_saturation`` (a near-neutral hold in a small LCO then reads its linear
-    damping, not the damping its own amplitude adds). Where the counted speeds do not
-    cross zero but the last of them is already an LCO, the onset lies below it: the
-    damping of its last two speeds is extrapolated to zero, accepted up to the next speed
-    of the ramp.
-    """
-    up = [p for p in points if p["branch"] == "up"]
-    linear = len(up)
-    for i in range(1, len(up)):
-        if up[i - 1].get("state") == "lco":
-            linear = i + (up[i].get("damping_from") == "landau")
-            break
-    U = np.array([p["U"] for p in up[:linear]])
-    saturation = next((p["landau_saturation"] for p in up[:linear]
-                       if p.get("landau_saturation") is not None), None)
-    zeta = np.array([_zero_amplitude_damping(p, saturation) for p in up[:linear]])
-    freq = np.array([np.nan if p["frequency_hz"] is None else p["frequency_hz"]
-                     for p in up[:linear]])
-    result = {"flutter_speed": None, "flutter_frequency_hz": None,
-              "flutter_speed_from_amplitude": None}
-    if np.isfinite(zeta).sum() >= 2:
-        crossing = _safe(pp.flutter_onset_from_damping, U, zeta, freq)
-        if crossing is not None and crossing.speed is None and up[linear - 1].get("state") \
-                == "lco":
-            limit = up[linear]["U"] if linear < len(up) else U[-1]
-            crossing = _extrapolated_crossing(U, zeta, freq, limit)
-        if crossing is not None and crossing.speed is not None:
-            result["flutter_speed"] = float(crossing.speed)
-            result["flutter_frequency_hz"] = (None if crossing.frequency_hz is None
-                                              else float(crossing.frequency_hz))
-    lco = [p for p in up if p["state"] == "lco" and p["tip_vz_amplitude"]]
-    if len(lco) >= 2:
-        fit = _safe(pp.flutter_onset_from_amplitude, np.array([p["U"] for p in lco]),
-                    np.array([p["tip_vz_amplitude"] for p in lco]))
-        if fit is not None and fit.speed is not None:
-            result["flutter_speed_from_amplitude"] = float(fit.speed)
-    return result
-
-
-def _zero_amplitude_damping(point: dict, saturation: float | None) -> float:
-    """The point's damping ratio (NaN without one), for a pencil fit at a cycle amplitude
-    A less l A²/ω, l = ``saturation``, the Landau saturation of the first growing hold
-    counted (None: no correction)."""
-    zeta = point["damping_ratio"]
-    if zeta is None:
-        return np.nan
-    amplitude, f = point.get("damping_amplitude"), point.get("frequency_hz")
-    if point.get("damping_from") != "pencil" or None in (saturation, amplitude, f):
-        return zeta
-    return zeta - saturation * amplitude ** 2 / (2.0 * np.pi * f)
-
-
-def _extrapolated_crossing(U, zeta, freq, limit: float):
-    """The zero of the line through the last two finite damping ratios, if it lies between
-    the second-last speed and ``limit``; else None."""
-    ok = np.flatnonzero(np.isfinite(zeta))
-    if ok.size < 2:
-        return None
-    i, j = ok[-2], ok[-1]
-    if not zeta[i] > zeta[j] > 0.0:
-        return None
-    w = zeta[i] / (zeta[i] - zeta[j])
-    speed = U[i] + w * (U[j] - U[i])
-    if not U[i] <= speed <= limit:
-        return None
-    fi = freq[i] + w * (freq[j] - freq[i])
-    return pp.FlutterOnset(float(speed), float(fi) if np.isfinite(fi) else None, "damping",
-                           f"damping ratio {zeta[i]:+.3g} at {U[i]:.6g} m/s, {zeta[j]:+.3g} "
-                           f"at {U[j]:.6g} m/s (an LCO), extrapolated to zero",
-                           bracket=(float(U[i]), float(limit)), n_points=int(ok.size))
-
-
 class CheckpointMismatch(AefmuError):
     """A checkpoint saved with other FMU builds than the ones now open (see
     :meth:`Ramp.run`'s ``same_fmus``)."""
@@ -359,6 +217,7 @@ class Ramp:
                  progress: Progress | None = None, start_equilibrium: bool = True) -> None:
         self.config, self.case, self.options, self.settings = config, case, options, settings
         self.out = Path(out)
+        self.folder = RunFolder(self.out)
         self.fmus = fmus
         self.progress = progress
         self.start_equilibrium = start_equilibrium
@@ -367,7 +226,9 @@ class Ramp:
         self.index = 0                        # next schedule entry
         self.wall_seconds_before = 0.0        # of the runs before a resume
         self._open: OpenCase | None = None
+        self._coupling: Coupling | None = None
         self._run: CoupledRun | None = None
+        self._pulse = None                    # the current hold's disturbance, f(t) -> Pa
 
     # -- set-up ---------------------------------------------------------------------------
     def _options_json(self) -> dict:
@@ -393,29 +254,38 @@ class Ramp:
         self._open = open_case(self.config, self.case, U0, fmus=self.fmus, start=start,
                                newton_tol=newton_tol)
         oc = self._open
-        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings,
-                            scales=reference_scales(oc.thickness, U0, oc.rho_air))
-        self._run = CoupledRun(coupling, h0=oc.aero_dt, on_failure=self._save_failure)
+        self._coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, self.settings,
+                                  scales=reference_scales(oc.thickness, U0, oc.rho_air),
+                                  external_pressure=self._disturbance)
+        after_step = None
         if self.options.vtu:
             from master.experiments.snapshots import Snapshots
             snapshots = Snapshots(self.out, self.config, self.options.vtu_interval,
                                   oc.n_nodes)
             self._snapshots = snapshots
-            self._run.after_step = lambda r: snapshots.maybe_write(
-                r.t, oc.structure, oc.aero, r.U, r.h)
+
+            def after_step(r):
+                snapshots.maybe_write(r.t, oc.structure, oc.aero, r.U, r.h)
+        self._run = CoupledRun(self._coupling, h0=oc.aero_dt, on_failure=self._save_failure,
+                               after_step=after_step)
+
+    def _disturbance(self, t: float) -> float:
+        """The pressure (Pa) the current hold's pulse adds at ``t`` (0 outside a pulse)."""
+        return self._pulse(t) if self._pulse is not None else 0.0
 
     def _save_failure(self, t: float, norms: dict) -> str | None:
         """The participants are back at the last accepted state: save it."""
         try:
-            folder = self.out / "failure_state"
-            self._checkpoint(folder, reason=f"step at t = {t:.9g} s failed")
-            return str(folder)
+            return str(self._checkpoint(failure=True,
+                                        reason=f"step at t = {t:.9g} s failed"))
         except Exception as err:  # noqa: BLE001 - reporting the coupling error matters more
             log.error("could not save the last accepted state: %s", err)
             return None
 
     # -- checkpoints -----------------------------------------------------------------------
-    def _checkpoint(self, folder: Path, reason: str = "speed completed") -> None:
+    def _checkpoint(self, failure: bool = False, reason: str = "speed completed") -> Path:
+        """The FMU states and the master's arrays into the folder's checkpoint (or, with
+        ``failure``, its failure state); returns that folder."""
         oc, run = self._open, self._run
         blobs = []
         for participant in (oc.aero, oc.structure):
@@ -424,22 +294,22 @@ class Ramp:
                 blobs.append(participant.serialize(token))
             finally:
                 participant.free(token)
-        grid = run.grid
-        master = dict(run.coupling.predictor.to_arrays())
-        master["grid"] = np.array([grid.n, grid.level, grid.successes], dtype=np.int64)
+        master = run.checkpoint()
         history = self.history.arrays()
         master.update({f"history.{k}": v for k, v in history.items()})
         meta = {"index": self.index, "points": self.points, "reason": reason,
-                "t": grid.t, "wall_seconds": self._wall(), "fmu_guids": self._fmu_guids()}
-        save_checkpoint(folder, blobs[0], blobs[1], master, meta)
+                "t": run.t, "wall_seconds": self._wall(), "fmu_guids": self._fmu_guids()}
+        save = self.folder.save_failure_state if failure else self.folder.save_checkpoint
+        return save(blobs[0], blobs[1], master, meta)
 
     def _fmu_guids(self) -> dict:
         """The GUIDs of the open FMUs (a hash of each build's contents)."""
         return {p.name: p.handle.model_description.guid
                 for p in (self._open.aero, self._open.structure) if hasattr(p, "handle")}
 
-    def _resume_from(self, folder: Path, same_fmus: bool) -> None:
-        aero_blob, structure_blob, master, meta = load_checkpoint(folder)
+    def _resume_from(self, same_fmus: bool) -> None:
+        folder = self.folder.checkpoint_folder
+        aero_blob, structure_blob, master, meta = self.folder.load_checkpoint()
         oc, run = self._open, self._run
         saved, now = meta.get("fmu_guids"), self._fmu_guids()
         if saved != now:
@@ -455,14 +325,12 @@ class Ramp:
                 participant.restore(token)
             finally:
                 participant.free(token)
-        run.coupling.predictor.load_arrays(master)
-        n, level, successes = (int(x) for x in master["grid"])
-        run.grid.n, run.grid.level, run.grid.successes = n, level, successes
+        run.restore(master)
         self.history.load({k[8:]: v for k, v in master.items() if k.startswith("history.")})
         self.points = list(meta["points"])
         self.index = int(meta["index"])
         if self.options.vtu:
-            self._snapshots.resume_at(run.grid.t)
+            self._snapshots.resume_at(run.t)
         self.wall_seconds_before = float(meta.get("wall_seconds", 0.0))
 
     # -- the experiment --------------------------------------------------------------------
@@ -479,14 +347,14 @@ class Ramp:
         if resume:
             self._open_case(None)
             try:
-                self._resume_from(self.out / "checkpoint", same_fmus)
+                self._resume_from(same_fmus)
             except BaseException:
                 self._open.close()
                 raise
         else:
-            write_json(self.out / "run.json", self._options_json())
+            self.folder.write_run(self._options_json())
             self._open_case(self._static_start(schedule[0][0]))
-            self._run.coupling.start()
+            self._coupling.start()
         try:
             while self.index < len(schedule):
                 U, branch = schedule[self.index]
@@ -498,30 +366,29 @@ class Ramp:
                                  "start at rest as on the way up and are not run", U,
                                  len(schedule) - self.index)
                     self.index = len(schedule)
-                write_history(self.out, self.history)
-                self._checkpoint(self.out / "checkpoint")
-                write_json(self.out / "summary.json", self.summary())
-                write_json(self.out / "points.json", self.points)
+                self.folder.write_history(self.history)
+                self._checkpoint()
+                self.folder.write_summary(self.summary())
+                self.folder.write_points(self.points)
         except BaseException:
             # a failed or interrupted hold: keep every accepted step in the histories
             # (the checkpoint stays at the last completed speed, for --resume)
-            if self._run is not None and self._run.records:
+            if self._run is not None:
                 branch = BRANCHES.index(schedule[self.index][1])
-                for record in self._run.records:
+                for record in self._run.take_records():
                     self.history.append(record, branch)
-                self._run.records.clear()
-            write_history(self.out, self.history)
+            self.folder.write_history(self.history)
             raise
         finally:
             self._open.close()
         summary = self.summary()
-        write_json(self.out / "summary.json", summary)
+        self.folder.write_summary(summary)
         self._plots()
         return summary
 
     def _hold(self, U: float, branch: str) -> None:
         o, run, h = self.options, self._run, self.history
-        coupling = run.coupling
+        coupling = self._coupling
         coupling.reset_acceleration()
         coupling.set_scales(reference_scales(self._open.thickness, U, self._open.rho_air))
         t_start = run.t
@@ -531,23 +398,22 @@ class Ramp:
         speed = _speed_change(t_start, before, U, transition)
         t_settled = t_start + transition        # U reached: the pulse, then the record
         if o.disturbance_pa > 0:
-            coupling.external_pressure = _pulse(t_settled, o.disturbance_pa, o.disturbance_s)
+            self._pulse = _pulse(t_settled, o.disturbance_pa, o.disturbance_s)
         branch_id = BRANCHES.index(branch)
-        from_lco = _starts_in_lco(self.points)
+        from_lco = hold.starts_in_lco(self.points)
         verdict = "transient"
         next_check = t_start + max(o.min_dwell, o.check_interval)
         next_report = t_start + PROGRESS_INTERVAL
         while True:
             run.run_until(min(next_check, t_start + o.dwell), speed)
-            for record in run.records:
+            for record in run.take_records():
                 h.append(record, branch_id)
-            run.records.clear()
             t = h.array("t", first)
             elapsed = run.t - t_start
             if elapsed >= o.min_dwell - 1e-12:
                 verdict = self._verdict(t, h.array("tip_vz", first),
                                         h.array("tip_uz", first), t_settled, from_lco)
-            done = verdict in ("decayed", "damped", "lco") or elapsed >= o.dwell - 1e-12
+            done = verdict in hold.STEADY or elapsed >= o.dwell - 1e-12
             if self.progress and (done or run.t >= next_report - 1e-12):
                 next_report = run.t + PROGRESS_INTERVAL
                 it = h.array("iterations", first)
@@ -557,7 +423,7 @@ class Ramp:
             if done:
                 break
             next_check += o.check_interval
-        coupling.external_pressure = None
+        self._pulse = None
         tips = {k: h.array(k, first) for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         point = summarize_point(h.array("t", first), tips, U, branch,
                                 self._open.thickness, t_start, o,
@@ -568,27 +434,18 @@ class Ramp:
     def _done_sim(self) -> float:
         return float(self.history.columns["t"][-1]) if len(self.history) else 0.0
 
-    def _verdict(self, t: np.ndarray, vz: np.ndarray, uz: np.ndarray, t_start: float,
+    def _verdict(self, t: np.ndarray, vz: np.ndarray, uz: np.ndarray, t_settled: float,
                  from_lco: bool = False) -> str:
+        """The stopping rule: :func:`master.experiments.hold.verdict` on the hold's record
+        so far (t (n,) s, tip v_z, u_z (n,)) from the end of the pulse on (the speed was
+        reached at ``t_settled``), as its point will be summarised."""
         o = self.options
-        after = t >= t_start + o.disturbance_s - 1e-12
-        if after.sum() < 32:
-            return "transient"
-        result = _safe(pp.steady_state, t[after], vz[after], decay_floor=o.decay_floor_vz,
-                       lco_change=o.lco_change, min_cycles=o.lco_cycles)
-        if result is None:
-            return "transient"
-        if result.verdict == "transient" and o.damped_zeta is not None and not from_lco:
-            # as summarize_point judges it: on the records resampled onto the base step
-            ta, uz_u = pp.resample_uniform(t[after], uz[after])
-            damped = _damped(ta, uz_u, pp.resample_uniform(t[after], vz[after])[1], o)
-            if damped is not None and damped.damped:
-                return "damped"
-        if result.verdict == "decayed" and _growing(t[after], vz[after]):
-            return "transient"              # small, but growing: not decayed
-        if result.verdict == "lco" and result.amplitude < o.lco_floor_vz:
-            return "transient"              # near-neutral and small: hold on
-        return result.verdict
+        record = hold.judged_record(t, {"tip_uz": uz, "tip_vz": vz}, t_settled,
+                                    o.disturbance_s, channels=("tip_uz", "tip_vz"))
+        if record is None:
+            return hold.TRANSIENT
+        ta, tips = record
+        return hold.verdict(ta, tips["tip_uz"], tips["tip_vz"], o, from_lco).state
 
     def summary(self) -> dict:
         onset = flutter_onsets(self.points)
@@ -626,18 +483,17 @@ def reanalyse(out: Path) -> dict:
     current post-processing, and rewrite ``points.json`` and ``summary.json`` (the
     simulation is not rerun: each hold keeps the length it had). Each point of
     ``points.json`` then says ``"reanalysed": true``. Returns the new summary."""
-    out = Path(out)
-    if not (out / "run.json").is_file():
+    folder = RunFolder(out)
+    if not folder.is_run():
         raise ConfigError(f"{out}: not a ramp output folder (no run.json); cannot re-analyse")
     saved = load_run_options(out)
     options = saved_options(saved)
     thickness = float(saved["config"]["material"]["thickness"])
     try:
-        old_points = json.loads((out / "points.json").read_text())
-        summary = json.loads((out / "summary.json").read_text())
-        with np.load(out / "history.npz", allow_pickle=False) as npz:
-            h = {k: np.array(npz[k]) for k in npz.files}
-    except (OSError, ValueError, KeyError) as err:
+        old_points = folder.points()
+        summary = folder.summary()
+        h = folder.history()
+    except FileFormatError as err:
         raise ConfigError(f"{out}: cannot re-analyse ({type(err).__name__}: {err})") from None
     t = h["t"]
     points = []
@@ -646,7 +502,7 @@ def reanalyse(out: Path) -> dict:
         tips = {k: h[k][m] for k in ("tip_uz", "tip_vz", "tip_ux", "tip_uy")}
         q = summarize_point(t[m], tips, p["U"], p["branch"], thickness, p["t_start"],
                             options, h["iterations"][m], h["rejections"][m],
-                            from_lco=_starts_in_lco(points),
+                            from_lco=hold.starts_in_lco(points),
                             transition=p.get("transition_s", 0.0))
         q["reanalysed"] = True
         points.append(q)
@@ -655,8 +511,8 @@ def reanalyse(out: Path) -> dict:
             "rejected_steps")
     summary.update(flutter_onsets(points))
     summary["points"] = [{k: q.get(k) for k in keys} for q in points]
-    write_json(out / "points.json", points)
-    write_json(out / "summary.json", summary)
+    folder.write_points(points)
+    folder.write_summary(summary)
     return summary
 
 
@@ -671,8 +527,15 @@ def saved_options(saved: dict) -> RampOptions:
     return RampOptions(**options)
 
 
+def saved_settings(saved: dict) -> CouplingSettings:
+    """The CouplingSettings of a ``run.json`` (:func:`load_run_options`), also one written
+    before ``max_iterations`` was renamed ``max_subiterations``."""
+    return CouplingSettings.from_dict(saved["settings"])
+
+
 def load_run_options(out: Path) -> dict:
-    path = Path(out) / "run.json"
-    if not path.is_file():
+    """The ``run.json`` of the ramp folder ``out``; ConfigError where it has none."""
+    folder = RunFolder(out)
+    if not folder.is_run():
         raise ConfigError(f"{out}: not a ramp output folder (no run.json); cannot resume")
-    return json.loads(path.read_text())
+    return folder.run_options()

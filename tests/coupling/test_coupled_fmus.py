@@ -26,10 +26,9 @@ def coupled(fmus, case, U, steps, settings, start=None, pulse=5.0, newton_tol=No
     try:
         if newton_tol is not None:
             oc.structure.handle.set_real("newton_tol", newton_tol)
-        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings)
+        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings,
+                            external_pressure=_pulse(0.0, pulse, 0.01) if pulse else None)
         coupling.start()
-        if pulse:
-            coupling.external_pressure = _pulse(0.0, pulse, 0.01)
         loop = CoupledRun(coupling, h0=oc.aero_dt)
         tips = [loop.step(U).tips["tip_uz"] for _ in range(steps)]
         return np.array(tips), oc.structure.get("uz"), coupling.stats
@@ -161,7 +160,9 @@ def test_a_speed_change_follows_its_profile_then_the_pulse_and_record_start(fmus
     taken at their starts, on the cycloid), and its record is analysed from the end of
     the change and of the pulse after it."""
     from master.experiments.ramp import _speed_change
-    options = RampOptions(speeds=(10.0, 11.0), dwell=0.12, min_dwell=0.1, transition_s=0.02)
+    # this coarse wing's modes are faster than the paper's: a 70 ms record is judged
+    options = RampOptions(speeds=(10.0, 11.0), dwell=0.12, min_dwell=0.1, transition_s=0.02,
+                          min_record_s=0.07)
     ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-4),
                 tmp_path / "ramp", fmus=fmus)
     ramp.run()
@@ -183,7 +184,7 @@ def test_the_way_down_ends_once_the_motion_has_died_out(fmus, tmp_path):
     did on the way up: those speeds are not run again. (Speed steps, not smooth changes:
     the steps' kicks make this coarse wing's holds come to rest within the dwell.)"""
     options = RampOptions(speeds=(10.0, 11.0, 12.0), down=True, dwell=0.5, min_dwell=0.1,
-                          transition_s=0.0)
+                          transition_s=0.0, min_record_s=0.07)
     ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-6),
                 tmp_path / "ramp", fmus=fmus)
     summary = ramp.run()

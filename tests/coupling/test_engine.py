@@ -265,3 +265,124 @@ def test_a_run_that_advances_only_at_small_steps_stops_as_stalled():
                                             r", under 1/8 of 0.05 s"):
         run.run_until(1.0, lambda t: 20.0)
     assert len(run.records) == 49
+
+
+# ------------------------------------------------------------------ what experiments use
+def _fresh_run(**settings):
+    aero, structure = make_participants()
+    coupling = Coupling(aero, structure, N, CouplingSettings(method="iqn-ils", tol=1e-8,
+                                                             **settings))
+    coupling.start()
+    return aero, structure, coupling, CoupledRun(coupling, h0=H)
+
+
+def test_take_records_hands_over_the_accepted_steps_once():
+    _, _, _, loop = _fresh_run()
+    first = [loop.step(20.0) for _ in range(3)]
+    taken = loop.take_records()
+    assert taken == first
+    assert loop.take_records() == []
+    loop.run_until(5 * H, lambda t: 20.0)
+    assert [round(r.t / H) for r in loop.take_records()] == [4, 5]
+
+
+def test_a_restored_checkpoint_continues_bitwise_like_the_uninterrupted_run():
+    aero, structure, coupling, loop = _fresh_run()
+    for _ in range(7):
+        loop.step(20.0)
+    tokens = (aero.save(), structure.save())
+    blobs = [p.serialize(tok) for p, tok in zip((aero, structure), tokens)]
+    arrays = loop.checkpoint()
+    assert set(arrays) >= {"grid", "stall", "uz", "vz", "az", "p", "h"}
+    np.testing.assert_array_equal(arrays["grid"], [7 * loop.grid.unit, 0, 7])
+    loop.take_records()
+    coupling.reset_acceleration()
+    whole = [loop.step(20.0) for _ in range(6)]
+
+    # a new run, as a resume builds it: participants from their blobs, then restore
+    aero2, structure2 = make_participants()
+    for participant, blob in zip((aero2, structure2), blobs):
+        token = participant.deserialize(blob)
+        participant.restore(token)
+        participant.free(token)
+    coupling2 = Coupling(aero2, structure2, N, coupling.settings)
+    loop2 = CoupledRun(coupling2, h0=H)
+    loop2.restore({k: np.array(v) for k, v in arrays.items()})
+    assert loop2.t == loop.grid.time_at(7 * loop.grid.unit)
+    resumed = [loop2.step(20.0) for _ in range(6)]
+    for a, b in zip(whole, resumed):
+        assert (a.t, a.h, a.iterations, a.residuals, a.tips) == \
+            (b.t, b.h, b.iterations, b.residuals, b.tips)
+    np.testing.assert_array_equal(structure.get("uz"), structure2.get("uz"))
+    # a checkpoint written before the stall window was kept restores as well
+    old = {k: v for k, v in arrays.items() if k != "stall"}
+    CoupledRun(Coupling(*make_participants(), N, coupling.settings), h0=H).restore(old)
+
+
+def test_the_external_pressure_hook_loads_the_structure():
+    """The hook given to the constructor is added to the aero pressure the structure gets,
+    taken at the end of the step (here a uniform 0.3 Pa from t = 1.5 h on)."""
+    added = []
+    aero, structure = make_participants()
+    original = structure.set_inputs
+
+    def set_inputs(inputs):
+        added.append(np.asarray(inputs["p"]) - aero.get("p"))
+        original(inputs)
+
+    structure.set_inputs = set_inputs
+    coupling = Coupling(aero, structure, N, CouplingSettings(method="explicit"),
+                        external_pressure=lambda t: 0.3 if t > 1.5 * H else 0.0)
+    coupling.start()
+    loop = CoupledRun(coupling, h0=H)
+    for _ in range(3):
+        loop.step(20.0)
+    assert len(added) == 3                               # explicit: one pass a step
+    np.testing.assert_array_equal(added[0], np.zeros(N))
+    np.testing.assert_allclose(added[1], 0.3, rtol=1e-12)
+    np.testing.assert_allclose(added[2], 0.3, rtol=1e-12)
+
+
+def test_after_step_is_called_with_every_accepted_record():
+    calls = []
+    aero, structure = make_participants()
+    coupling = Coupling(aero, structure, N, CouplingSettings())
+    coupling.start()
+    loop = CoupledRun(coupling, h0=H, after_step=calls.append)
+    loop.run_until(4 * H, lambda t: 20.0)
+    assert calls == loop.take_records() and len(calls) == 4
+
+
+def test_set_scales_sets_the_default_floors_and_keeps_explicit_ones():
+    aero, structure = make_participants()
+    coupling = Coupling(aero, structure, N, CouplingSettings(tol=1e-4))
+    coupling.set_scales((2e-3, 0.25, 300.0))
+    assert coupling.floors == pytest.approx((2e-7, 2.5e-5, 3e-2), rel=1e-15)
+    fixed = Coupling(aero, structure, N, CouplingSettings(tol=1e-4, floors=(1.0, 2.0, 3.0)))
+    fixed.set_scales((2e-3, 0.25, 300.0))
+    assert fixed.floors == (1.0, 2.0, 3.0)
+
+
+def test_the_grid_grows_back_after_the_settings_successes():
+    settings = CouplingSettings(grow_after=3, max_halvings=2)
+    run = CoupledRun(Coupling(*make_participants(), N, settings), h0=H)
+    assert run.grid.grow_after == 3
+    grid = TimeGrid(0.0, 1.0, 2, grow_after=3)
+    grid.halve()
+    steps = []
+    for _ in range(6):
+        steps.append(grid.h)
+        grid.advance()
+    assert steps == [0.5, 0.5, 0.5, 0.5, 1.0, 1.0]        # 3 successes, then on a multiple
+    grid.set_position(grid.position())
+    with pytest.raises(CouplingError, match="time grid position"):
+        grid.set_position([0, 3, 0])
+
+
+def test_settings_recorded_under_old_names_still_load():
+    recorded = {"method": "aitken", "tol": 1e-4, "max_iterations": 12, "floors": [1, 2, 3]}
+    settings = CouplingSettings.from_dict(recorded)
+    assert settings.max_subiterations == 12 and settings.floors == (1, 2, 3)
+    assert CouplingSettings.from_dict({"max_subiterations": 7}).max_subiterations == 7
+    with pytest.raises(CouplingError, match=r"tol = 2.0: must be a number in \(0, 1\)"):
+        CouplingSettings(tol=2.0)
