@@ -347,8 +347,6 @@ def test_a_hold_settling_from_a_larger_lco_is_not_called_damped():
     (a recorded hold, the first 0.3 s): the amplitude falls toward the smaller LCO of the
     new speed, and every mode a short fit finds decays, as after a pulse below flutter. A
     hold that starts in an LCO is therefore not judged damped."""
-    from pathlib import Path
-
     from master.experiments.ramp import summarize_point
 
     with np.load(HERE / "data" / "hold_stepping_down_from_an_lco.npz") as d:
