@@ -373,9 +373,10 @@ class Ramp:
         except BaseException:
             # a failed or interrupted hold: keep every accepted step in the histories
             # (the checkpoint stays at the last completed speed, for --resume)
-            if self._run is not None:
+            records = self._run.take_records() if self._run is not None else []
+            if records:
                 branch = BRANCHES.index(schedule[self.index][1])
-                for record in self._run.take_records():
+                for record in records:
                     self.history.append(record, branch)
             self.folder.write_history(self.history)
             raise
