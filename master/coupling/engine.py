@@ -19,8 +19,8 @@ A step that does not converge within the maximum number of subiterations, or tha
 participant discards, is rejected: both are restored and the step is retried at half
 the size, down to a minimum; the step grows back after successes. Time is kept on a
 drift-free integer grid, t = t0 + n·δ with δ the smallest step allowed, so no rounding
-accumulates. The coupling loop uses only the participant interface
-(:mod:`master.fmi.participants`); it never imports a physics core.
+accumulates (:mod:`master.coupling.time_grid`). The coupling loop uses only the
+participant interface (:mod:`master.fmi.participants`); it never imports a physics core.
 """
 
 from __future__ import annotations
@@ -58,8 +58,12 @@ class CouplingSettings:
     scale (:func:`reference_scales`: the plate thickness h, h·2π·20 Hz, the dynamic
     pressure): a field at rest, or one whose size is much below its scale (v_z about a
     static equilibrium), is then converged to ``tol`` of its physical scale rather than
-    to round-off. ``max_halvings``: how often a step may be halved before the run stops;
-    ``grow_after``: successes at a reduced step before it is doubled again;
+    to round-off. ``max_subiterations`` (``--max-subiterations``): the subiterations a
+    step may take before it is rejected (``max_iterations`` in run.json files of older
+    versions: :meth:`from_dict`); ``relaxation``: the constant relaxation factor, and the
+    first factor of Aitken and IQN-ILS. ``max_halvings``: how often a step may be halved
+    before the run stops; ``grow_after``: successes at a reduced step before it is
+    doubled again;
     ``stall_limit``: rejected attempts within the last ``stall_window`` accepted steps at
     which the run stops as stalled; it stops as well when those steps together advance
     less than ``stall_window`` full steps / ``stall_slowdown`` (a run that succeeds only
