@@ -218,7 +218,7 @@ def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
     config.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
     out = tmp_path / "ramp"
     rc = main(["ramp", "--config", str(config), "--alpha", "1", "--speeds", "16,20",
-               "--dwell", "0.06", "--down", "--vtu", "--out", str(out), "--json"])
+               "--dwell", "0.3", "--down", "--vtu", "--out", str(out), "--json"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     summary = json.loads(captured.out)
@@ -226,7 +226,9 @@ def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
     assert [(p["U"], p["branch"]) for p in summary["points"]] == [
         (16.0, "up"), (20.0, "up"), (16.0, "down")]
     assert all(set(p) == POINT_KEYS for p in summary["points"])
-    assert summary["simulated_seconds"] == pytest.approx(0.18)
+    # the shortest dwell with verdicts (RampOptions.shortest_hold), as long as min_dwell:
+    # every hold runs it whole
+    assert summary["simulated_seconds"] == pytest.approx(0.9)
     for name in ("history.npz", "tip.csv", "diagnostics.csv", "summary.json", "points.json",
                  "tip_history.png", "lco_vs_speed.png", "structure.pvd", "aero.pvd"):
         assert (out / name).is_file(), name
