@@ -26,10 +26,9 @@ def coupled(fmus, case, U, steps, settings, start=None, pulse=5.0, newton_tol=No
     try:
         if newton_tol is not None:
             oc.structure.handle.set_real("newton_tol", newton_tol)
-        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings)
+        coupling = Coupling(oc.aero, oc.structure, oc.n_nodes, settings,
+                            external_pressure=_pulse(0.0, pulse, 0.01) if pulse else None)
         coupling.start()
-        if pulse:
-            coupling.external_pressure = _pulse(0.0, pulse, 0.01)
         loop = CoupledRun(coupling, h0=oc.aero_dt)
         tips = [loop.step(U).tips["tip_uz"] for _ in range(steps)]
         return np.array(tips), oc.structure.get("uz"), coupling.stats
@@ -161,7 +160,9 @@ def test_a_speed_change_follows_its_profile_then_the_pulse_and_record_start(fmus
     taken at their starts, on the cycloid), and its record is analysed from the end of
     the change and of the pulse after it."""
     from master.experiments.ramp import _speed_change
-    options = RampOptions(speeds=(10.0, 11.0), dwell=0.12, min_dwell=0.1, transition_s=0.02)
+    # this coarse wing's modes are faster than the paper's: a 70 ms record is judged
+    options = RampOptions(speeds=(10.0, 11.0), dwell=0.12, min_dwell=0.1, transition_s=0.02,
+                          min_record_s=0.07)
     ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-4),
                 tmp_path / "ramp", fmus=fmus)
     ramp.run()
@@ -183,7 +184,7 @@ def test_the_way_down_ends_once_the_motion_has_died_out(fmus, tmp_path):
     did on the way up: those speeds are not run again. (Speed steps, not smooth changes:
     the steps' kicks make this coarse wing's holds come to rest within the dwell.)"""
     options = RampOptions(speeds=(10.0, 11.0, 12.0), down=True, dwell=0.5, min_dwell=0.1,
-                          transition_s=0.0)
+                          transition_s=0.0, min_record_s=0.07)
     ramp = Ramp(TEST_CONFIG, Case(alpha_deg=1.0), options, CouplingSettings(tol=1e-6),
                 tmp_path / "ramp", fmus=fmus)
     summary = ramp.run()
@@ -217,7 +218,7 @@ def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
     config.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
     out = tmp_path / "ramp"
     rc = main(["ramp", "--config", str(config), "--alpha", "1", "--speeds", "16,20",
-               "--dwell", "0.06", "--down", "--vtu", "--out", str(out), "--json"])
+               "--dwell", "0.3", "--down", "--vtu", "--out", str(out), "--json"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     summary = json.loads(captured.out)
@@ -225,7 +226,9 @@ def test_end_to_end_ramp_from_the_command_line(tmp_path, monkeypatch, capsys):
     assert [(p["U"], p["branch"]) for p in summary["points"]] == [
         (16.0, "up"), (20.0, "up"), (16.0, "down")]
     assert all(set(p) == POINT_KEYS for p in summary["points"])
-    assert summary["simulated_seconds"] == pytest.approx(0.18)
+    # the shortest dwell with verdicts (RampOptions.shortest_hold), as long as min_dwell:
+    # every hold runs it whole
+    assert summary["simulated_seconds"] == pytest.approx(0.9)
     for name in ("history.npz", "tip.csv", "diagnostics.csv", "summary.json", "points.json",
                  "tip_history.png", "lco_vs_speed.png", "structure.pvd", "aero.pvd"):
         assert (out / name).is_file(), name
@@ -296,7 +299,7 @@ def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus,
             super()._open_case(start)
             self._open.structure.handle.set_real("newton_tol", 1e-15)
 
-    settings = CouplingSettings(max_halvings=1, max_iterations=3)
+    settings = CouplingSettings(max_halvings=1, max_subiterations=3)
     ramp = StrictRamp(TEST_CONFIG, Case(alpha_deg=2.0), RampOptions(
         speeds=(20.0,), dwell=0.02, min_dwell=0.02), settings, tmp_path / "fail", fmus=fmus,
         start_equilibrium=False)
@@ -346,8 +349,6 @@ def test_a_hold_settling_from_a_larger_lco_is_not_called_damped():
     (a recorded hold, the first 0.3 s): the amplitude falls toward the smaller LCO of the
     new speed, and every mode a short fit finds decays, as after a pulse below flutter. A
     hold that starts in an LCO is therefore not judged damped."""
-    from pathlib import Path
-
     from master.experiments.ramp import summarize_point
 
     with np.load(HERE / "data" / "hold_stepping_down_from_an_lco.npz") as d:
