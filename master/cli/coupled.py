@@ -39,7 +39,10 @@ FIELD_OPTIONS = {
     "max_subiterations": FieldOption("--max-subiterations"),
     "max_iterations": FieldOption("--max-subiterations"),     # its name before the rename
     "disturbance_pa": FieldOption("--disturbance"),
-    "speeds": FieldOption("--speeds"), "dwell": FieldOption("--dwell"),
+    "speeds": FieldOption("--speeds"),
+    "dwell": FieldOption("--dwell", (("transition_s ", "--transition "),
+                                     ("disturbance_s ", "pulse "),
+                                     ("min_record_s ", "record "))),
     "damped_zeta": FieldOption("--damped-zeta", (("be None (off)", "be 0 (off)"),)),
     "transition_s": FieldOption("--transition", (
         ("min_dwell = ", "the time before a hold's first verdict = "),)),

@@ -4,6 +4,8 @@ of an interrupted ramp and the re-analysis of a finished one."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 from master.cli import arguments, coupled
@@ -53,12 +55,16 @@ def add_parser(subparsers, parents=()) -> None:
 
 
 def options_from(args) -> RampOptions:
-    """The ramp's options; the shortest hold is RampOptions' own, or the whole dwell."""
+    """The ramp's options; a dwell too short for a hold's verdicts is refused with the
+    minimum (RampOptions.shortest_hold), never shortened to fit."""
     with arguments.options_named(args, coupled.FIELD_OPTIONS):
-        return RampOptions(speeds=args.speeds, down=args.down, dwell=args.dwell,
-                           min_dwell=min(default(RampOptions, "min_dwell"), args.dwell),
-                           disturbance_pa=args.disturbance, damped_zeta=args.damped_zeta,
-                           transition_s=args.transition, vtu=args.vtu)
+        options = RampOptions(speeds=args.speeds, down=args.down, dwell=args.dwell,
+                              disturbance_pa=args.disturbance, damped_zeta=args.damped_zeta,
+                              transition_s=args.transition, vtu=args.vtu)
+        if options.shortest_hold() > options.min_dwell + 1e-9:
+            # a longer speed change: the first verdict waits for a record as long as ever
+            options = dataclasses.replace(options, min_dwell=options.shortest_hold())
+        return options
 
 
 def cmd_ramp(args) -> int:

@@ -257,26 +257,34 @@ def test_wrong_or_missing_fmus_are_named(fmus, tmp_path):
 
 def test_bad_experiment_input_is_refused_before_anything_runs(capsys, tmp_path):
     from master.cli.main import main
-    for argv, message in ((["ramp", "--tol", "0"], "--tol: 0 must be a finite number > 0"),
+    for argv, message in ((["ramp", "--tol", "0"], "--tol 0: must be a number in (0, 1)"),
                           (["ramp", "--speeds", "22,20"], "must increase strictly"),
                           (["ramp", "--speeds=-5,20"], "not a positive finite speed"),
                           (["ramp", "--alpha", "16"], "must lie in [-15, 15]"),
-                          (["ramp", "--dwell", "0"], "--dwell: 0 must be a finite number"),
-                          (["run", "--time", "-1"], "--time: -1 must be a finite number"),
-                          (["ramp", "--method", "newton"], "invalid choice: 'newton'"),
+                          (["ramp", "--dwell", "0"], "--dwell 0: must be a finite number > 0"),
+                          (["ramp", "--dwell", "0.15"], "--dwell 0.15: must be at least 0.3 s"),
+                          (["run", "--time", "-1"], "--time -1: must be a finite number > 0"),
+                          (["ramp", "--method", "newton"],
+                           "--method newton: must be one of iqn-ils, aitken, constant, "
+                           "explicit"),
                           (["ramp", "--damped-zeta", "0.3"],
-                           "--damped-zeta: 0.3 must lie in (0, 0.2), or be 0 (off)"),
+                           "--damped-zeta 0.3: must lie in (0, 0.2), or be 0 (off)"),
                           (["ramp", "--transition", "-0.01"],
-                           "--transition: -0.01 must be a duration >= 0 s"),
+                           "--transition -0.01: must be a number in [0, the time before a "
+                           "hold's first verdict = 0.3 s)"),
+                          # a transition as long as the time before a hold's first verdict
+                          (["ramp", "--transition", "0.3"],
+                           "--transition 0.3: must be a number in [0, the time before a "
+                           "hold's first verdict = 0.3 s)"),
                           (["ramp", "--frobnicate"], "unrecognized arguments")):
-        with pytest.raises(SystemExit) as exit_info:
-            main(argv + ["--out", str(tmp_path / "never")])
-        assert exit_info.value.code == 2
-        assert message in capsys.readouterr().err, argv
-    # a transition as long as the time before a hold's first verdict
-    assert main(["ramp", "--transition", "0.3", "--out", str(tmp_path / "never")]) == 2
-    assert "transition_s = 0.3: must be a number in [0, min_dwell = 0.3 s)" in \
-        capsys.readouterr().err
+        try:
+            status = main(argv + ["--out", str(tmp_path / "never")])
+        except SystemExit as exit_info:
+            status = exit_info.code
+        err = capsys.readouterr().err
+        assert status == 2, argv
+        assert message in err, (argv, err)
+        assert len(err.strip().splitlines()) == 1, (argv, err)
     assert not (tmp_path / "never").exists()
 
 
