@@ -36,9 +36,9 @@ def run_scheme(config, case, method: str, U: float, sim_time: float, start,
     try:
         coupling = Coupling(oc.aero, oc.structure, oc.n_nodes,
                             CouplingSettings(method=method, tol=tol),
-                            scales=reference_scales(oc.thickness, U, oc.rho_air))
+                            scales=reference_scales(oc.thickness, U, oc.rho_air),
+                            external_pressure=_pulse(0.0, 2.0, 0.01))
         coupling.start()
-        coupling.external_pressure = _pulse(0.0, 2.0, 0.01)
         loop = CoupledRun(coupling, h0=oc.aero_dt)
         t0 = time.perf_counter()
         iterations = []

@@ -24,6 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from machine import machine_info  # noqa: E402
+from master.flutter.sweep import DEFAULT_MODES  # noqa: E402
 
 
 def timed(module, name: str, seconds: dict, label: str, calls: dict | None = None) -> None:
@@ -48,7 +49,7 @@ def main() -> None:
     parser.add_argument("--bc", default="fixed")
     parser.add_argument("--theory", default="corotational")
     parser.add_argument("--speeds", default="10:60:2.5")
-    parser.add_argument("--modes", type=int, default=16)
+    parser.add_argument("--modes", type=int, default=DEFAULT_MODES)
     parser.add_argument("--n-chord", type=int, default=33)
     parser.add_argument("--blas-threads", type=int, default=1)
     args = parser.parse_args()
@@ -56,6 +57,7 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     from master.flutter import sweep as fl
+    from master.flutter import tracking
     from master.inputs import parse_speeds
     from master.config import config_from_dict
 
@@ -67,6 +69,7 @@ def main() -> None:
     timed(fl.AeroelasticSystem, "__init__", seconds, "system_setup")
     timed(fl, "initial_branches", seconds, "eigen_homotopy")
     timed(fl, "_solve_branches", seconds, "eigen_solves")
+    timed(tracking, "_solve_branches", seconds, "eigen_solves")    # the homotopy's own
     config = config_from_dict({"structure": {"n_chord_elements": args.n_chord}})
     with threadpool_limits(args.blas_threads):
         t0 = time.perf_counter()

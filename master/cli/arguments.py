@@ -149,16 +149,6 @@ def default(owner, field: str):
     raise KeyError(f"{owner.__name__} has no field {field!r} with a default")
 
 
-def first_field(owner, *names: str) -> str:
-    """The first of ``names`` that is a field of ``owner`` (a field renamed in a
-    later version: the call works with both)."""
-    fields = {f.name for f in dataclasses.fields(owner)}
-    for name in names:
-        if name in fields:
-            return name
-    raise KeyError(f"{owner.__name__} has none of the fields {', '.join(names)}")
-
-
 def fmt(value) -> str:
     """A default for a help text: ``1e-06``, ``25``, ``off`` for None."""
     if value is None:

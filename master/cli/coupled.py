@@ -37,7 +37,6 @@ FIELD_OPTIONS = {
     "tol": FieldOption("--tol"), "method": FieldOption("--method"),
     "criterion": FieldOption("--criterion"), "predictor": FieldOption("--predictor"),
     "max_subiterations": FieldOption("--max-subiterations"),
-    "max_iterations": FieldOption("--max-subiterations"),     # its name before the rename
     "disturbance_pa": FieldOption("--disturbance"),
     "speeds": FieldOption("--speeds"),
     "dwell": FieldOption("--dwell", (("transition_s ", "--transition "),
@@ -59,7 +58,7 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
     """The options of the case, the coupling and the output of ``aefmu <what>``."""
     case = {name: default(Case, name) for name in ("alpha_deg", "bc", "theory")}
     coupling = {name: default(CouplingSettings, name)
-                for name in ("tol", "method", "criterion", "predictor", MAX_SUBITERATIONS)}
+                for name in ("tol", "method", "criterion", "predictor", "max_subiterations")}
     parser.add_argument("--config", type=Path, default=None,
                         help="wing configuration TOML (default: the paper's wing)")
     parser.add_argument("--alpha", type=inputs.alpha, default=case["alpha_deg"],
@@ -83,9 +82,9 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
                              f"paper's) or 3, or Newmark-consistent u, v from an extrapolated "
                              f"acceleration (default {coupling['predictor']})")
     parser.add_argument("--max-subiterations", type=arguments.integer,
-                        default=coupling[MAX_SUBITERATIONS],
+                        default=coupling["max_subiterations"],
                         help=f"subiterations before a step is rejected and halved (default "
-                             f"{coupling[MAX_SUBITERATIONS]})")
+                             f"{coupling['max_subiterations']})")
     parser.add_argument("--start", choices=START_CHOICES, default=START_CHOICES[0],
                         help=f"start from the static aeroelastic equilibrium at the first "
                              f"speed, or from the undeformed wing at rest (default "
@@ -105,9 +104,6 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
                         help="print the summary as one JSON object on stdout")
 
 
-#: CouplingSettings' field of --max-subiterations (``max_iterations`` before its rename)
-MAX_SUBITERATIONS = arguments.first_field(CouplingSettings, "max_subiterations",
-                                           "max_iterations")
 
 
 def case_from(args) -> Case:
@@ -119,7 +115,7 @@ def settings_from(args) -> CouplingSettings:
     with arguments.options_named(args, FIELD_OPTIONS):
         return CouplingSettings(method=args.method, tol=args.tol, criterion=args.criterion,
                                 predictor=args.predictor,
-                                **{MAX_SUBITERATIONS: args.max_subiterations})
+                                max_subiterations=args.max_subiterations)
 
 
 def out_path(args, what: str) -> Path:

@@ -11,9 +11,9 @@ from pathlib import Path
 from master.cli import arguments, coupled
 from master.cli.arguments import default, fmt
 from master.config import config_from_dict, load_config
-from master.coupling.engine import CouplingSettings
 from master.experiments.case import Case
-from master.experiments.ramp import Progress, Ramp, RampOptions, load_run_options, saved_options
+from master.experiments.ramp import (Progress, Ramp, RampOptions, load_run_options,
+                                     saved_options, saved_settings)
 from master import inputs
 
 #: the command line's speeds: around the wing's flutter onset at 0 deg
@@ -79,13 +79,7 @@ def cmd_ramp(args) -> int:
             saved = load_run_options(args.resume)
         config = config_from_dict(saved["config"], f"{args.resume}/run.json")
         case = Case(**saved["case"])
-        settings = dict(saved["settings"])
-        if "max_iterations" in settings and coupled.MAX_SUBITERATIONS != "max_iterations":
-            # a run.json written before CouplingSettings.max_iterations was renamed
-            settings[coupled.MAX_SUBITERATIONS] = settings.pop("max_iterations")
-        if settings.get("floors") is not None:
-            settings["floors"] = tuple(settings["floors"])
-        ramp = Ramp(config, case, saved_options(saved), CouplingSettings(**settings),
+        ramp = Ramp(config, case, saved_options(saved), saved_settings(saved),
                     args.resume, progress=Progress(),
                     start_equilibrium=saved["start_equilibrium"])
         return coupled.report(ramp.run(resume=True), args, "ramp")

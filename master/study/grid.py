@@ -20,6 +20,7 @@ from pathlib import Path
 from master.config import MAX_CONFIG_BYTES, read_text
 from master.errors import AefmuError
 from master.experiments.folder import RunFolder
+from master.flutter.sweep import DEFAULT_MODES
 from master.experiments.ramp import AT_REST, RampOptions
 from master.files import read_json_or_none
 
@@ -92,7 +93,7 @@ class CaseSpec:
     down: bool = False
     tol: float = TOL
     method: str = "iqn-ils"
-    modes: int = 16      # TODO(integrator): read the flutter default
+    modes: int = DEFAULT_MODES
     damped_zeta: float | None = RampOptions().damped_zeta
     transition_s: float = TRANSITION_S
     resume: bool = False

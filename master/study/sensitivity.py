@@ -39,6 +39,7 @@ import numpy as np
 
 from master.errors import AefmuError
 from master.experiments.folder import RunFolder
+from master.flutter.sweep import DEFAULT_MODES
 from master.files import read_json, write_json
 from master.signals.cycles import RIPPLE_FRACTION
 
@@ -49,7 +50,7 @@ LCO_ALPHA, LCO_START, LCO_SPEED, LCO_DWELL = 4.0, 22.0, 26.0, 2.0
 #: cycle after 2 s); its runs are cheap, so they hold longer
 REDUCED_LCO_DWELL = 4.0
 FLUTTER_SPEEDS = "12:32:1"
-MODES = 16  # TODO(integrator): read the flutter default
+MODES = DEFAULT_MODES
 #: the load-transfer variants: (label, pressure scheme, load point, slope source)
 LOAD_TRANSFER = (
     ("conservative, over cells about the bound vortex (default)", "conservative", "cells",

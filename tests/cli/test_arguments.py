@@ -66,11 +66,9 @@ class _Owner:
                               f"integer >= 1")
 
 
-def test_defaults_and_renamed_fields_are_read_from_the_owner():
+def test_defaults_are_read_from_the_owner():
     assert arguments.default(_Owner, "max_subiterations") == 25
     assert arguments.default(_Owner, "speeds") == (20.0, 22.0)
-    assert arguments.first_field(_Owner, "max_subiterations", "max_iterations") == \
-        "max_subiterations"
     with pytest.raises(KeyError):
         arguments.default(_Owner, "tol")
 

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from master import signals as pp
 from master.errors import ConfigError
 from synthetic import pulse_response as _pulse_response
 
