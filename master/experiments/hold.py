@@ -123,7 +123,7 @@ def verdict(t: np.ndarray, uz: np.ndarray, vz: np.ndarray, options, from_lco: bo
 def lco_amplitude(t: np.ndarray, vz: np.ndarray) -> float | None:
     """The mean amplitude of the last :data:`AMPLITUDE_CYCLES` cycles of v_z (m/s), as
     :func:`master.signals.speed_point` reports it; None where it has fewer."""
-    found = _safe(pp.lco_amplitude, t, vz, n_cycles=AMPLITUDE_CYCLES)
+    found = safely(pp.lco_amplitude, t, vz, n_cycles=AMPLITUDE_CYCLES)
     return None if found is None else found.amplitude
 
 
@@ -185,13 +185,13 @@ def _damped(t: np.ndarray, uz: np.ndarray, vz: np.ndarray,
     records after the pulse; None where the rule is off or the record too short."""
     if options.damped_zeta is None:
         return None
-    return _safe(pp.damped_response, t, uz, vz, zeta_min=options.damped_zeta,
+    return safely(pp.damped_response, t, uz, vz, zeta_min=options.damped_zeta,
                  cycles=options.lco_cycles)
 
 
 def _growing(t: np.ndarray, y: np.ndarray, cycles: int = GROWTH_CYCLES) -> bool:
     """Whether the per-cycle amplitude of the last ``cycles`` cycles grows."""
-    peaks = _safe(pp.cycle_peaks, t, y)
+    peaks = safely(pp.cycle_peaks, t, y)
     if peaks is None or peaks.amplitude.size < 3:
         return False
     return pp.amplitude_change_per_cycle(peaks.amplitude[-cycles:]) > 0.0
@@ -200,12 +200,14 @@ def _growing(t: np.ndarray, y: np.ndarray, cycles: int = GROWTH_CYCLES) -> bool:
 def _fitted_damping(t: np.ndarray, uz: np.ndarray) -> float | None:
     """The damping ratio of the critical pole of the pencil fit of the whole record, as
     :func:`master.signals.speed_point` finds it for a decayed record."""
-    fit = _safe(pp.fit_damping, t, uz)
+    fit = safely(pp.fit_damping, t, uz)
     mode = None if fit is None else pp.critical_pole(fit)
     return None if mode is None else mode.damping_ratio
 
 
-def _safe(fn, *args, **kwargs):
+def safely(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, or None (logged) where the signal cannot give it (a
+    :class:`~master.signals.PostprocessError`: too short, flat, no cycles...)."""
     try:
         return fn(*args, **kwargs)
     except pp.PostprocessError as err:

@@ -4,21 +4,10 @@ in U − U_f above a Hopf point)."""
 
 from __future__ import annotations
 
-import logging
-
 import numpy as np
 
 from master import signals as pp
-
-log = logging.getLogger(__name__)
-
-
-def _safe(fn, *args, **kwargs):
-    try:
-        return fn(*args, **kwargs)
-    except pp.PostprocessError as err:
-        log.info("%s: %s", fn.__name__, err)
-        return None
+from master.experiments.hold import safely
 
 
 def flutter_onsets(points: list[dict]) -> dict:
@@ -53,7 +42,7 @@ def flutter_onsets(points: list[dict]) -> dict:
     result = {"flutter_speed": None, "flutter_frequency_hz": None,
               "flutter_speed_from_amplitude": None}
     if np.isfinite(zeta).sum() >= 2:
-        crossing = _safe(pp.flutter_onset_from_damping, U, zeta, freq)
+        crossing = safely(pp.flutter_onset_from_damping, U, zeta, freq)
         if crossing is not None and crossing.speed is None and up[linear - 1].get("state") \
                 == "lco":
             limit = up[linear]["U"] if linear < len(up) else U[-1]
@@ -64,7 +53,7 @@ def flutter_onsets(points: list[dict]) -> dict:
                                               else float(crossing.frequency_hz))
     lco = [p for p in up if p["state"] == "lco" and p["tip_vz_amplitude"]]
     if len(lco) >= 2:
-        fit = _safe(pp.flutter_onset_from_amplitude, np.array([p["U"] for p in lco]),
+        fit = safely(pp.flutter_onset_from_amplitude, np.array([p["U"] for p in lco]),
                     np.array([p["tip_vz_amplitude"] for p in lco]))
         if fit is not None and fit.speed is not None:
             result["flutter_speed_from_amplitude"] = float(fit.speed)
