@@ -74,7 +74,7 @@ def open_case(config: Config, case: Case, U0: float, *, fmus: dict | None = None
     """Instantiate and initialise both FMUs for ``case`` at speed ``U0`` (m/s).
 
     ``fmus`` maps ``shell_structure``/``vlm_aero`` to FMU files (default: the build cache
-    for ``config``, each FMU extracted once beside it: :func:`fmu_cache.extracted`). ``start`` with ``p`` and ``uz`` (n_nodes,) starts from that static
+    for ``config``, each FMU extracted once beside it: :func:`master.fmi.cache.extracted`). ``start`` with ``p`` and ``uz`` (n_nodes,) starts from that static
     equilibrium; without it both start at rest, undeformed, with an empty-circulation
     wake. Raises :class:`FmuError` naming the file when an FMU cannot be loaded or is not
     the one expected. ``newton_tol`` overrides the configuration's Newton tolerance of
