@@ -8,9 +8,12 @@ from __future__ import annotations
 import argparse
 import math
 
+from fmus.vlm_aero import parameters as aero_parameters
+
 from master.errors import ConfigError
 
-ALPHA_LIMIT_DEG = 15.0
+#: the root angle of attack's bound, deg: the aero FMU's own parameter range (one home)
+ALPHA_LIMIT_DEG = aero_parameters.PARAMETERS["alpha_deg"][1]
 MAX_SPEEDS = 10000
 
 
@@ -55,7 +58,7 @@ def check_speeds(speeds) -> tuple[float, ...]:
 
 
 def check_alpha(alpha_deg) -> float:
-    """The root angle of attack in degrees, within +-15."""
+    """The root angle of attack in degrees, within +-ALPHA_LIMIT_DEG."""
     ok = isinstance(alpha_deg, (int, float)) and not isinstance(alpha_deg, bool)
     if not (ok and math.isfinite(alpha_deg) and abs(alpha_deg) <= ALPHA_LIMIT_DEG):
         raise ConfigError(f"alpha = {alpha_deg!r} deg: must lie in [-{ALPHA_LIMIT_DEG:g}, "

@@ -38,6 +38,7 @@ from fmus.shell_structure.linear_solve import factorize
 
 from master.config import Config
 from master.errors import AefmuError
+from master.inputs import check_alpha
 from master.models import interface, shell_model, vortex_lattice
 
 log = logging.getLogger(__name__)
@@ -238,9 +239,7 @@ def static_aeroelastic(config: Config, alpha_deg: float, U: float,
     """
     if not (isinstance(U, (int, float)) and math.isfinite(U) and U > 0):
         raise AefmuError(f"U = {U!r}: must be a finite speed > 0 m/s")
-    if not (isinstance(alpha_deg, (int, float)) and math.isfinite(alpha_deg)
-            and abs(alpha_deg) <= 15.0):
-        raise AefmuError(f"alpha_deg = {alpha_deg!r}: must lie in [-15, 15] degrees")
+    check_alpha(alpha_deg)
     cores = cores or CorePieces(config, root_bc, theory)
     edges = cores.wake_edges(U)
     problem = _Problem(cores, float(U), float(edges[-1]))
