@@ -57,11 +57,12 @@ def check_speeds(speeds) -> tuple[float, ...]:
     return speeds
 
 
-def check_alpha(alpha_deg) -> float:
-    """The root angle of attack in degrees, within +-ALPHA_LIMIT_DEG."""
+def check_alpha(alpha_deg, name: str = "alpha") -> float:
+    """The root angle of attack in degrees, within +-ALPHA_LIMIT_DEG (``name``: how the
+    caller calls it, in the message)."""
     ok = isinstance(alpha_deg, (int, float)) and not isinstance(alpha_deg, bool)
     if not (ok and math.isfinite(alpha_deg) and abs(alpha_deg) <= ALPHA_LIMIT_DEG):
-        raise ConfigError(f"alpha = {alpha_deg!r} deg: must lie in [-{ALPHA_LIMIT_DEG:g}, "
+        raise ConfigError(f"{name} = {alpha_deg!r} deg: must lie in [-{ALPHA_LIMIT_DEG:g}, "
                           f"{ALPHA_LIMIT_DEG:g}]")
     return float(alpha_deg)
 

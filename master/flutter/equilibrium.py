@@ -239,7 +239,7 @@ def static_aeroelastic(config: Config, alpha_deg: float, U: float,
     """
     if not (isinstance(U, (int, float)) and math.isfinite(U) and U > 0):
         raise AefmuError(f"U = {U!r}: must be a finite speed > 0 m/s")
-    check_alpha(alpha_deg)
+    check_alpha(alpha_deg, "alpha_deg")
     cores = cores or CorePieces(config, root_bc, theory)
     edges = cores.wake_edges(U)
     problem = _Problem(cores, float(U), float(edges[-1]))
