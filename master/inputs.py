@@ -79,7 +79,8 @@ def check_tolerance(tol, name: str = "tol") -> float:
 # Their messages are the rule alone: the command line's parser (master.cli.arguments.Parser)
 # shows them as "<option> <value as typed>: <rule>".
 
-def _number(text: str) -> float:
+def number(text: str) -> float:
+    """A float (syntax only; a converter below, or the value's owner, checks its range)."""
     try:
         return float(text)
     except ValueError:
@@ -87,7 +88,7 @@ def _number(text: str) -> float:
 
 
 def positive_float(text: str) -> float:
-    value = _number(text)
+    value = number(text)
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError("must be a finite number > 0")
     return value
@@ -95,7 +96,7 @@ def positive_float(text: str) -> float:
 
 def transition(text: str) -> float:
     """--transition: a duration in s, >= 0 (0: the speed steps at once)."""
-    value = _number(text)
+    value = number(text)
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError("must be a duration >= 0 s")
     return value
@@ -120,7 +121,7 @@ def tolerance(text: str) -> float:
 
 def damped_zeta(text: str) -> float | None:
     """--damped-zeta: a damping ratio in (0, 0.2); 0 switches the rule off (None)."""
-    value = _number(text)
+    value = number(text)
     if value == 0:
         return None
     if not (math.isfinite(value) and 0 < value < 0.2):
@@ -130,7 +131,7 @@ def damped_zeta(text: str) -> float | None:
 
 def alpha(text: str) -> float:
     try:
-        return check_alpha(_number(text))
+        return check_alpha(number(text))
     except ConfigError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Mapping
 
 from master.errors import AefmuError, ConfigError
+from master.inputs import number  # noqa: F401 (the commands' float converter)
 
 #: namespace attribute: {option: (dest, text)} of every option value the user typed
 TYPED = "typed_option_values"
@@ -113,14 +114,7 @@ class Parser(argparse.ArgumentParser):
 
 
 # -- converters: syntax only; the owner of the value checks its range ---------------------
-
-def number(text: str) -> float:
-    """A float (its range is the owner's to check)."""
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("not a number") from None
-
+# (a float: master.inputs.number, re-exported here)
 
 def integer(text: str) -> int:
     """An int (its range is the owner's to check)."""
