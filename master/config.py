@@ -118,13 +118,23 @@ class StructureConfig:
     max_substep: float = 5.0e-4
     newton_tol: float = 1.0e-6
     rho_infinity: float = 1.0
+    amplitude_decay: float = 0.0
+    guard_rotation_step: float = 0.1
+    guard_inplane_ratio: float = 10.0
 
     def __post_init__(self) -> None:
         _choice("structure", "theory", self.theory, THEORIES)
         _choice("structure", "root_bc", self.root_bc, ROOT_BCS)
         for name in ("beta", "k_translation", "k_rotation", "max_substep", "newton_tol",
-                     "rho_infinity"):
+                     "rho_infinity", "amplitude_decay", "guard_rotation_step",
+                     "guard_inplane_ratio"):
             _parameter("structure", name, getattr(self, name), shell_parameters)
+        if self.rho_infinity != 1.0 and self.amplitude_decay != 0.0:
+            raise ConfigError(f"[structure] rho_infinity = {self.rho_infinity!r} and "
+                              f"amplitude_decay = {self.amplitude_decay!r}: choose one "
+                              f"integrator (rho_infinity < 1: generalized alpha; "
+                              f"amplitude_decay > 0: Newmark with amplitude decay; the "
+                              f"other at its default)")
         _integer("structure", "n_chord_elements", self.n_chord_elements, 5)
         if (message := shell_mesh.size_error(self.n_chord_elements)) is not None:
             raise ConfigError(f"[structure] {message}")

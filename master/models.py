@@ -34,7 +34,8 @@ def shell_model(config: Config, root_bc: str | None = None, theory: str | None =
     return delta_wing_model(**mesh_arguments(config), thickness=m.thickness, E=m.E,
                             nu=m.nu, rho=m.rho, theory=theory or s.theory, beta=s.beta,
                             root_bc=root_bc or s.root_bc, k_translation=s.k_translation,
-                            k_rotation=s.k_rotation, rho_infinity=s.rho_infinity)
+                            k_rotation=s.k_rotation, rho_infinity=s.rho_infinity,
+                            amplitude_decay=s.amplitude_decay)
 
 
 def shell_parameters(config: Config) -> dict:
@@ -43,7 +44,9 @@ def shell_parameters(config: Config) -> dict:
     return {"E": m.E, "nu": m.nu, "rho": m.rho, "thickness": m.thickness, "beta": s.beta,
             "k_translation": s.k_translation, "k_rotation": s.k_rotation,
             "max_substep": s.max_substep, "newton_tol": s.newton_tol,
-            "rho_infinity": s.rho_infinity, "theory": s.theory, "root_bc": s.root_bc}
+            "rho_infinity": s.rho_infinity, "amplitude_decay": s.amplitude_decay,
+            "guard_rotation_step": s.guard_rotation_step,
+            "guard_inplane_ratio": s.guard_inplane_ratio, "theory": s.theory, "root_bc": s.root_bc}
 
 
 def lattice_arguments(config: Config) -> dict:

@@ -9,7 +9,7 @@ pythonfmu imports by file name and caches modules per interpreter). The build al
 and the parameter defaults of the wing configuration.
 
 Variables (the interface contract, docs/architecture.md): parameters ``E nu rho thickness beta k_translation
-k_rotation rho_infinity`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
+k_rotation rho_infinity amplitude_decay`` (fixed), ``max_substep newton_tol`` (tunable), strings ``theory root_bc
 initial_state``, integer ``blas_threads``; calculated parameters ``x0[k] y0[k] n_nodes``;
 input ``p[k]``; outputs ``ux[k] uy[k] uz[k] vz[k] az[k] tip_ux tip_uy tip_uz tip_vz
 tip_az newton_iterations``. Every variable has a description in modelDescription.xml;
@@ -52,6 +52,7 @@ if __package__:                       # imported from the project (fmus.shell_st
     from . import ROOT_BCS, THEORIES, delta_wing_model, state_from_arrays, state_to_arrays
     from .errors import ShellError
     from .parameters import PARAMETERS, parameter_error
+    from .guard import StateGuard
     from .stepping import Stepper
 else:                                 # inside the FMU, imported by file name
     import importlib
@@ -61,6 +62,7 @@ else:                                 # inside the FMU, imported by file name
     state_from_arrays, state_to_arrays = _core.state_from_arrays, _core.state_to_arrays
     THEORIES, ROOT_BCS = _core.THEORIES, _core.ROOT_BCS
     Stepper = importlib.import_module(_prefix + "core.stepping").Stepper
+    StateGuard = importlib.import_module(_prefix + "core.guard").StateGuard
     ShellError = importlib.import_module(_prefix + "core.errors").ShellError
     _parameters = importlib.import_module(_prefix + "core.parameters")
     PARAMETERS, parameter_error = _parameters.PARAMETERS, _parameters.parameter_error
@@ -80,8 +82,15 @@ PHYSICS_PARAMETERS = (("E", FIXED), ("nu", FIXED), ("rho", FIXED), ("thickness",
                       ("max_substep", TUNABLE), ("newton_tol", TUNABLE))
 #: Real parameters added since the contract, registered after every other variable so that
 #: the value references of those stay what they were
-LATER_PARAMETERS = (("rho_infinity", FIXED),)
+LATER_PARAMETERS = (("rho_infinity", FIXED), ("amplitude_decay", FIXED),
+                    ("guard_rotation_step", FIXED), ("guard_inplane_ratio", FIXED))
 INITIAL_STATES = ("rest", "static")
+#: the guard's margins of the last communication step (guard.py): each measure over its
+#: bound, the largest of the step's time steps; registered after LATER_PARAMETERS
+GUARD_OUTPUTS = (("guard_rotation_margin", "largest rotation of a node in one time step "
+                  "over guard_rotation_step (1: the step would be refused)"),
+                 ("guard_inplane_margin", "largest in-plane speed of a node over "
+                  "guard_inplane_ratio times the plate's out-of-plane speed (1: refused)"))
 
 OUTPUT_ARRAYS = (("ux", "m", "nodal displacement in x"),
                  ("uy", "m", "nodal displacement in y"),
@@ -161,6 +170,9 @@ class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
                                     lambda: self._newton_iterations,
                                     "Newton iterations of the last communication step")
         self._register_parameters(LATER_PARAMETERS, defaults)
+        for name, meaning in GUARD_OUTPUTS:
+            self.ports.scalar(name, OUT, Fmi2Variability.discrete, 0.0, unit="1",
+                              description=meaning)
         self.ports.finalize(len(self.vars))
 
         self._model = None
@@ -207,7 +219,7 @@ class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
             **self._mesh_args, thickness=get("thickness"), E=get("E"), nu=get("nu"),
             rho=get("rho"), theory=self.theory, beta=get("beta"), root_bc=self.root_bc,
             k_translation=get("k_translation"), k_rotation=get("k_rotation"),
-            rho_infinity=get("rho_infinity"))
+            rho_infinity=get("rho_infinity"), amplitude_decay=get("amplitude_decay"))
         if np.shape(mesh.nodes) != self._nodes.shape or not np.array_equal(
                 np.asarray(mesh.nodes, float), self._nodes):
             raise ShellError("the core's mesh differs from the node set this FMU was built "
@@ -225,7 +237,10 @@ class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
             self.report(f"initial_state = 'static': static equilibrium under the start "
                         f"pressure, tip uz = {u[self._tip, 2]:.6g} m")
         self._model, self._state = model, state
-        self._stepper = Stepper(model, state_to_arrays)
+        guard = StateGuard(np.asarray(mesh.nodes, float), self.theory == "corotational",
+                           rotation_step=get("guard_rotation_step"),
+                           inplane_ratio=get("guard_inplane_ratio"))
+        self._stepper = Stepper(model, state_to_arrays, guard)
         self._write_outputs(state)
 
     # time stepping (the guard: fmi_common.StepGuardMixin.do_step) -----------------------
@@ -250,6 +265,8 @@ class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
         self._state = state
         self._newton_iterations = iterations
         self._write_outputs(state)
+        for (name, _), margin in zip(GUARD_OUTPUTS, self._stepper.margins):
+            self.ports[name][:] = margin
 
     def _write_outputs(self, state) -> None:
         u, v, a = state.u, state.v, state.a        # (n, 6) each; rotations in 3:6

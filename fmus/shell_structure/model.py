@@ -4,8 +4,9 @@
 - :meth:`ShellModel.static` nonlinear static solution, load stepping and Newton;
 - :meth:`ShellModel.step` one time step with Newton-Raphson, a pure function of a
   :class:`ShellState`: Newmark's constant average acceleration (``rho_infinity = 1``, the
-  default) or the generalized-alpha method with numerical damping of the high frequencies
-  (``rho_infinity < 1``). The step itself lives in :mod:`.time_integration`, the LU
+  default), the generalized-alpha method with numerical damping of the high frequencies
+  (``rho_infinity < 1``) or Newmark's method with an amplitude decay factor
+  (``amplitude_decay > 0``). The step itself lives in :mod:`.time_integration`, the LU
   factors of its iteration matrices and their reuse in :mod:`.linear_solve`, the state
   and its serialisation in :mod:`.state`.
 
@@ -70,7 +71,8 @@ class ShellModel:
 
     def __init__(self, nodes, elements, thickness: float, E: float, nu: float, rho: float,
                  theory: str = "corotational", beta: float = 0.0, drill_factor: float = 1e-3,
-                 local_strains: str = "linear", rho_infinity: float = 1.0):
+                 local_strains: str = "linear", rho_infinity: float = 1.0,
+                 amplitude_decay: float = 0.0):
         nodes = np.asarray(nodes, dtype=float)
         elements = np.asarray(elements)
         if nodes.ndim != 2 or nodes.shape[1] != 3 or len(nodes) < 3:
@@ -87,7 +89,8 @@ class ShellModel:
         if unused.size:
             raise ShellInputError(f"node(s) {unused[:10].tolist()} belong to no element")
         for name, value in (("thickness", thickness), ("E", E), ("rho", rho), ("nu", nu),
-                            ("beta", beta), ("rho_infinity", rho_infinity)):
+                            ("beta", beta), ("rho_infinity", rho_infinity),
+                            ("amplitude_decay", amplitude_decay)):
             message = parameter_error(name, value)       # the ranges of parameters.py
             if message:
                 raise ShellInputError(message)
@@ -105,7 +108,10 @@ class ShellModel:
         self.elements = elements.astype(np.int64)
         self.thickness, self.E, self.nu, self.rho = float(thickness), float(E), float(nu), float(rho)
         self.theory, self.beta = theory, float(beta)
-        self.rho_infinity = float(rho_infinity)
+        self.rho_infinity, self.amplitude_decay = float(rho_infinity), float(amplitude_decay)
+        #: (alpha_m, alpha_f, beta, gamma) of the time integrator
+        self.integrator = time_integration.integrator_coefficients(self.rho_infinity,
+                                                                   self.amplitude_decay)
         self.n_nodes, self.n_dof = len(nodes), 6 * len(nodes)
 
         is_tri = self.elements[:, 3] == self.elements[:, 2]
@@ -473,14 +479,6 @@ class ShellModel:
             free = self.assembler.free_ids
             a.reshape(-1)[free] = -f_int[free] / self.mass[free]
         return ShellState(float(t0), u, v, a, z.copy(), z.copy(), np.zeros(self.n_nodes), 0.0)
-
-    @property
-    def integrator(self) -> tuple[float, float, float, float]:
-        """(alpha_m, alpha_f, beta, gamma) of the generalized-alpha method for
-        ``rho_infinity`` (:func:`time_integration.generalized_alpha`): rho_infinity = 1 is
-        Newmark's average acceleration (alpha_m = alpha_f = 1/2, beta = 1/4, gamma = 1/2).
-        """
-        return time_integration.generalized_alpha(self.rho_infinity)
 
     def step(self, state: ShellState, pressure, dt: float, tol: float = 1e-6,
              max_iterations: int = 25, guess: ShellState | None = None):

@@ -26,6 +26,18 @@ PARAMETERS: dict[str, tuple[float, float, bool, bool, str, str]] = {
                      "spectral radius of the time integrator at infinite frequency: 1 is "
                      "Newmark's average acceleration (no numerical damping), below 1 the "
                      "generalized-alpha method damps the unresolved high frequencies"),
+    "amplitude_decay": (0.0, 0.5, True, True, "1",
+                        "Newmark's amplitude decay factor gamma (ANSYS TINTP): Newmark "
+                        "delta = 1/2 + gamma, alpha = (1 + gamma)^2/4; 0 is the average "
+                        "acceleration, above 0 the unresolved high frequencies are damped "
+                        "(set rho_infinity = 1 with it)"),
+    "guard_rotation_step": (0.0, math.pi, False, True, "rad",
+                            "the largest rotation of a node in one time step before the "
+                            "step is refused as a runaway (guard.py)"),
+    "guard_inplane_ratio": (0.0, math.inf, False, False, "1",
+                            "the largest in-plane speed of a node, in multiples of the "
+                            "plate's largest out-of-plane speed (at least 0.1 m/s), before "
+                            "the step is refused as a runaway (guard.py)"),
     "newton_tol": (0.0, 1.0e-2, False, False, "1",
                    "relative residual tolerance of the Newton iteration"),
 }

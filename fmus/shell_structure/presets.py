@@ -34,11 +34,13 @@ def delta_wing_model(root_chord: float = 0.381, span: float = 0.381,
                      nu: float = 0.35, rho: float = 1299.0, theory: str = "corotational",
                      beta: float = 0.0, root_bc: str = "fixed", k_translation: float = 1.0e6,
                      k_rotation: float = 1.0e3, drill_factor: float = 1e-3,
-                     local_strains: str = "linear", rho_infinity: float = 1.0):
+                     local_strains: str = "linear", rho_infinity: float = 1.0,
+                     amplitude_decay: float = 0.0):
     """(mesh, model) of the paper's delta wing; defaults are the paper's values."""
     mesh = delta_wing_mesh(root_chord, span, n_chord_elements, clamp_start, clamp_end)
     model = ShellModel(mesh.nodes, mesh.elements, thickness=thickness, E=E, nu=nu, rho=rho,
                        theory=theory, beta=beta, drill_factor=drill_factor,
-                       local_strains=local_strains, rho_infinity=rho_infinity)
+                       local_strains=local_strains, rho_infinity=rho_infinity,
+                       amplitude_decay=amplitude_decay)
     apply_root_bc(model, mesh, root_bc, k_translation, k_rotation)
     return mesh, model

@@ -14,6 +14,12 @@ elsewhere (another instance, another process) steps cold, to the Newton toleranc
 warm result. The shell FMU's adapter (``fmu_slave.py``) holds one :class:`Stepper` per
 instance.
 
+Each time step's result is checked by an optional guard (the core's
+:class:`StateGuard <fmus.shell_structure.guard.StateGuard>`: anything with
+``check(before, after, dt) -> margins`` that raises the core's error for a runaway);
+:attr:`Stepper.margins` holds the largest margins of the last communication step's time
+steps.
+
 This module uses nothing of the core but its errors: the model is anything with the
 core's ``step(state, pressure, dt, tol=, guess=) -> (state, info)``, and two start
 states are the same when their arrays (the core's ``state_to_arrays``, what an FMU state
@@ -50,6 +56,7 @@ class Attempt:
     tol: float
     results: tuple
     iterations: int
+    margins: tuple = ()
 
 
 class Stepper:
@@ -59,9 +66,14 @@ class Stepper:
     same (every array bitwise equal).
     """
 
-    def __init__(self, model, state_to_arrays: Callable[[Any], Mapping[str, np.ndarray]]):
+    def __init__(self, model, state_to_arrays: Callable[[Any], Mapping[str, np.ndarray]],
+                 guard=None):
         self.model = model
         self._state_to_arrays = state_to_arrays
+        self.guard = guard
+        #: the largest of each guard margin over the last communication step's time steps
+        #: (empty without a guard)
+        self.margins: tuple[float, ...] = ()
         #: the last communication step taken (None before the first, after a failed one
         #: and after :meth:`forget`)
         self.last: Attempt | None = None
@@ -76,9 +88,10 @@ class Stepper:
         the pressure (n_nodes,) Pa, in substeps of at most ``max_substep`` (s) solved to
         the Newton tolerance ``tol``; with the Newton iterations of all substeps.
 
-        Raises the core's errors (ShellError, its ConvergenceError), and ShellError where
-        the result is not finite; the last attempt is then forgotten, except where only
-        the result was not finite (a repeat fails the same way). ``state`` and
+        Raises the core's errors (ShellError, its ConvergenceError, the guard's
+        RunawayError), and ShellError where the result is not finite; the last attempt is
+        then forgotten, except where only the result was not finite (a repeat fails the
+        same way). ``state`` and
         ``pressure`` are not modified.
         """
         pressure = np.array(pressure, dtype=float)
@@ -86,9 +99,9 @@ class Stepper:
         guesses, repeat = self._warm_start(state, dt, n_sub, pressure, tol)
         self.last = None
         if repeat is not None:
-            results, iterations = repeat.results, repeat.iterations
+            results, iterations, margins = repeat.results, repeat.iterations, repeat.margins
         else:
-            current, iterations, results = state, 0, []
+            current, iterations, results, margins = state, 0, [], ()
             for k in range(n_sub):
                 current, info = self.model.step(
                     current, pressure, dt, tol=tol,
@@ -96,9 +109,15 @@ class Stepper:
                 iterations += int(info.newton_iterations)
                 if not info.converged:
                     raise ShellError(f"Newton did not converge in a substep of {dt:.3g} s")
+                if self.guard is not None:
+                    step_margins = self.guard.check(results[-1] if results else state,
+                                                    current, dt)
+                    margins = tuple(max(a, b) for a, b in zip(margins, step_margins)
+                                    ) if margins else tuple(step_margins)
                 results.append(current)
             results = tuple(results)
-        self.last = Attempt(state, dt, pressure, tol, results, iterations)
+        self.last = Attempt(state, dt, pressure, tol, results, iterations, margins)
+        self.margins = margins
         new_state = results[-1]
         if not (np.isfinite(new_state.u).all() and np.isfinite(new_state.v).all()
                 and np.isfinite(new_state.a).all()):

@@ -1,10 +1,12 @@
 """The shell's time integration: one step of Newmark / generalized alpha with Newton.
 
 - :func:`step` one time step of a :class:`ShellModel <fmus.shell_structure.model.ShellModel>`
-  from a :class:`ShellState`, a pure function of (state, pressure, dt, tol, guess):
-  Newmark's constant average acceleration (``rho_infinity = 1``, the default) or the
-  generalized-alpha method with numerical damping of the high frequencies
-  (``rho_infinity < 1``);
+  from a :class:`ShellState`, a pure function of (state, pressure, dt, tol, guess), by
+  one of three rules (:func:`integrator_coefficients`): Newmark's constant average
+  acceleration (``rho_infinity = 1``, ``amplitude_decay = 0``), the generalized-alpha
+  method with numerical damping of the high frequencies (``rho_infinity < 1``), or
+  Newmark's method with an amplitude decay factor (``amplitude_decay > 0``, the form of
+  ANSYS's ``TINTP``: delta = 1/2 + gamma, alpha = (1 + gamma)^2 / 4);
 - its Newton loop (:func:`_newmark_step`): the predictor, modified Newton with the
   iteration matrix of :func:`iteration_matrix` reused while the residual contracts, and
   Anderson mixing of the corrections (:class:`_AndersonMixing`);
@@ -41,12 +43,45 @@ def generalized_alpha(rho_infinity: float) -> tuple[float, float, float, float]:
     return alpha_m, alpha_f, 0.25 * (gamma + 0.5) ** 2, gamma
 
 
-def newmark_coefficients(rho_infinity: float, dt: float) -> tuple[float, float]:
-    """(d a/d u, d v/d u) of the step's end state: the mass and damping coefficients of
-    the iteration matrix; (4/dt^2, 2/dt) for the average acceleration."""
-    if rho_infinity == 1.0:
+def amplitude_decay_newmark(decay: float) -> tuple[float, float, float, float]:
+    """(alpha_m, alpha_f, beta, gamma) of Newmark's method with the amplitude decay factor
+    ``decay`` (ANSYS Mechanical APDL's ``TINTP`` GAMMA, default 0.005 there): Newmark's
+    gamma = 1/2 + decay and beta = (1 + decay)^2 / 4, equilibrium at the step's end
+    (alpha_m = alpha_f = 0). First-order accurate for decay > 0; decay = 0 is the average
+    acceleration."""
+    return 0.0, 0.0, 0.25 * (1.0 + decay) ** 2, 0.5 + decay
+
+
+def integrator_coefficients(rho_infinity: float = 1.0, amplitude_decay: float = 0.0
+                            ) -> tuple[float, float, float, float]:
+    """(alpha_m, alpha_f, beta, gamma) of the integrator that ``rho_infinity`` and
+    ``amplitude_decay`` select: the generalized alpha for rho_infinity < 1, the decaying
+    Newmark for amplitude_decay > 0, the average acceleration for (1, 0). Both at once are
+    refused."""
+    if rho_infinity != 1.0 and amplitude_decay != 0.0:
+        raise ShellInputError(f"rho_infinity = {rho_infinity!r} and amplitude_decay = "
+                              f"{amplitude_decay!r}: choose one integrator (rho_infinity < 1 "
+                              f"for the generalized alpha, amplitude_decay > 0 for Newmark "
+                              f"with amplitude decay; the other at its default)")
+    if amplitude_decay != 0.0:
+        return amplitude_decay_newmark(amplitude_decay)
+    return generalized_alpha(rho_infinity)
+
+
+def is_average_acceleration(coefficients: tuple[float, float, float, float]) -> bool:
+    """Whether ``coefficients`` are Newmark's average acceleration (the rule stepped in
+    its own, older form, bitwise as before the other two)."""
+    return tuple(coefficients) == (0.5, 0.5, 0.25, 0.5)
+
+
+def newmark_coefficients(coefficients: tuple[float, float, float, float], dt: float
+                         ) -> tuple[float, float]:
+    """(d a/d u, d v/d u) of the step's end state for the integrator ``coefficients``
+    (:func:`integrator_coefficients`): the mass and damping coefficients of the
+    iteration matrix; (4/dt^2, 2/dt) for the average acceleration."""
+    if is_average_acceleration(coefficients):
         return 4.0 / dt**2, 2.0 / dt
-    alpha_m, alpha_f, beta_n, gamma = generalized_alpha(rho_infinity)
+    alpha_m, alpha_f, beta_n, gamma = coefficients
     return (1.0 - alpha_m) / ((1.0 - alpha_f) * beta_n * dt**2), gamma / (beta_n * dt)
 
 
@@ -55,7 +90,7 @@ def iteration_matrix(model, u, v, p, dt):
     :func:`newmark_coefficients`; cached in the model's factor cache by the exact
     arguments."""
     def matrix():
-        mass_coef, damping_coef = newmark_coefficients(model.rho_infinity, dt)
+        mass_coef, damping_coef = newmark_coefficients(model.integrator, dt)
         return model.tangent_matrix(u, v, p, mass_coef=mass_coef, damping_coef=damping_coef)
 
     key = (u.tobytes(), v.tobytes(), p.tobytes(), float(dt))
@@ -143,15 +178,17 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
         R_n_t = np.ascontiguousarray(R_n.transpose(0, 2, 1))   # a transposed view
                                                               # would slow each product
     c_a = 4.0 / dt**2
-    average = model.rho_infinity == 1.0          # Newmark's average acceleration
+    coefficients = model.integrator
+    average = is_average_acceleration(coefficients)
     if not average:
         # generalized alpha in the form of Arnold & Bruls (Multibody Syst. Dyn. 18, 2007),
         # valid on the rotation group: equilibrium at the step's end, the update
         # through the pseudo-acceleration a_hat,
         #   delta = dt v_n + dt^2 ((1/2 - beta) a_hat_n + beta a_hat),
         #   v = v_n + dt ((1 - gamma) a_hat_n + gamma a_hat),
-        #   (1 - alpha_m) a_hat + alpha_m a_hat_n = (1 - alpha_f) a + alpha_f a_n
-        alpha_m, alpha_f, beta_n, gamma = generalized_alpha(model.rho_infinity)
+        #   (1 - alpha_m) a_hat + alpha_m a_hat_n = (1 - alpha_f) a + alpha_f a_n;
+        # the decaying Newmark is its case alpha_m = alpha_f = 0 (a_hat = a)
+        alpha_m, alpha_f, beta_n, gamma = coefficients
         ah_n = pseudo_acceleration(state)
         ah_known = dt * v_n + (0.5 - beta_n) * dt**2 * ah_n
         v_known = v_n + (1.0 - gamma) * dt * ah_n

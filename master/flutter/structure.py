@@ -9,15 +9,18 @@ of the deformed state (mass-normalised eigenvectors of the symmetric part of K_t
     stiffness, unsymmetric),  C = Phi^T beta K_mat Phi,  B = Phi^T F(u0) P,
 
 F(u0) the map from nodal pressure to nodal forces on the deformed surface (corotational;
-the initial normal otherwise) and P the panel-to-node pressure transfer. The Newmark
-average-acceleration step (the shell core's, with the pressure held over its
-ceil(dt / max_substep) substeps) gives x_(n+1) = Phi_s x_n + Gamma_s f_(n+1) for
-x = (q, q', q''). It is the trapezoidal rule, so it neither damps nor excites: any
-growth or decay is the coupling's. With ``[structure] rho_infinity < 1`` the time domain
-integrates with the generalized-alpha method instead; this analysis keeps the average
-acceleration (and says so in its log), which differs for the resolved modes by a numerical
-damping ratio of order (omega dt)^3: 1e-8 at 16 Hz and 5e-4 s for rho_infinity = 0.9,
-2e-6 for 0.5 (tests/fmus/shell_structure/test_generalized_alpha.py has the scalar method).
+the initial normal otherwise) and P the panel-to-node pressure transfer. The shell core's
+own time integrator, with the pressure held over its ceil(dt / max_substep) substeps,
+gives x_(n+1) = Phi_s x_n + Gamma_s f_(n+1) (:func:`integrator_transition`):
+
+- Newmark's average acceleration (the default ``[structure]``, x = (q, q', q'')): the
+  trapezoidal rule, which neither damps nor excites, so that any growth or decay is the
+  coupling's;
+- the generalized alpha (``rho_infinity < 1``) and Newmark with amplitude decay
+  (``amplitude_decay > 0``), x = (q, q', q'', a_hat) with the pseudo-acceleration a_hat of
+  the core's Arnold & Bruls form: the same numerical damping of the resolved modes as the
+  time domain (for a 16 Hz mode at 5e-4 s a damping ratio of order (omega dt)^3, 1e-8, for
+  rho_infinity = 0.9; about gamma omega dt / 2, 1e-4, for amplitude_decay = 0.005).
 
 :class:`FlutterError`, the flutter analysis's own failure, lives here, at the bottom of the
 package's modules (structure, system, tracking, sweep).
@@ -192,3 +195,43 @@ def newmark_transition(s: ModalStructure, dt: float, n_sub: int = 1
         phi_s, gam_s = phi1 @ phi_s, phi1 @ gam_s + gam1
     return phi_s, gam_s
 
+
+
+def integrator_transition(s: ModalStructure, dt: float, n_sub: int = 1,
+                          coefficients: tuple[float, float, float, float] = (0.5, 0.5, 0.25, 0.5)
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi_s, Gamma_s) of one step dt of ``n_sub`` substeps of the shell core's integrator
+    ``coefficients`` = (alpha_m, alpha_f, beta, gamma)
+    (:func:`fmus.shell_structure.time_integration.integrator_coefficients`) with the force
+    held: :func:`newmark_transition` (3n) for the average acceleration, else the map of
+    x = (q, q', q'', a_hat) (4n, 4n) and (4n, n) of the Arnold & Bruls update
+
+        q1 = q + h q' + h^2 ((1/2 - beta) a_hat + beta a_hat1),
+        q1' = q' + h ((1 - gamma) a_hat + gamma a_hat1),
+        (1 - alpha_f) q1'' = (1 - alpha_m) a_hat1 + alpha_m a_hat - alpha_f q'',
+        M q1'' + C q1' + K q1 = f.
+    """
+    from fmus.shell_structure.time_integration import is_average_acceleration
+
+    if is_average_acceleration(coefficients):
+        return newmark_transition(s, dt, n_sub)
+    alpha_m, alpha_f, beta, gamma = coefficients
+    n = s.n_modes
+    h = dt / n_sub
+    eye, zero = np.eye(n), np.zeros((n, n))
+    ca = (1.0 - alpha_m) / (1.0 - alpha_f)
+    A_inv = np.linalg.inv(ca * s.M + gamma * h * s.C + beta * h * h * s.K)
+    # the known part of each end-state quantity per x_n, and its coefficient of a_hat1
+    known = {"q": np.hstack([eye, h * eye, zero, (0.5 - beta) * h * h * eye]),
+             "v": np.hstack([zero, eye, zero, (1.0 - gamma) * h * eye]),
+             "a": np.hstack([zero, zero, -alpha_f / (1.0 - alpha_f) * eye,
+                             alpha_m / (1.0 - alpha_f) * eye])}
+    lift = {"q": beta * h * h, "v": gamma * h, "a": ca}
+    # a_hat1 = A^-1 (f - M a_known - C v_known - K q_known)
+    ah_x = -A_inv @ (s.M @ known["a"] + s.C @ known["v"] + s.K @ known["q"])
+    phi1 = np.vstack([known[k] + lift[k] * ah_x for k in ("q", "v", "a")] + [ah_x])
+    gam1 = np.vstack([lift[k] * A_inv for k in ("q", "v", "a")] + [A_inv])
+    phi_s, gam_s = np.eye(4 * n), np.zeros((4 * n, n))
+    for _ in range(n_sub):
+        phi_s, gam_s = phi1 @ phi_s, phi1 @ gam_s + gam1
+    return phi_s, gam_s

@@ -96,11 +96,6 @@ class FlutterAnalysis:
         self.cores = CorePieces(config, root_bc, theory)
         self.ops = LatticeOperators(self.cores.vl)
         self.n_sub = max(1, math.ceil(config.aero.dt / config.structure.max_substep - 1e-9))
-        if config.structure.rho_infinity != 1.0:
-            log.warning("the linearised analysis integrates the structure with Newmark's "
-                        "average acceleration; the configured rho_infinity = %g (generalized "
-                        "alpha) of the time domain damps the resolved modes by a damping "
-                        "ratio of order (omega dt)^3 more", config.structure.rho_infinity)
         #: where the modes' collocation slope comes from (see :func:`wing_structure`)
         self.slope_source = "spline"
         self._flat: ModalStructure | None = None
@@ -147,7 +142,8 @@ class FlutterAnalysis:
                                        extra=TRACKING_EXTRA, slope_source=self.slope_source,
                                        deformed=solved[1])
             self._solved.append((static, structure))
-        return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub), static
+        return AeroelasticSystem(structure, self.ops, U, c.rho, c.dt, self.n_sub,
+                                 c.model.integrator), static
 
     def point(self, U: float, previous: SpeedPoint | None, guess=None) -> SpeedPoint:
         system, static = self.system(U, previous)

@@ -1,8 +1,8 @@
 """The coupled linear discrete-time aeroelastic system at one speed, and its eigenvalues.
 
 The discrete-time system is the coupled time loop's own, linearised: the vortex lattice's
-step (fmus.vlm_aero.vortex_lattice) and the shell's Newmark step
-(:func:`master.flutter.structure.newmark_transition`), tightly coupled (the aero step sees
+step (fmus.vlm_aero.vortex_lattice) and the shell's step by its own integrator
+(:func:`master.flutter.structure.integrator_transition`), tightly coupled (the aero step sees
 the structure at the end of the step, the structure's end-of-step equilibrium the pressure
 of that step), at the aero time step dt.
 
@@ -18,7 +18,8 @@ D the chordwise difference over the panel chord. A_w is the core's wake influenc
 speed's fixed row geometry k U dt.
 
 Eigenvalues: an eigenvector with z^n (z != 0) has W_k = z^-(k+1) G_TE, which removes the
-wake exactly and leaves the nonlinear eigenproblem in x (3 n_m):
+wake exactly and leaves the nonlinear eigenproblem in the structure's state x (3 n_m for
+the average acceleration, 4 n_m with the pseudo-acceleration of the damped integrators):
 
     T(z) x = [z I - Phi_s - z Gamma_s F(z) E] x = 0,
     F(z) = B rho (U D + (1 - 1/z)/dt) A(z)^-1 [U S, V],
@@ -26,7 +27,7 @@ wake exactly and leaves the nonlinear eigenproblem in x (3 n_m):
 
 solved by the method of successive linear problems (Ruhe 1973,
 :meth:`AeroelasticSystem.solve_eigen`). These are the exact eigenvalues of the discrete
-system, of size 3 n_m + n_p + N n_s, for the price of 3 n_m; the full system's step and
+system, of size n_x + n_p + N n_s, for the price of n_x; the full system's step and
 transition matrix are here too, for checks on small meshes.
 """
 
@@ -38,7 +39,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from master.flutter.structure import FlutterError, ModalStructure, newmark_transition
+from master.flutter.structure import FlutterError, ModalStructure, integrator_transition
+
+#: Newmark's average acceleration, (alpha_m, alpha_f, beta, gamma)
+AVERAGE_ACCELERATION = (0.5, 0.5, 0.25, 0.5)
 
 
 # -- the linear lattice -----------------------------------------------------------------
@@ -65,16 +69,20 @@ class AeroelasticSystem:
     """The coupled linear discrete-time system at one speed U (see the module docstring).
 
     ``structure`` :class:`ModalStructure`; ``ops`` :class:`LatticeOperators`; U m/s;
-    rho kg/m^3; dt s; n_sub Newmark substeps per aero step.
+    rho kg/m^3; dt s; n_sub structural substeps per aero step; ``integrator`` the shell
+    core's (alpha_m, alpha_f, beta, gamma) (``ShellModel.integrator``).
     """
 
     def __init__(self, structure: ModalStructure, ops: LatticeOperators, U: float,
-                 rho: float, dt: float, n_sub: int = 1) -> None:
+                 rho: float, dt: float, n_sub: int = 1,
+                 integrator: tuple[float, float, float, float] = AVERAGE_ACCELERATION) -> None:
         self.s, self.ops = structure, ops
         self.U, self.rho, self.dt, self.n_sub = float(U), float(rho), float(dt), int(n_sub)
         n, n_s = structure.n_modes, ops.n_s
-        self.phi_s, self.gam_s = newmark_transition(structure, dt, n_sub)
-        self.E = np.eye(3 * n)[: 2 * n]
+        self.phi_s, self.gam_s = integrator_transition(structure, dt, n_sub, integrator)
+        #: size of the structure's state x: 3 n (q, q', q'') or 4 n (and a_hat)
+        self.n_x = self.phi_s.shape[0]
+        self.E = np.eye(self.n_x)[: 2 * n]
         self.failure = ""           # why the last branch continuation was refused
         edges = ops.vl.initial_state(U, dt).wake_edges
         self.n_rows = len(edges) - 1
@@ -123,8 +131,8 @@ class AeroelasticSystem:
         return (self._LW @ w.real + 1j * (self._LW @ w.imag)).reshape(-1, self.ops.n_s)
 
     def T(self, z: complex, aero_scale: float = 1.0, derivative: bool = False):
-        """The nonlinear eigenproblem matrix T(z) (3 n_m, 3 n_m) (and dT/dz)."""
-        eye = np.eye(3 * self._n)
+        """The nonlinear eigenproblem matrix T(z) (n_x, n_x) (and dT/dz)."""
+        eye = np.eye(self.n_x)
         T = z * eye - self.phi_s
         dT = eye.astype(complex)
         if aero_scale:
@@ -139,7 +147,7 @@ class AeroelasticSystem:
 
     def solve_eigen(self, z0: complex, aero_scale: float = 1.0, tol: float = 1e-14,
                     max_iterations: int = 40) -> tuple[complex, np.ndarray, float]:
-        """Eigenvalue near z0 -> (z, right eigenvector x (3 n_m), relative residual).
+        """Eigenvalue near z0 -> (z, right eigenvector x (n_x), relative residual).
 
         Successive linear problems: T(z_k) x = theta T'(z_k) x, z_(k+1) = z_k - theta with
         the theta nearest 0 (quadratic convergence). The iterations need only the
@@ -168,12 +176,12 @@ class AeroelasticSystem:
 
     # -- time domain (the full state; used for checks and small meshes) -----------------
     def state_size(self) -> int:
-        return 3 * self._n + self.ops.n_p + self.n_rows * self.ops.n_s
+        return self.n_x + self.ops.n_p + self.n_rows * self.ops.n_s
 
     def step(self, X: np.ndarray, aero_scale: float = 1.0) -> np.ndarray:
-        """One step of the full linear system: X = (x (3 n_m), G (n_p), W (N n_s))."""
-        n, n_p, n_s = self._n, self.ops.n_p, self.ops.n_s
-        x, G, W = X[:3 * n], X[3 * n:3 * n + n_p], X[3 * n + n_p:].reshape(self.n_rows, n_s)
+        """One step of the full linear system: X = (x (n_x), G (n_p), W (N n_s))."""
+        n, n_p, n_s, n_x = self._n, self.ops.n_p, self.ops.n_s, self.n_x
+        x, G, W = X[:n_x], X[n_x:n_x + n_p], X[n_x + n_p:].reshape(self.n_rows, n_s)
         W_new = np.vstack([G[self.ops.te][None, :], W[:-1]])
         lu = self.ops.lu_b
         X0 = self._X0()

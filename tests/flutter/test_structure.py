@@ -70,10 +70,11 @@ def _coupled_run(analysis, system, static, z, x, n_steps, eps):
     phi = shapes[:, free].T
     mass = model.mass[free]
     X = system.eigen_state(z, x)
+    n_x, n_p = system.n_x, c.vl.n_panels
     q, v, a = (eps * (X[k * n:(k + 1) * n]).real for k in range(3))
-    n_p = c.vl.n_panels
-    G = eps * X[3 * n:3 * n + n_p].real
-    W = eps * X[3 * n + n_p:].real.reshape(system.n_rows, -1)
+    a_hat = eps * X[3 * n:4 * n].real if n_x == 4 * n else None     # damped integrators
+    G = eps * X[n_x:n_x + n_p].real
+    W = eps * X[n_x + n_p:].real.reshape(system.n_rows, -1)
 
     def disp(qq):
         return np.tensordot(qq, system.s.shapes, axes=(0, 0))
@@ -85,7 +86,8 @@ def _coupled_run(analysis, system, static, z, x, n_steps, eps):
     u[:, :3] += du[:, :3]
     u[:, 3:] = rotation_vector(rotation_matrix(du[:, 3:]) @ R0)
     zeros = np.zeros_like(u)
-    s_state = ShellState(0.0, u, disp(v), disp(a), zeros, zeros, np.zeros(model.n_nodes), 0.0)
+    s_state = ShellState(0.0, u, disp(v), disp(a), zeros, zeros, np.zeros(model.n_nodes), 0.0,
+                         None if a_hat is None else disp(a_hat))
     edges = c.wake_edges(U)
     steady = vl.steady(alpha, U, rho, slope=iface.E_slope @ static.uz, wake_length=edges[-1])
     g0 = steady.gamma + G
@@ -136,16 +138,24 @@ def _prony_pair(y):
     return complex(0.5 * a1, math.sqrt(max(a2 - 0.25 * a1 * a1, 0.0)))
 
 
-@pytest.mark.parametrize("alpha_deg, branch", [
-    pytest.param(0.0, 3, marks=pytest.mark.slow), pytest.param(2.0, 1, marks=pytest.mark.slow),
-    (2.0, 3)])
-def test_eigenvalue_predicts_the_decay_of_the_coupled_cores(coarse, alpha_deg, branch):
+@pytest.mark.parametrize("alpha_deg, branch, integrator", [
+    pytest.param(0.0, 3, {}, marks=pytest.mark.slow),
+    pytest.param(2.0, 1, {}, marks=pytest.mark.slow),
+    (2.0, 3, {}), (2.0, 3, {"amplitude_decay": 0.1}),
+    pytest.param(2.0, 3, {"rho_infinity": 0.5}, marks=pytest.mark.slow)])
+def test_eigenvalue_predicts_the_decay_of_the_coupled_cores(coarse, alpha_deg, branch,
+                                                            integrator):
     """Below the bending-torsion flutter speed (coarse wing, U = 11 m/s), the real cores
     (VortexLattice.step and ShellModel.step, tightly coupled), started from the static
     aeroelastic equilibrium plus a small eigen-motion of a branch of the 12-mode
     linearisation, decay at that branch's rate and oscillate at its frequency. At
     alpha = 2 deg this checks the linearisation about the deformed state: follower-load
-    and geometric stiffness, deformed modes, the pressure forces on the deformed surface."""
+    and geometric stiffness, deformed modes, the pressure forces on the deformed surface.
+    With a damped integrator it checks that the linearisation steps the structure with
+    the core's own rule (amplitude_decay = 0.1 adds a numerical damping ratio of about
+    0.005 here, several per cent of the branch's)."""
+    if integrator:
+        coarse = config_from_dict(COARSE | {"structure": COARSE["structure"] | integrator})
     analysis = FlutterAnalysis(coarse, alpha_deg, n_modes=12)
     system, static = analysis.system(11.0)
     z, x, _, _ = initial_branches(system)

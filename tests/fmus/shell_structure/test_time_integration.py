@@ -205,15 +205,21 @@ def test_generalized_alpha_parameters_are_second_order_and_newmark_at_one(rho_in
     assert beta == pytest.approx(0.25 * (gamma + 0.5) ** 2)       # unconditionally stable
     if rho_inf == 1.0:
         assert (alpha_m, alpha_f, beta, gamma) == (0.5, 0.5, 0.25, 0.5)
-        assert ti.newmark_coefficients(1.0, 1e-3) == (4.0 / 1e-3**2, 2.0 / 1e-3)
+        assert ti.newmark_coefficients(ti.generalized_alpha(1.0), 1e-3) == (4.0 / 1e-3**2,
+                                                                           2.0 / 1e-3)
+        assert ti.integrator_coefficients() == (0.5, 0.5, 0.25, 0.5)
 
 
-@pytest.mark.parametrize("rho_inf", [1.0, 0.6])
-def test_newmark_coefficients_are_the_derivatives_of_the_end_state(rho_inf):
+@pytest.mark.parametrize("rho_inf, decay", [(1.0, 0.0), (0.6, 0.0), (1.0, 0.005), (1.0, 0.3)])
+def test_newmark_coefficients_are_the_derivatives_of_the_end_state(rho_inf, decay):
     """c_a = d a / d delta and c_v = d v / d delta of the generalized-alpha update
-    (Arnold & Bruls): the mass and damping coefficients of the iteration matrix."""
+    (Arnold & Bruls; the decaying Newmark is its case alpha_m = alpha_f = 0): the mass and
+    damping coefficients of the iteration matrix."""
     dt, delta = 1e-3, 1e-6
-    alpha_m, alpha_f, beta, gamma = ti.generalized_alpha(rho_inf)
+    coefficients = ti.integrator_coefficients(rho_inf, decay)
+    alpha_m, alpha_f, beta, gamma = coefficients
+    if decay:
+        assert (alpha_m, alpha_f, beta, gamma) == (0.0, 0.0, 0.25 * (1 + decay)**2, 0.5 + decay)
     v_n, a_n, ah_n = 0.3, -2.0, -1.5
     known = dt * v_n + (0.5 - beta) * dt**2 * ah_n
 
@@ -223,7 +229,7 @@ def test_newmark_coefficients_are_the_derivatives_of_the_end_state(rho_inf):
         return a, v_n + (1.0 - gamma) * dt * ah_n + gamma * dt * a_hat
 
     (a0, v0), (a1, v1) = end(0.0), end(delta)
-    c_a, c_v = ti.newmark_coefficients(rho_inf, dt)
+    c_a, c_v = ti.newmark_coefficients(coefficients, dt)
     assert (a1 - a0) / delta == pytest.approx(c_a, rel=1e-6)
     assert (v1 - v0) / delta == pytest.approx(c_v, rel=1e-6)
 
