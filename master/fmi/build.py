@@ -29,6 +29,8 @@ import importlib.util
 import json
 import logging
 import math
+import os
+import secrets
 import shutil
 import struct
 import sys
@@ -395,15 +397,24 @@ def _model_description(stage: Path, slave_module: str) -> bytes:
 
 
 def _write_zip(fmu_path: Path, entries: Mapping[str, bytes]) -> None:
-    tmp = fmu_path.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w") as zf:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            info.create_system = 3
-            zf.writestr(info, entries[name])
-    tmp.replace(fmu_path)
+    """Write the archive under a temporary name of this writer's own, then rename it over
+    ``fmu_path``: two processes building into one folder at once (two ``aefmu build
+    --out`` of the same folder) each write their own file, and the last rename wins with
+    a complete FMU (a shared ``.part`` name let one rename take the other's file away)."""
+    tmp = fmu_path.with_name(f".{fmu_path.name}.{os.getpid()}-{secrets.token_hex(4)}.part")
+    try:
+        with open(tmp, "xb") as fh, zipfile.ZipFile(fh, "w") as zf:
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                info.create_system = 3
+                zf.writestr(info, entries[name])
+        tmp.replace(fmu_path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def build_fmu(model_id: str, build_data: dict, out_dir: Path,
