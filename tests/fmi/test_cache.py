@@ -62,9 +62,11 @@ def test_an_extraction_that_fails_for_another_reason_raises(tmp_path, monkeypatc
 
 
 def _build(folder, days_ago):
-    folder.mkdir(parents=True)
+    """A complete cache entry (both FMUs and the manifest), last changed ``days_ago``."""
+    folder.mkdir(parents=True, exist_ok=True)
     for name in ("shell_structure.fmu", "vlm_aero.fmu"):
         (folder / name).write_text("")
+    fmu_cache.write_manifest(folder)
     stamp = folder.stat().st_mtime - days_ago * 86400.0
     os.utime(folder, (stamp, stamp))
     return folder
@@ -96,7 +98,11 @@ def test_a_new_build_removes_the_builds_unused_for_the_keep_days(tmp_path, monke
     monkeypatch.setattr("master.fmi.build.build_fmus", fake_build)
     other = config_from_dict({"aero": {"n_chord": 12}})
     fmu_cache.cached_fmus(other, tmp_path)
-    assert built == [tmp_path / fmu_cache.cache_key(other)]
+    # built in a private folder of the cache, then renamed to the key
+    assert len(built) == 1 and built[0].parent == tmp_path
+    assert built[0].name.startswith(f".build-{fmu_cache.cache_key(other)}-")
+    assert not built[0].exists()
+    assert fmu_cache.is_complete(tmp_path / fmu_cache.cache_key(other))
     assert not stale.exists()
     assert fresh.is_dir() and revived.is_dir() and hit.is_dir() and unrelated.is_dir()
 
