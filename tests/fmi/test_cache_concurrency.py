@@ -259,9 +259,11 @@ def test_pruning_beside_concurrent_builds_and_a_long_use(tmp_path, monkeypatch):
         stop_holder.set()
         holder.join(WAIT_S)
         assert holder.exitcode == 0
-        # every process has exited, so nothing holds a build any more
-        removed = fmu_cache.prune(root, tiny_days)
-        assert sorted(p.name for p in removed) == sorted({key, other_key})
+        # every process has exited, so nothing holds a build any more: the old build goes
+        # now (the new one may have gone already, pruned after its users had exited and
+        # before the pruners stopped)
+        removed = {p.name for p in fmu_cache.prune(root, tiny_days)}
+        assert other_key in removed and removed <= {key, other_key}
         assert list(root.iterdir()) == []
 
 
