@@ -1,6 +1,12 @@
 """``aefmu ramp``: the speed-ramp experiment, flutter onset and LCO (see
 :mod:`master.cli.coupled` for the options it shares with ``aefmu run``); also the resume
-of an interrupted ramp and the re-analysis of a finished one."""
+of an interrupted ramp and the re-analysis of a finished one.
+
+``--resume OUT`` continues from ``OUT/checkpoint``. A missing, damaged or mixed checkpoint
+is refused in one line naming the file and what is wrong (exit status 2), and nothing is
+restarted in its place: the line says to rerun without ``--resume`` where there is no
+checkpoint yet, and offers an older intact checkpoint where one exists, as the command
+option that resumes from it (``--resume-from OUT/checkpoint.prev``)."""
 
 from __future__ import annotations
 
@@ -11,7 +17,9 @@ from pathlib import Path
 from master.cli import arguments, coupled
 from master.cli.arguments import default, fmt
 from master.config import config_from_dict, load_config
+from master.errors import ConfigError
 from master.experiments.case import Case
+from master.experiments.folder import CheckpointError
 from master.experiments.ramp import (Progress, Ramp, RampOptions, load_run_options,
                                      saved_options, saved_settings)
 from master import inputs
@@ -48,6 +56,10 @@ def add_parser(subparsers, parents=()) -> None:
                       help="after the highest speed, ramp back down the same speeds")
     ramp.add_argument("--resume", type=Path, default=None, metavar="DIR",
                       help="continue an interrupted ramp from its output folder")
+    ramp.add_argument("--resume-from", type=Path, default=None, metavar="CHECKPOINT",
+                      help="continue an interrupted ramp from one checkpoint folder of its "
+                           "output folder, e.g. OUT/checkpoint.prev (the one before the "
+                           "last, which --resume offers when the last is damaged)")
     ramp.add_argument("--reanalyse", type=Path, default=None, metavar="DIR",
                       help="recompute a ramp folder's summary from its recorded history "
                            "with the current post-processing (nothing is simulated)")
@@ -74,15 +86,8 @@ def cmd_ramp(args) -> int:
             summary = reanalyse(args.reanalyse)
         summary["out"] = str(args.reanalyse)
         return coupled.report(summary, args, "ramp (re-analysed)")
-    if args.resume is not None:
-        with arguments.naming("--resume", args.resume):
-            saved = load_run_options(args.resume)
-        config = config_from_dict(saved["config"], f"{args.resume}/run.json")
-        case = Case(**saved["case"])
-        ramp = Ramp(config, case, saved_options(saved), saved_settings(saved),
-                    args.resume, progress=Progress(),
-                    start_equilibrium=saved["start_equilibrium"])
-        return coupled.report(ramp.run(resume=True), args, "ramp")
+    if args.resume is not None or args.resume_from is not None:
+        return resume(args)
     case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
         options_from(args)
     config = load_config(args.config)
@@ -93,3 +98,34 @@ def cmd_ramp(args) -> int:
                     start_equilibrium=args.start == "static")
     coupled.create(out)
     return coupled.report(ramp.run(), args, "ramp")
+
+
+def resume(args) -> int:
+    """``--resume OUT`` or ``--resume-from OUT/<checkpoint>``: the rest of the schedule
+    from the checkpoint, or one line saying why not and what to do instead."""
+    option, value = (("--resume-from", args.resume_from) if args.resume_from is not None
+                     else ("--resume", args.resume))
+    out = args.resume if args.resume is not None else args.resume_from.parent
+    if args.resume is not None and args.resume_from is not None and \
+            args.resume_from.resolve().parent != args.resume.resolve():
+        raise ConfigError(f"--resume-from {args.resume_from}: not a checkpoint folder of "
+                          f"--resume {args.resume}")
+    with arguments.naming(option, value):
+        saved = load_run_options(out)
+    config = config_from_dict(saved["config"], f"{out}/run.json")
+    case = Case(**saved["case"])
+    ramp = Ramp(config, case, saved_options(saved), saved_settings(saved), out,
+                progress=Progress(), start_equilibrium=saved["start_equilibrium"])
+    try:
+        summary = ramp.run(resume=True, checkpoint=args.resume_from)
+    except CheckpointError as err:
+        raise ConfigError(f"{option} {refused(err)}") from None
+    return coupled.report(summary, args, "ramp")
+
+
+def refused(err: CheckpointError) -> str:
+    """The one line of a refused checkpoint, with what the user can do instead."""
+    message = " ".join(str(err).split())
+    if err.older is not None:
+        return f"{message}: to resume from it, use --resume-from {err.older}"
+    return f"{message}; rerun the ramp without --resume to start it afresh"

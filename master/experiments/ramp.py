@@ -49,7 +49,11 @@ matrix pencil method. The flutter onset is found where the fitted damping crosse
 and from the growth of the LCO amplitude (A² linear in U − U_f above a Hopf point).
 
 After each speed the FMU states and the master's history are checkpointed, so that
-``aefmu ramp --resume DIR`` continues an interrupted run and gives the same numbers.
+``aefmu ramp --resume DIR`` continues an interrupted run and gives the same numbers. The
+checkpoint is verified before anything of it reaches an FMU, and a damaged one is refused
+naming its file (:class:`master.experiments.folder.CheckpointError`), as is a state an FMU
+cannot restore; an older intact checkpoint (``checkpoint.prev``) is named then, and used
+only when asked for (``Ramp.run(resume=True, checkpoint=...)``).
 """
 
 from __future__ import annotations
@@ -59,6 +63,7 @@ import logging
 import math
 import sys
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,10 +71,11 @@ import numpy as np
 
 from master.config import Config
 from master.coupling.engine import Coupling, CoupledRun, CouplingSettings, reference_scales
-from master.errors import AefmuError, ConfigError
+from master.errors import AefmuError, ConfigError, FmuError
 from master.experiments import hold
 from master.experiments.case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
-from master.experiments.folder import History, RunFolder
+from master.experiments.folder import (SPEED_COMPLETED, CheckpointError,  # noqa: F401
+                                       History, RunFolder)  # (CheckpointError re-exported)
 from master.experiments.hold import AT_REST, summarize_point  # noqa: F401 (re-exported)
 from master.experiments.onset import flutter_onsets
 from master.files import FileFormatError
@@ -283,7 +289,7 @@ class Ramp:
             return None
 
     # -- checkpoints -----------------------------------------------------------------------
-    def _checkpoint(self, failure: bool = False, reason: str = "speed completed") -> Path:
+    def _checkpoint(self, failure: bool = False, reason: str = SPEED_COMPLETED) -> Path:
         """The FMU states and the master's arrays into the folder's checkpoint (or, with
         ``failure``, its failure state); returns that folder."""
         oc, run = self._open, self._run
@@ -307,9 +313,11 @@ class Ramp:
         return {p.name: p.handle.model_description.guid
                 for p in (self._open.aero, self._open.structure) if hasattr(p, "handle")}
 
-    def _resume_from(self, same_fmus: bool) -> None:
-        folder = self.folder.checkpoint_folder
-        aero_blob, structure_blob, master, meta = self.folder.load_checkpoint()
+    def _resume_from(self, folder: Path, loaded: tuple, same_fmus: bool) -> None:
+        """Continue from the checkpoint ``loaded`` from ``folder`` (verified by
+        :meth:`RunFolder.resume_checkpoint`); a state an FMU cannot restore, or master
+        arrays the run cannot take, is a :class:`CheckpointError` naming the file."""
+        aero_blob, structure_blob, master, meta = loaded
         oc, run = self._open, self._run
         saved, now = meta.get("fmu_guids"), self._fmu_guids()
         if saved != now:
@@ -319,14 +327,27 @@ class Ramp:
                 raise CheckpointMismatch(what)
             log.warning("%s: resuming all the same (the states are checked on restore); "
                         "the results then come from two builds", what)
-        for participant, blob in ((oc.aero, aero_blob), (oc.structure, structure_blob)):
-            token = participant.deserialize(blob)
+        for participant, blob, part in ((oc.aero, aero_blob, "aero.state"),
+                                        (oc.structure, structure_blob, "structure.state")):
             try:
-                participant.restore(token)
-            finally:
-                participant.free(token)
-        run.restore(master)
-        self.history.load({k[8:]: v for k, v in master.items() if k.startswith("history.")})
+                token = participant.deserialize(blob)
+                try:
+                    participant.restore(token)
+                finally:
+                    participant.free(token)
+            except (FmuError, ValueError, KeyError, EOFError, OSError,
+                    zipfile.BadZipFile) as err:      # an FMU's, or a stand-in's np.load
+                raise self.folder.refusal(
+                    f"{folder / part}: the {participant.name} FMU cannot restore it "
+                    f"({err})", exclude=folder) from None
+        try:
+            run.restore(master)
+            self.history.load({k[8:]: v for k, v in master.items()
+                               if k.startswith("history.")})
+        except (KeyError, ValueError, TypeError) as err:
+            raise self.folder.refusal(f"{folder / 'master.npz'}: not the arrays of a "
+                                      f"ramp's checkpoint ({type(err).__name__}: {err})",
+                                      exclude=folder) from None
         self.points = list(meta["points"])
         self.index = int(meta["index"])
         if self.options.vtu:
@@ -337,21 +358,34 @@ class Ramp:
     def _wall(self) -> float:
         return self.wall_seconds_before + (time.perf_counter() - self._t_wall0)
 
-    def run(self, resume: bool = False, same_fmus: bool = False) -> dict:
-        """The whole schedule, or its rest from ``out/checkpoint`` with ``resume``; with
-        ``same_fmus`` a checkpoint of other FMU builds raises :class:`CheckpointMismatch`
-        (else it is a warning)."""
+    def run(self, resume: bool = False, same_fmus: bool = False,
+            checkpoint: Path | None = None) -> dict:
+        """The whole schedule, or its rest from ``out/checkpoint`` with ``resume`` (from the
+        checkpoint folder ``checkpoint`` of ``out``, e.g. ``out/checkpoint.prev``, where
+        given); with ``same_fmus`` a checkpoint of other FMU builds raises
+        :class:`CheckpointMismatch` (else it is a warning). A missing, damaged or mixed
+        checkpoint raises :class:`~master.experiments.folder.CheckpointError` before any
+        FMU is opened; nothing is restarted in its place."""
         self._t_wall0 = time.perf_counter()
-        self.out.mkdir(parents=True, exist_ok=True)
         schedule = self.options.schedule()
         if resume:
+            folder = self.folder.checkpoint_folder if checkpoint is None else Path(checkpoint)
+            loaded = self.folder.resume_checkpoint(folder)
+            if not 0 <= loaded[3]["index"] <= len(schedule):
+                raise self.folder.refusal(
+                    f"{folder / 'meta.json'}: schedule position {loaded[3]['index']}, the "
+                    f"ramp has {len(schedule)} speeds: not this run's checkpoint",
+                    exclude=folder)
             self._open_case(None)
             try:
-                self._resume_from(same_fmus)
+                self._resume_from(folder, loaded, same_fmus)
             except BaseException:
                 self._open.close()
                 raise
+        elif checkpoint is not None:
+            raise ValueError("a checkpoint folder is given only with resume=True")
         else:
+            self.out.mkdir(parents=True, exist_ok=True)
             self.folder.write_run(self._options_json())
             self._open_case(self._static_start(schedule[0][0]))
             self._coupling.start()
