@@ -19,7 +19,7 @@ from master.cli.arguments import default, fmt
 from master.config import config_from_dict, load_config
 from master.errors import ConfigError
 from master.experiments.case import Case
-from master.experiments.folder import CheckpointError
+from master.experiments.folder import CheckpointError, RunFolder
 from master.experiments.ramp import (Progress, Ramp, RampOptions, load_run_options,
                                      saved_options, saved_settings)
 from master import inputs
@@ -110,6 +110,9 @@ def resume(args) -> int:
             args.resume_from.resolve().parent != args.resume.resolve():
         raise ConfigError(f"--resume-from {args.resume_from}: not a checkpoint folder of "
                           f"--resume {args.resume}")
+    if args.resume is None and not RunFolder(out).is_run():
+        raise ConfigError(f"--resume-from {value}: not a checkpoint of a ramp output folder "
+                          f"({out}: no run.json); cannot resume")
     with arguments.naming(option, value):
         saved = load_run_options(out)
     config = config_from_dict(saved["config"], f"{out}/run.json")

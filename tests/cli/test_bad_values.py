@@ -67,6 +67,7 @@ CASES = {
     ("ramp", "--transition"): [("-0.01", "must be a number in [0, "),
                                ("0.3", "must be a number in [0, ")],
     ("ramp", "--resume"): [(EMPTY, "not a ramp output folder")],
+    ("ramp", "--resume-from"): [(EMPTY, "not a checkpoint of a ramp output folder")],
     ("ramp", "--reanalyse"): [(EMPTY, "not a ramp output folder")],
     # the flutter and study options as they are today (master/cli/flutter.py, study.py)
     ("flutter", "--alpha"): [("20", "must lie in [-15, 15]")],
