@@ -171,8 +171,9 @@ def save_checkpoint(folder: Path, aero_blob: bytes, structure_blob: bytes,
     folder = Path(folder)
     parent = folder.parent
     parent.mkdir(parents=True, exist_ok=True)
-    for stale in parent.glob(folder.name + ".tmp-*"):       # of a process killed mid-write
-        shutil.rmtree(stale, ignore_errors=True)
+    for pattern in (".tmp-*", ".old-*"):               # of a process killed mid-write
+        for stale in parent.glob(folder.name + pattern):
+            shutil.rmtree(stale, ignore_errors=True)
     tmp = parent / f"{folder.name}.tmp-{os.getpid()}"
     tmp.mkdir()
     parts = dict(zip(CHECKPOINT_PARTS, (aero_blob, structure_blob, _npz_bytes(master))))
@@ -188,6 +189,11 @@ def save_checkpoint(folder: Path, aero_blob: bytes, structure_blob: bytes,
             _set_aside(folder, keep_previous)
         tmp.rename(folder)
     except BaseException:
+        if tmp.is_dir() and (tmp / CHECKPOINT_META).is_file() and not folder.exists():
+            try:                        # complete, and the old one set aside: finish it
+                tmp.rename(folder)
+            except OSError:
+                pass
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     _fsync_folder(parent)
@@ -421,10 +427,12 @@ class RunFolder:
             check_resumable(folder, loaded[2], loaded[3])
             return loaded
         except CheckpointError as err:
+            message = str(err)
             if err.missing and folder == self.checkpoint_folder:
-                err = CheckpointError(f"{self.path}: no checkpoint yet (one is written "
-                                      f"when a speed is completed)", missing=True)
-            raise self.refusal(str(err), exclude=folder, missing=err.missing) from None
+                message = (f"{self.path}: no checkpoint yet (one is written when a speed "
+                           f"is completed)" if self.intact_checkpoint(folder) is None else
+                           f"{folder}: missing (the run stopped as it replaced it)")
+            raise self.refusal(message, exclude=folder, missing=err.missing) from None
 
     def refusal(self, message: str, exclude: Path | None = None,
                 missing: bool = False) -> CheckpointError:

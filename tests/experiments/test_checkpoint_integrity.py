@@ -21,7 +21,7 @@ from checkpoint_runs import (CASE, OPTIONS, SETTINGS, assert_same_results, inter
                              ramp, ramps, stopped_run, truncate)
 from fmu_fixtures import REPO, TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
 from master.experiments import folder as folder_module
-from master.experiments.folder import CheckpointError, RunFolder
+from master.experiments.folder import HISTORY_KEYS, CheckpointError, RunFolder
 from master.experiments.ramp import Ramp
 
 @pytest.fixture(scope="module")
@@ -146,6 +146,49 @@ def test_a_missing_part_or_manifest_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match=r"no complete checkpoint \(meta\.json "
                                               r"missing\)"):
         folder.load_checkpoint()
+
+
+def save_resumable(folder: RunFolder, k: int) -> None:
+    """A checkpoint a ramp's resume accepts: k speeds done, a history ending at 0.01 k s."""
+    t = 0.01 * k
+    master = {f"history.{key}": np.array([t]) for key in HISTORY_KEYS}
+    folder.save_checkpoint(b"aero", b"shell", master, {
+        "index": k, "points": [{"U": 18.0}] * k, "t": t, "reason": "speed completed"})
+
+
+def test_an_interrupt_while_swapping_still_puts_the_new_checkpoint_in_place(
+        tmp_path, monkeypatch):
+    folder = RunFolder(tmp_path)
+    save_resumable(folder, 1)
+    real_set_aside = folder_module._set_aside
+
+    def set_aside_then_interrupt(*args):
+        real_set_aside(*args)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(folder_module, "_set_aside", set_aside_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        save_resumable(folder, 2)
+    assert folder.resume_checkpoint()[3]["index"] == 2
+    assert folder.load_checkpoint(folder.previous_checkpoint_folder)[3]["index"] == 1
+    assert not list(tmp_path.glob("checkpoint.tmp-*"))
+
+
+def test_a_checkpoint_lost_between_the_two_renames_offers_the_one_before(tmp_path):
+    """A kill after the last checkpoint became checkpoint.prev and before the new one
+    took its place: no checkpoint/, and the one before is offered, not used."""
+    folder = RunFolder(tmp_path)
+    save_resumable(folder, 1)
+    save_resumable(folder, 2)
+    shutil.rmtree(folder.checkpoint_folder)
+    with pytest.raises(CheckpointError) as info:
+        folder.resume_checkpoint()
+    assert str(info.value) == (
+        f"{folder.checkpoint_folder}: missing (the run stopped as it replaced it); an "
+        f"older intact checkpoint is {folder.previous_checkpoint_folder} (1 speed(s) done, "
+        f"t = 0.01 s)")
+    assert info.value.older == folder.previous_checkpoint_folder
+    assert folder.resume_checkpoint(folder.previous_checkpoint_folder)[3]["index"] == 1
 
 
 # -- the ramp's resume -----------------------------------------------------------------
