@@ -134,7 +134,7 @@ class StructureConfig:
                               f"amplitude_decay = {self.amplitude_decay!r}: choose one "
                               f"integrator (rho_infinity < 1: generalized alpha; "
                               f"amplitude_decay > 0: Newmark with amplitude decay; the "
-                              f"other at its default)")
+                              f"other at its neutral value, 1 or 0)")
         _integer("structure", "n_chord_elements", self.n_chord_elements, 5)
         if (message := shell_mesh.size_error(self.n_chord_elements)) is not None:
             raise ConfigError(f"[structure] {message}")
@@ -207,10 +207,43 @@ def _section(name: str, table: Any, source: str):
             raise ConfigError(f"{source}: [{name}] {key} = {value!r}: expected "
                               f"{type(default).__name__}")
         values[key] = value
+    if cls is StructureConfig:
+        values = _one_integrator(values)
     try:
         return cls(**values)
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from None
+
+
+#: the fields that select the shell's time integrator, and the value of each that leaves
+#: the other one in charge (rho_infinity = 1 with amplitude_decay; amplitude_decay = 0 with
+#: rho_infinity)
+INTEGRATOR_FIELDS = {"rho_infinity": 1.0, "amplitude_decay": 0.0}
+
+
+def _one_integrator(values: dict) -> dict:
+    """A structure table that names one integrator field: the other takes its neutral value
+    (not its default), so that a configuration asking for the generalized alpha gets it
+    whatever the default integrator is. Both named: left as given (and refused where both
+    are active)."""
+    named = [k for k in INTEGRATOR_FIELDS if k in values]
+    if len(named) == 1:
+        other = next(k for k in INTEGRATOR_FIELDS if k not in values)
+        values = values | {other: INTEGRATOR_FIELDS[other]}
+    return values
+
+
+def with_integrator(config: Config, field: str, value: float) -> Config:
+    """``config`` with the shell's time integrator ``field`` (rho_infinity or
+    amplitude_decay) set to ``value`` and the other one neutral: a command line's
+    ``--rho-infinity`` / ``--amplitude-decay``. :class:`ConfigError` for a value out of its
+    range."""
+    if field not in INTEGRATOR_FIELDS:
+        raise ConfigError(f"{field!r} is not an integrator field: "
+                          f"{', '.join(INTEGRATOR_FIELDS)}")
+    values = dict(INTEGRATOR_FIELDS) | {field: value}
+    return dataclasses.replace(config, structure=dataclasses.replace(config.structure,
+                                                                     **values))
 
 
 def config_from_dict(data: dict, source: str = "<dict>") -> Config:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from fmus.shell_structure import parameters as shell_parameters
 from fmus.vlm_aero import parameters as aero_parameters
 
 from master.errors import ConfigError
@@ -141,3 +142,16 @@ def speeds(text: str) -> tuple[float, ...]:
         return parse_speeds(text)
     except ConfigError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def shell_parameter(name: str):
+    """The argparse converter of the shell parameter ``name`` (e.g. --rho-infinity): a
+    number in the range of the shell's parameter table."""
+    def convert(text: str) -> float:
+        value = number(text)
+        message = shell_parameters.parameter_error(name, value)
+        if message:
+            raise argparse.ArgumentTypeError(message.split(": ", 1)[1])
+        return value
+    convert.__name__ = name
+    return convert

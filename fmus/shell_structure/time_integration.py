@@ -62,7 +62,8 @@ def integrator_coefficients(rho_infinity: float = 1.0, amplitude_decay: float = 
         raise ShellInputError(f"rho_infinity = {rho_infinity!r} and amplitude_decay = "
                               f"{amplitude_decay!r}: choose one integrator (rho_infinity < 1 "
                               f"for the generalized alpha, amplitude_decay > 0 for Newmark "
-                              f"with amplitude decay; the other at its default)")
+                              f"with amplitude decay; the other at its neutral value, 1 or "
+                              f"0)")
     if amplitude_decay != 0.0:
         return amplitude_decay_newmark(amplitude_decay)
     return generalized_alpha(rho_infinity)

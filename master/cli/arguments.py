@@ -23,6 +23,7 @@ from typing import Mapping
 
 from master.errors import AefmuError, ConfigError
 from master.inputs import number  # noqa: F401 (the commands' float converter)
+from master.inputs import shell_parameter
 
 #: namespace attribute: {option: (dest, text)} of every option value the user typed
 TYPED = "typed_option_values"
@@ -221,3 +222,49 @@ def name_the_path_option(message: str, args) -> str:
         if any(spelling in message for spelling in spellings):
             return f"{option} {shown(text)}: {message}"
     return message
+
+
+#: the time integrator's options -> their [structure] fields
+INTEGRATOR_OPTIONS = {"--rho-infinity": "rho_infinity", "--amplitude-decay": "amplitude_decay"}
+
+
+def add_integrator(parser: argparse.ArgumentParser) -> None:
+    """--rho-infinity / --amplitude-decay (one of the two): the shell's time integrator,
+    replacing the configuration's."""
+    from master.config import StructureConfig
+
+    defaults = StructureConfig()
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--rho-infinity", type=shell_parameter("rho_infinity"), default=None,
+                       metavar="R",
+                       help=f"time integrator of the structure: the generalized alpha with "
+                            f"spectral radius R at infinite frequency, in [0, 1] (1: Newmark's "
+                            f"average acceleration; default: the configuration's, "
+                            f"{fmt(defaults.rho_infinity)})")
+    group.add_argument("--amplitude-decay", type=shell_parameter("amplitude_decay"),
+                       default=None, metavar="G",
+                       help=f"time integrator of the structure: Newmark with the amplitude "
+                            f"decay factor G (ANSYS TINTP: delta = 1/2 + G, alpha = "
+                            f"(1 + G)^2/4), in [0, 0.5] (default: the configuration's, "
+                            f"{fmt(defaults.amplitude_decay)})")
+
+
+def integrator_option(args) -> tuple[str, float] | None:
+    """(option, value) of the integrator option given, or None."""
+    for option, dest in INTEGRATOR_OPTIONS.items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            return option, value
+    return None
+
+
+def with_integrator(config, args):
+    """``config`` with the integrator of --rho-infinity / --amplitude-decay, if given."""
+    from master.config import with_integrator as replace_integrator
+
+    given = integrator_option(args)
+    if given is None:
+        return config
+    option, value = given
+    with naming(option, value):
+        return replace_integrator(config, INTEGRATOR_OPTIONS[option], value)

@@ -85,6 +85,7 @@ def add_common(parser: argparse.ArgumentParser, what: str) -> None:
                         default=coupling["max_subiterations"],
                         help=f"subiterations before a step is rejected and halved (default "
                              f"{coupling['max_subiterations']})")
+    arguments.add_integrator(parser)
     parser.add_argument("--start", choices=START_CHOICES, default=START_CHOICES[0],
                         help=f"start from the static aeroelastic equilibrium at the first "
                              f"speed, or from the undeformed wing at rest (default "

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from master import inputs as arguments
+from master.cli import arguments as cli_arguments
 from master.config import ROOT_BCS, THEORIES, load_config
 from master.errors import ConfigError
 from master.files import write_json
@@ -40,6 +41,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help=f"deformed-state modes kept (default {DEFAULT_MODES})")
     p.add_argument("--config", type=Path, default=None,
                    help="wing configuration TOML (default: the paper's wing)")
+    cli_arguments.add_integrator(p)
     p.add_argument("--out", type=Path, default=None,
                    help="directory for flutter.json and the plots")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -51,7 +53,7 @@ def run(args) -> int:
     """Run ``aefmu flutter`` from parsed arguments; returns the exit status."""
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ConfigError(f"--out {args.out}: exists and is not a folder")
-    config = load_config(getattr(args, "config", None))
+    config = cli_arguments.with_integrator(load_config(getattr(args, "config", None)), args)
     alpha = 0.0 if args.alpha is None else args.alpha
     speeds = DEFAULT_SPEEDS if args.speeds is None else args.speeds
     result = flutter(config, alpha, args.bc, args.theory, speeds, args.modes)

@@ -90,7 +90,7 @@ def cmd_ramp(args) -> int:
         return resume(args)
     case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
         options_from(args)
-    config = load_config(args.config)
+    config = arguments.with_integrator(load_config(args.config), args)
     out = coupled.out_path(args, "ramp")
     with arguments.options_named(args, coupled.FIELD_OPTIONS):
         ramp = Ramp(config, case, options, settings, out,
@@ -106,6 +106,10 @@ def resume(args) -> int:
     option, value = (("--resume-from", args.resume_from) if args.resume_from is not None
                      else ("--resume", args.resume))
     out = args.resume if args.resume is not None else args.resume_from.parent
+    if (given := arguments.integrator_option(args)) is not None:
+        raise ConfigError(f"{given[0]} {arguments.fmt(given[1])}: a resumed ramp goes on with "
+                          f"the time integrator of its run.json; rerun without {given[0]}, "
+                          f"or start a new ramp")
     if args.resume is not None and args.resume_from is not None and \
             args.resume_from.resolve().parent != args.resume.resolve():
         raise ConfigError(f"--resume-from {args.resume_from}: not a checkpoint folder of "

@@ -38,7 +38,7 @@ def options_from(args) -> RampOptions:
 def cmd_run(args) -> int:
     case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
         options_from(args)
-    config = load_config(args.config)
+    config = arguments.with_integrator(load_config(args.config), args)
     out = coupled.out_path(args, "run")
     with arguments.options_named(args, coupled.RUN_FIELD_OPTIONS):
         ramp = Ramp(config, case, options, settings, out,

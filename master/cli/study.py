@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from master import inputs as arguments
+from master.cli import arguments as cli_arguments
 from master.errors import AefmuError
 from master.study.grid import (DOWN_CASES, DWELL, FLUTTER_SPEEDS, FLUTTER_SPEEDS_ABOVE_100,
                                FLUTTER_SPEEDS_VK_FIXED, N_SPEEDS, SPAN, TOL, StudyError,
@@ -81,6 +82,7 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p.add_argument("--down", action="store_true",
                    help=f"ramp every case back down too (LCO hysteresis; without it "
                         f"{' and '.join(DOWN_CASES)} are)")
+    cli_arguments.add_integrator(p)
     p.add_argument("--tol", type=arguments.tolerance, default=TOL,
                    help=f"coupling tolerance of the ramps (default {TOL:g})")
     p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
@@ -95,6 +97,16 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help="recompute every finished case's and convergence run's summary "
                         "from its recorded history with the current post-processing, then "
                         "the report (nothing is simulated)")
+    p.add_argument("--robustness", action="store_true",
+                   help="run the robustness cases (the reduced-mesh alpha = 4 deg ramp to "
+                        "28.5 m/s; 3 s holds at 30 and 32 m/s, alpha = 0 at 30 m/s, von "
+                        "Karman and linear at 28 m/s) into --out/robustness/ (--cases "
+                        "selects among them, --list lists them), then the report")
+    p.add_argument("--integrators", action="store_true",
+                   help="measure the candidate time integrators of the structure (onsets at "
+                        "alpha = 0 and 4 deg, the reduced-mesh ramp, the LCO at 26 m/s) into "
+                        "--out/integrators/ (--cases selects tasks, e.g. 'rho0.9-*'), then "
+                        "the report")
     p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
                    help="run the convergence and sensitivity studies (default: all of "
                         "structural_mesh vlm_mesh time_step time_step_lco wake_length "
@@ -113,9 +125,12 @@ def run(args) -> int:
         raise StudyError(f"--n-speeds {args.n_speeds}: must be >= 2")
     arguments.check_tolerance(args.tol, "--tol")
     grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol,
-                     modes=args.modes)
+                     modes=args.modes, rho_infinity=args.rho_infinity,
+                     amplitude_decay=args.amplitude_decay)
     if args.flutter_speeds:
         grid = [dataclasses.replace(c, flutter_speeds=args.flutter_speeds) for c in grid]
+    if args.robustness or args.integrators:
+        return _robustness(args, config_path)
     if args.list:
         for spec in grid:
             print(f"{spec.name:40s} {spec.kind}")
@@ -138,6 +153,40 @@ def run(args) -> int:
     finally:
         if executor is not None:
             executor.close(interrupted=interrupted)
+
+
+def _robustness(args, config_path: str | None) -> int:
+    """``aefmu study --robustness`` / ``--integrators``: those cases, then the report."""
+    from master.study.integrators import run_integrators
+    from master.study.robustness import robustness_cases, run_robustness
+
+    what = "--robustness" if args.robustness else "--integrators"
+    if args.robustness and args.integrators:
+        raise StudyError("--robustness and --integrators: run one at a time")
+    if config_path is not None:
+        raise StudyError(f"--config {config_path}: the {what} cases use the paper's wing and "
+                         f"the reduced-mesh companion's configuration; run without --config")
+    if args.integrators:
+        if args.out.exists() and not args.out.is_dir():
+            raise StudyError(f"--out {args.out}: exists and is not a folder")
+        with StudyLock(args.out):
+            rows = run_integrators(args.out, names=args.cases, workers=args.workers,
+                                   tol=args.tol)
+            _report(args.out, _thickness(None))
+        return 0 if all(r.get("onset_a0") is not None for r in rows) else 1
+    integrator = {"rho_infinity": args.rho_infinity, "amplitude_decay": args.amplitude_decay}
+    if args.list:
+        for case in robustness_cases(args.tol, **integrator):
+            print(f"{case.name:40s} {case.description}")
+        return 0
+    if args.out.exists() and not args.out.is_dir():
+        raise StudyError(f"--out {args.out}: exists and is not a folder")
+    with StudyLock(args.out):
+        rows = run_robustness(args.out, names=args.cases, workers=args.workers, tol=args.tol,
+                              **integrator)
+        _report(args.out, _thickness(None))
+    failed = [r["name"] for r in rows if not r.get("completed")]
+    return 1 if failed else 0
 
 
 def _check_convergence(names) -> None:

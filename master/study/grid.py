@@ -99,6 +99,17 @@ class CaseSpec:
     resume: bool = False
     onset_source: str = ""
     config_text: str | None = None
+    #: the shell's time integrator replacing the configuration's (``aefmu study
+    #: --rho-infinity`` / ``--amplitude-decay``); None: the configuration's
+    rho_infinity: float | None = None
+    amplitude_decay: float | None = None
+
+    @property
+    def integrator(self) -> dict:
+        """{field: value} of the integrator the case sets over its configuration."""
+        return {k: v for k, v in (("rho_infinity", self.rho_infinity),
+                                  ("amplitude_decay", self.amplitude_decay))
+                if v is not None}
 
     @property
     def flutter_key(self) -> str:
@@ -248,7 +259,8 @@ def flutter_inputs(spec: CaseSpec) -> dict:
     """What a cached flutter summary depends on (besides the code)."""
     return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
             "flutter_speeds": spec.flutter_speeds, "modes": spec.modes,
-            "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION}
+            "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION
+            } | spec.integrator
 
 
 def run_inputs(spec: CaseSpec) -> dict:
@@ -256,8 +268,10 @@ def run_inputs(spec: CaseSpec) -> dict:
     its configuration file. A case is kept or resumed only where these are unchanged.
     The flutter analysis's settings act through the speeds only (the same onset gives
     the same ramp), so they are left out."""
-    ignored = ("resume", "flutter_speeds", "modes", "onset_source", "config_text")
+    ignored = ("resume", "flutter_speeds", "modes", "onset_source", "config_text",
+               "rho_infinity", "amplitude_decay")
     inputs = {k: v for k, v in dataclasses.asdict(spec).items() if k not in ignored}
+    inputs |= spec.integrator          # recorded only where set (older records match)
     inputs["speeds"] = list(inputs["speeds"])
     inputs["config"] = _config_record(spec)
     return inputs
@@ -337,4 +351,7 @@ def command_line(settings: dict, out: str = "docs/study") -> str:
         words.append(f"--tol {settings['tol']:g}")
     if settings.get("modes", case_default("modes")) != case_default("modes"):
         words.append(f"--modes {settings['modes']}")
+    for name in ("rho_infinity", "amplitude_decay"):
+        if settings.get(name) is not None:
+            words.append(f"--{name.replace('_', '-')} {settings[name]:g}")
     return " ".join(words + [f"--out {out}"])

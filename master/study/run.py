@@ -166,7 +166,8 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
 def _settings(cases: list[CaseSpec], n_speeds: int) -> dict:
     """The command-line settings the cases were run with (those common to all of them)."""
     out = {"n_speeds": n_speeds}
-    for name in ("config_path", "dwell", "down", "tol", "method", "modes"):
+    for name in ("config_path", "dwell", "down", "tol", "method", "modes", "rho_infinity",
+                 "amplitude_decay"):
         values = {getattr(c, name) for c in cases}
         if len(values) == 1:
             out[name] = values.pop()

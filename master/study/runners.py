@@ -24,17 +24,21 @@ log = logging.getLogger(__name__)
 def case_config(spec: CaseSpec):
     """The case's wing configuration: built from ``spec.config_text`` where the case
     carries it (messages name ``spec.config_path``), else read from ``spec.config_path``
-    (None: the paper's wing)."""
-    from master.config import config_from_dict, load_config
+    (None: the paper's wing); with the integrator the case sets (``spec.integrator``)."""
+    from master.config import config_from_dict, load_config, with_integrator
 
     if spec.config_text is None:
-        return load_config(spec.config_path)
-    source = spec.config_path or "<configuration>"
-    try:
-        data = tomllib.loads(spec.config_text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{source}: not valid TOML: {err}") from None
-    return config_from_dict(data, str(source))
+        config = load_config(spec.config_path)
+    else:
+        source = spec.config_path or "<configuration>"
+        try:
+            data = tomllib.loads(spec.config_text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{source}: not valid TOML: {err}") from None
+        config = config_from_dict(data, str(source))
+    for field, value in spec.integrator.items():
+        config = with_integrator(config, field, value)
+    return config
 
 
 def run_flutter_analysis(spec: CaseSpec) -> dict:
