@@ -15,9 +15,16 @@ One coupled step from t over h (serial Gauss–Seidel: aero first, then structur
    from the interface update scheme (constant relaxation, Aitken, IQN-ILS) — or, for
    the ``explicit`` scheme, the step is accepted after one pass.
 
-A step that does not converge within the maximum number of subiterations, or that a
-participant discards, is rejected: both are restored and the step is retried at half
-the size, down to a minimum; the step grows back after successes. Time is kept on a
+A step that does not converge within the maximum number of subiterations, that a
+participant discards (fmi2Discard), or in which a participant returns a non-finite
+value (NaN, inf) in any output the master reads, is rejected: both are restored and the
+step is retried at half the size, down to a minimum; the step grows back after
+successes. A non-finite output is never accepted, not even by the ``explicit`` scheme.
+Where the step cannot be reduced further the run stops with one error naming the time,
+the participant and the reason. A participant that raises (an FMU call returning
+fmi2Error or fmi2Fatal; a stand-in's exception) is not retried: both are restored where
+they can be, the last accepted state is saved, and the run stops with one error naming
+the participant, the time and the error (:class:`ParticipantError`). Time is kept on a
 drift-free integer grid, t = t0 + n·δ with δ the smallest step allowed, so no rounding
 accumulates (:mod:`master.coupling.time_grid`). The coupling loop uses only the
 participant interface (:mod:`master.fmi.participants`); it never imports a physics core.
@@ -37,7 +44,7 @@ from master.coupling.acceleration import make_accelerator
 from master.coupling.convergence import ConvergenceTest, FieldMeasure
 from master.coupling.predictors import PREDICTORS, TaylorPredictor
 from master.coupling.time_grid import TimeGrid
-from master.errors import ConfigError, CouplingError
+from master.errors import AefmuError, ConfigError, CouplingError
 from master.inputs import check_tolerance
 
 log = logging.getLogger(__name__)
@@ -240,11 +247,18 @@ class Coupling:
 
         Returns ``(accepted, iterations, norms, outputs)``. When not accepted both
         participants are back at ``t`` (restored); when accepted they are at ``t + h``.
+        A step is not accepted where a participant discards it or returns a non-finite
+        value in any output the master reads (``norms["reason"]`` names the participant
+        and the output). A participant that raises (an FMU call returning fmi2Error or
+        fmi2Fatal, a stand-in's exception) raises :class:`ParticipantError`, after both
+        participants were restored to ``t`` where they can be (its ``restored``).
         """
         clock, aero, structure, n = self._clock, self.aero, self.structure, self.n
         clock.start()
-        saved = (aero.save(), structure.save())
+        saved: list = []                 # the tokens of the start of the step; None: freed
         try:
+            for participant in (aero, structure):
+                saved.append(_call(participant, "save", participant.save))
             x = np.concatenate(self.predictor.predict(h))
             # the first pass's change is measured against the prediction
             self.test.start_window(previous={"uz": x[:n], "vz": x[n:],
@@ -255,26 +269,35 @@ class Coupling:
             for k in range(1, self.test.max_iterations + 1):
                 if k > 1:
                     clock.lap("master")
-                    aero.restore(saved[0])
-                    structure.restore(saved[1])
+                    _call(aero, "restore", aero.restore, saved[0])
+                    _call(structure, "restore", structure.restore, saved[1])
                     clock.lap("exchange")
-                aero.set_inputs({"U_inf": U, "uz": x[:n], "vz": x[n:]})
+                _call(aero, "inputs", aero.set_inputs, {"U_inf": U, "uz": x[:n], "vz": x[n:]})
                 clock.lap("exchange")
-                ok = aero.advance(t, h)
+                ok = _call(aero, "step", aero.advance, t, h)
                 clock.lap("aero")
                 if not ok:
                     return self._reject(saved, k, norms, f"{aero.name} discarded the step: "
-                                        f"{aero.last_message()}")
-                p = aero.get("p")
+                                        f"{_one_line(aero.last_message())}")
+                p = _call(aero, "outputs", aero.get, "p")
+                bad = _non_finite(aero, "p", p)
+                if bad:
+                    return self._reject(saved, k, norms, bad)
                 load = self.external_pressure(t + h) if self.external_pressure else 0.0
-                structure.set_inputs({"p": p + load if np.any(load) else p})
+                _call(structure, "inputs", structure.set_inputs,
+                      {"p": p + load if np.any(load) else p})
                 clock.lap("exchange")
-                ok = structure.advance(t, h)
+                ok = _call(structure, "step", structure.advance, t, h)
                 clock.lap("structure")
                 if not ok:
                     return self._reject(saved, k, norms, f"{structure.name} discarded the "
-                                        f"step: {structure.last_message()}")
-                x_tilde = np.concatenate((structure.get("uz"), structure.get("vz")))
+                                        f"step: {_one_line(structure.last_message())}")
+                motion = [_call(structure, "outputs", structure.get, f) for f in ("uz", "vz")]
+                bad = _non_finite(structure, "uz", motion[0]) or _non_finite(
+                    structure, "vz", motion[1])
+                if bad:
+                    return self._reject(saved, k, norms, bad)
+                x_tilde = np.concatenate(motion)
                 clock.lap("exchange")
                 report = self.test.check({"uz": x_tilde[:n], "vz": x_tilde[n:], "p": p},
                                          inputs={"uz": x[:n], "vz": x[n:]})
@@ -292,22 +315,55 @@ class Coupling:
                                         f"subiterations")
                 x = x_next
             raise AssertionError("unreachable: the test gives up at max_iterations")
+        except ParticipantError as err:
+            # back to the start of the step, unless saving or restoring was what failed
+            err.t, err.h = t, h
+            err.restored = err.action not in ("save", "restore") and len(saved) == 2 \
+                and self._restore_quietly(saved)
+            self._free(saved)
+            raise
         except BaseException:
-            for participant, token in zip((aero, structure), saved):
-                try:
-                    participant.free(token)
-                except Exception:  # noqa: BLE001 - already failing; keep the first error
-                    pass
+            self._free(saved)
             raise
 
-    def _accept(self, saved, h, k, norms, p, x_tilde):
-        s = self.structure
-        outputs = {name: s.get(name) for name in TIP_CHANNELS}
-        outputs["lift"] = self.aero.get("lift")
-        self.predictor.accept(h, x_tilde[:self.n], x_tilde[self.n:], s.get("az"), p)
-        self._clock.lap("exchange")
+    def _restore_quietly(self, saved) -> bool:
+        """Both participants back to the start of the step; False where one fails."""
         for participant, token in zip((self.aero, self.structure), saved):
-            participant.free(token)
+            try:
+                participant.restore(token)
+            except Exception as err:  # noqa: BLE001 - already failing: report the first error
+                log.error("%s: could not be restored after the failed step: %s",
+                          participant.name, _one_line(str(err)))
+                return False
+        return True
+
+    def _free(self, saved) -> None:
+        """Free the tokens not yet freed (a failing free is logged: the run's numbers do
+        not depend on it)."""
+        for i, (participant, token) in enumerate(zip((self.aero, self.structure), saved)):
+            if token is None:
+                continue
+            saved[i] = None
+            try:
+                participant.free(token)
+            except Exception as err:  # noqa: BLE001
+                log.warning("%s: could not free a saved state: %s", participant.name,
+                            _one_line(str(err)))
+
+    def _accept(self, saved, h, k, norms, p, x_tilde):
+        s, a = self.structure, self.aero
+        outputs = {name: _call(s, "outputs", s.get, name) for name in TIP_CHANNELS}
+        outputs["lift"] = _call(a, "outputs", a.get, "lift")
+        az = _call(s, "outputs", s.get, "az")
+        # a non-finite value in any output read is never accepted
+        bad = _non_finite(s, "az", az) or next(filter(None, (
+            _non_finite(a if name == "lift" else s, name, value)
+            for name, value in outputs.items())), None)
+        if bad:
+            return self._reject(saved, k, norms, bad)
+        self.predictor.accept(h, x_tilde[:self.n], x_tilde[self.n:], az, p)
+        self._clock.lap("exchange")
+        self._free(saved)
         if self.accelerator is not None:
             self.accelerator.end_window(accepted=True)
         st = self.stats
@@ -320,8 +376,8 @@ class Coupling:
 
     def _reject(self, saved, k, norms, reason):
         for participant, token in zip((self.aero, self.structure), saved):
-            participant.restore(token)
-            participant.free(token)
+            _call(participant, "restore", participant.restore, token)
+        self._free(saved)
         if self.accelerator is not None:
             self.accelerator.end_window(accepted=False)
         self.stats.rejections += 1
@@ -330,6 +386,64 @@ class Coupling:
         self._clock.stop(self.stats.seconds)
         log.info("step rejected after %d subiterations: %s", k, reason)
         return False, k, dict(norms, reason=reason), None
+
+
+class ParticipantError(CouplingError):
+    """A participant raised during a coupled step: an FMU call returned fmi2Error or
+    fmi2Fatal, or a stand-in's step function raised. ``participant`` is its name,
+    ``action`` what the master asked of it (one of :data:`ACTIONS`), ``reason`` the
+    error in one line; :meth:`Coupling.try_step` sets ``t`` and ``h`` (the step) and
+    ``restored`` (both participants are back at the start of the step: a state saved
+    then is the last accepted one). Such a step is not retried: FMI keeps fmi2Discard
+    for "try a smaller step"."""
+
+    def __init__(self, participant: str, action: str, reason: str) -> None:
+        self.participant, self.action, self.reason = participant, action, reason
+        self.t = self.h = math.nan
+        self.restored = False
+        super().__init__(f"{participant} failed {ACTIONS[action]}: {reason}")
+
+
+#: what the master asks of a participant -> how a failure of it reads
+ACTIONS = {"save": "to save its state", "restore": "to restore the state of the step's start",
+           "inputs": "to take its inputs", "step": "in its step",
+           "outputs": "to give its outputs"}
+
+
+def _call(participant, action: str, fn, *args):
+    """``fn(*args)``, a call of ``participant``; an exception (not a KeyboardInterrupt)
+    becomes :class:`ParticipantError` naming the participant, the action and the error."""
+    try:
+        return fn(*args)
+    except Exception as err:  # noqa: BLE001 - whatever a participant raises is reported
+        text = _one_line(str(err)) or type(err).__name__
+        prefix = f"{participant.name}: "
+        if text.startswith(prefix):           # FmuError names the instance already
+            text = text[len(prefix):]
+        elif not isinstance(err, AefmuError):
+            text = f"{type(err).__name__}: {text}"
+        raise ParticipantError(participant.name, action, text) from err
+
+
+def _non_finite(participant, name: str, value) -> str | None:
+    """Why ``value``, the output ``name`` of ``participant``, is not accepted (NaN or
+    infinite values), or None."""
+    a = np.asarray(value, dtype=float)
+    finite = np.isfinite(a)
+    if finite.all():
+        return None
+    nan = int(np.isnan(a).sum())
+    infinite = a.size - int(finite.sum()) - nan
+    count = " and ".join(([f"{nan} NaN"] if nan else []) +
+                         ([f"{infinite} infinite"] if infinite else []))
+    return (f"{participant.name} returned a non-finite {name} ({count} of {a.size} "
+            f"value{'s' if a.size > 1 else ''})")
+
+
+def _one_line(text: str) -> str:
+    """The first non-empty line of ``text``, stripped (an FMU's message may go on with a
+    traceback, which its log keeps)."""
+    return next((line.strip() for line in str(text).splitlines() if line.strip()), "")
 
 
 class _Clock:
@@ -421,7 +535,10 @@ class CoupledRun:
         first = None                  # (h, why) of the first rejected attempt
         while True:
             t, h = grid.t, grid.h
-            accepted, k, norms, outputs = coupling.try_step(t, h, U)
+            try:
+                accepted, k, norms, outputs = coupling.try_step(t, h, U)
+            except ParticipantError as err:
+                raise self._stopped(err) from err
             if accepted:
                 self._check_stall(t, h, rejections, norms)
                 grid.advance()
@@ -453,6 +570,19 @@ class CoupledRun:
                     f"{why}{cause}; last residuals: {fields or 'none'}; "
                     f"last accepted state saved in {saved or '(not saved)'}")
             log.info("t = %.6g s: retrying with h = %.3g s", t, grid.h)
+
+    def _stopped(self, err: "ParticipantError") -> CouplingError:
+        """The error that ends the run where a participant raised in a step (no retry);
+        the last accepted state is saved (``on_failure``) where both participants are
+        back at it."""
+        if err.restored:
+            saved = self.on_failure(err.t, {}) if self.on_failure else None
+            where = f"last accepted state saved in {saved or '(not saved)'}"
+        else:
+            where = ("last accepted state not saved (the participants could not be "
+                     "brought back to it)")
+        return CouplingError(f"coupled step at t = {err.t:.9g} s (h = {err.h:.3g} s) "
+                             f"failed: {err}; {where}")
 
     def _check_stall(self, t: float, h: float, rejections: int, norms: dict) -> None:
         recent, steps = self._recent_rejections, self._recent_steps

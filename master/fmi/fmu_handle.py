@@ -105,6 +105,8 @@ class FmuHandle:
         watch_interrupts()
         self.messages: list[tuple[int, str]] = []       # (status, message) from the FMU
         self.errors_logged = 0                          # messages of status error or fatal
+        self.logged = 0                                 # every message so far
+        self._step_since = 0                            # self.logged when do_step began
 
         self.variables = {v.name: v for v in md.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
@@ -147,6 +149,7 @@ class FmuHandle:
             text = message.decode("utf-8", errors="replace") if message else ""
             self.messages.append((status, text))
             del self.messages[:-200]
+            self.logged += 1
             if status > _DISCARD:
                 self.errors_logged += 1
             level = logging.DEBUG if status <= _OK else (
@@ -160,26 +163,37 @@ class FmuHandle:
         self._callback_refs = callbacks                 # keep the thunks alive
         return callbacks
 
-    def _last_messages(self, n: int = 3) -> str:
-        return " | ".join(m for _, m in self.messages[-n:]) or "no message from the FMU"
+    def _last_messages(self, n: int = 3, since: int | None = None) -> str:
+        """The last ``n`` messages, or fewer: those logged after ``since`` (a value of
+        :attr:`logged`), so that an earlier call's message is not given as the reason."""
+        if since is not None:
+            n = min(n, self.logged - since)
+        found = " | ".join(m for _, m in self.messages[-n:]) if n > 0 else ""
+        return found or "no message from the FMU"
+
+    def last_step_message(self) -> str:
+        """The last message the FMU logged during the last :meth:`do_step`."""
+        return self._last_messages(1, since=self._step_since)
 
     def _call(self, what: str, fn, *args):
         global _interrupt_pending
         _interrupt_pending = False         # an earlier one was delivered where it arrived
+        since = self.logged
         try:
             return fn(*args)
         except Exception as err:  # noqa: BLE001 - fmpy's FMICallException is a bare Exception
             _raise_pending_interrupt()
             status = getattr(err, "status", None)
             raise FmuError(f"{self.name}: {what} failed (status "
-                           f"{_STATUS.get(status, status)}): {self._last_messages()}") from err
+                           f"{_STATUS.get(status, status)}): "
+                           f"{self._last_messages(since=since)}") from err
 
     @staticmethod
-    def _check(name: str, status: int, handle: "FmuHandle") -> None:
+    def _check(name: str, status: int, handle: "FmuHandle", since: int | None = None) -> None:
         if status > _WARNING:
             _raise_pending_interrupt()
             raise FmuError(f"{handle.name}: {name} returned {_STATUS.get(status, status)}: "
-                           f"{handle._last_messages()}")
+                           f"{handle._last_messages(since=since)}")
 
     # ------------------------------------------------------------------ life cycle
     def initialize(self, start_time: float = 0.0, parameters: Mapping | None = None,
@@ -210,13 +224,14 @@ class FmuHandle:
         """fmi2DoStep from ``t`` over ``h``; False on fmi2Discard (the FMU kept its state)."""
         global _interrupt_pending
         _interrupt_pending = False         # an earlier one was delivered where it arrived
+        self._step_since = self.logged
         status = self._do_step(self._fmu.component, ctypes.c_double(t), ctypes.c_double(h),
                                ctypes.c_int(1 if no_rollback else 0))
         if _interrupt_pending:
             _raise_pending_interrupt()
         if status == _DISCARD:
             return False
-        self._check("fmi2DoStep", status, self)
+        self._check("fmi2DoStep", status, self, since=self._step_since)
         return True
 
     def terminate(self) -> None:
@@ -319,6 +334,10 @@ class FmuHandle:
         return self._call("fmi2SerializeFMUstate", self._fmu.serializeFMUstate, state)
 
     def deserialize_state(self, blob: bytes) -> fmi2FMUstate:
-        state = self._call("fmi2DeSerializeFMUstate", self._fmu.deSerializeFMUstate, blob)
+        """A new FMU state from a :meth:`serialize_state` blob; :class:`FmuError` naming
+        the instance and the blob's size where the FMU refuses it (a pythonfmu FMU
+        refuses a truncated or corrupt blob with fmi2Fatal and no message)."""
+        state = self._call(f"fmi2DeSerializeFMUstate of a state of {len(blob)} bytes",
+                           self._fmu.deSerializeFMUstate, blob)
         self._states.add(state.value)
         return state

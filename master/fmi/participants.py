@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import io
+import zipfile
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -74,7 +75,7 @@ class FmuParticipant:
         return self.handle.get_real(name)
 
     def last_message(self) -> str:
-        return self.handle._last_messages(1)
+        return self.handle.last_step_message()
 
     def close(self) -> None:
         self.handle.free()
@@ -116,9 +117,15 @@ class FunctionParticipant:
         return buffer.getvalue()
 
     def deserialize(self, blob: bytes):
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            state = {k[2:]: np.array(npz[k]) for k in npz.files if k.startswith("s.")}
-            outputs = {k[2:]: np.array(npz[k]) for k in npz.files if k.startswith("o.")}
+        """The token of a :meth:`serialize` blob; :class:`FmuError` naming this
+        participant where the blob is truncated or corrupt."""
+        try:
+            with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+                state = {k[2:]: np.array(npz[k]) for k in npz.files if k.startswith("s.")}
+                outputs = {k[2:]: np.array(npz[k]) for k in npz.files if k.startswith("o.")}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
+            raise FmuError(f"{self.name}: cannot restore a state of {len(blob)} bytes: it is "
+                           f"truncated or corrupt ({type(err).__name__}: {err})") from None
         for k, v in outputs.items():
             if v.shape == ():
                 outputs[k] = float(v)
@@ -143,7 +150,7 @@ class FunctionParticipant:
         return np.array(value, copy=True) if np.ndim(value) else float(value)
 
     def last_message(self) -> str:
-        return f"{self.name}: the step function discarded the step"
+        return "the step function discarded the step"
 
     def close(self) -> None:
         pass
