@@ -29,8 +29,8 @@ from fault_participants import (AERO_DT, N, RHO_AIR, THICKNESS, CorruptState, Di
                                 NanOutput, RaiseInStep, damage, patched_open_case,
                                 synthetic_case, synthetic_pair)
 from master.config import Config
-from master.coupling.engine import (CoupledRun, Coupling, CouplingSettings, ParticipantError,
-                                    reference_scales)
+from master.coupling.engine import CoupledRun, Coupling, CouplingSettings, reference_scales
+from master.coupling.faults import ParticipantError, call, non_finite
 from master.errors import AefmuError, CouplingError, FmuError
 from master.experiments.case import Case, open_case
 from master.experiments.folder import RunFolder
@@ -42,6 +42,34 @@ SPEEDS = (16.0, 20.0, 24.0)
 HOLD = 0.02                                   # s, each speed's fixed-time hold
 T_FAULT = 0.031                               # s, in the second hold
 SETTINGS = CouplingSettings()
+
+
+# -- how a participant's failure reads ---------------------------------------------------
+def test_a_participants_exception_becomes_one_line_naming_it_and_the_action():
+    _, structure = synthetic_pair()
+
+    def fmu_error():
+        raise FmuError("structure: fmi2DoStep returned error: diverged\n  more detail")
+
+    with pytest.raises(ParticipantError, match=r"^structure failed in its step: fmi2DoStep "
+                                               r"returned error: diverged$") as info:
+        call(structure, "step", fmu_error)
+    assert (info.value.participant, info.value.action) == ("structure", "step")
+    with pytest.raises(ParticipantError, match=r"^structure failed to take its inputs: "
+                                               r"KeyError: 'p'$"):
+        call(structure, "inputs", lambda: {}["p"])
+    with pytest.raises(KeyboardInterrupt):             # Ctrl-C is never a participant's fault
+        call(structure, "step", lambda: (_ for _ in ()).throw(KeyboardInterrupt()))
+    assert call(structure, "outputs", structure.get, "tip_uz") == 0.0
+
+
+def test_a_non_finite_output_is_counted():
+    _, structure = synthetic_pair()
+    assert non_finite(structure, "uz", np.zeros(3)) is None
+    assert non_finite(structure, "uz", [np.nan, np.inf, -np.inf, 1.0]) == \
+        "structure returned a non-finite uz (1 NaN and 2 infinite of 4 values)"
+    assert non_finite(structure, "tip_uz", math.inf) == \
+        "structure returned a non-finite tip_uz (1 infinite of 1 value)"
 
 
 # -- the coupling loop alone -------------------------------------------------------------
