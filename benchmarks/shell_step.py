@@ -2,6 +2,8 @@
 
     python benchmarks/shell_step.py [--steps 400] [--dt 5e-4] [--n-chord 33]
                                     [--theory corotational] [--pieces-only]
+                                    [--rho-infinity R | --amplitude-decay G]
+                                    [--cases small,large,repeated]
 
 Measures milliseconds per Newmark step and Newton iterations per step for a free vibration
 in the first mode at tip amplitude 0.1 h (small) and 10 h (large, the LCO regime), and the
@@ -132,10 +134,20 @@ def main() -> None:
                         choices=("corotational", "von_karman", "linear"))
     parser.add_argument("--pieces-only", action="store_true",
                         help="only the pieces (residual, solve, tangent, factorization)")
+    integrator = parser.add_mutually_exclusive_group()
+    integrator.add_argument("--rho-infinity", type=float, default=1.0,
+                            help="the generalized alpha's spectral radius (default 1)")
+    integrator.add_argument("--amplitude-decay", type=float, default=0.0,
+                            help="Newmark's amplitude decay factor (default 0)")
+    parser.add_argument("--cases", default="small,large,repeated",
+                        help="which of the cases small, large, repeated to run")
     args = parser.parse_args()
+    cases = set(args.cases.split(","))
 
     t0 = time.perf_counter()
-    mesh, model = delta_wing_model(n_chord_elements=args.n_chord, theory=args.theory)
+    mesh, model = delta_wing_model(n_chord_elements=args.n_chord, theory=args.theory,
+                                   rho_infinity=args.rho_infinity,
+                                   amplitude_decay=args.amplitude_decay)
     setup_s = time.perf_counter() - t0
 
     u = np.zeros((model.n_nodes, 6))
@@ -163,14 +175,19 @@ def main() -> None:
         "machine": machine_info(),
         "sizes": {"n_nodes": model.n_nodes, "n_elements": len(model.elements),
                   "n_free_dofs": model.assembler.n_free, "factor_nnz": int(lu.L.nnz + lu.U.nnz)},
-        "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s, "pieces": pieces}
+        "theory": model.theory, "dt_s": args.dt, "setup_s": setup_s,
+        "integrator": {"rho_infinity": args.rho_infinity,
+                       "amplitude_decay": args.amplitude_decay}, "pieces": pieces}
     if not args.pieces_only:
         report["cases"] = {name: run_case(model, mesh, amplitude, args.steps, args.dt)
                            for name, amplitude in (("small", 0.1 * model.thickness),
-                                                   ("large", 10.0 * model.thickness))}
-        start = preloaded_vibration(model, mesh, args.dt)
-        report["repeated"] = run_repeated(model, mesh, args.dt, start)
-        report["repeated_tol_1e-08"] = run_repeated(model, mesh, args.dt, start, tol=1e-8)
+                                                   ("large", 10.0 * model.thickness))
+                           if name in cases}
+        if "repeated" in cases:
+            start = preloaded_vibration(model, mesh, args.dt)
+            report["repeated"] = run_repeated(model, mesh, args.dt, start)
+            report["repeated_tol_1e-08"] = run_repeated(model, mesh, args.dt, start,
+                                                        tol=1e-8)
     print(json.dumps(report, indent=1))
 
 

@@ -117,7 +117,10 @@ class StructureConfig:
     n_chord_elements: int = 33
     max_substep: float = 5.0e-4
     newton_tol: float = 1.0e-6
-    rho_infinity: float = 1.0
+    #: the generalized alpha at rho_infinity = 0.9 (docs/study, "The structure's time
+    #: integrator": the onsets within 1e-6 of the average acceleration's, and the runaways of
+    #: the average acceleration's undamped high modes gone)
+    rho_infinity: float = 0.9
     amplitude_decay: float = 0.0
     guard_rotation_step: float = 0.1
     guard_inplane_ratio: float = 10.0

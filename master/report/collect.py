@@ -46,6 +46,8 @@ import numpy as np
 
 from master.experiments.folder import RunFolder
 from master.files import atomic_write, json_safe, read_json_or_none, write_json
+from master.study.integrators import integrator_rows
+from master.study.robustness import robustness_rows
 from master.study.grid import CaseSpec, TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS, \
     finished_summary
 
@@ -132,7 +134,9 @@ def collect(out: Path, grid_names=None) -> dict:
             "mechanism": read_json_or_none(out / "mechanism.json"),
             "tolerance_reference": read_json_or_none(out / "tolerance_reference.json"),
             "discussion": discussion.read_text().strip() if discussion.is_file() else None,
-            "companions": companions(out)}
+            "companions": companions(out),
+            "integrators": integrator_rows(out) if (out / "integrators").is_dir() else [],
+            "robustness": robustness_rows(out)}
 
 
 def companions(out: Path) -> list[tuple[str, dict]]:
@@ -173,7 +177,9 @@ def results_json(data: dict) -> dict:
         flutter.append(entry)
     wall = sum(float(r.get("wall_seconds") or 0.0) for r in data["runs"])
     return json_safe({"cases": cases, "flutter_analysis": flutter,
-                      "convergence": data["convergence"], "wall_seconds": round(wall, 3)})
+                      "convergence": data["convergence"], "wall_seconds": round(wall, 3),
+                      "integrators": data.get("integrators") or [],
+                      "robustness": data.get("robustness") or []})
 
 
 def write_results(out: Path, results: dict) -> Path:

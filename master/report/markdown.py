@@ -118,6 +118,8 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += _harmonics(data.get("harmonics") or {})
     L += _mechanism(data.get("mechanism"))
     L += _companions(data.get("companions") or [], results)
+    L += _integrators(data.get("integrators") or [])
+    L += _robustness(data.get("robustness") or [])
     L += ["", "## Convergence and sensitivities", ""]
     L += _convergence(results["convergence"])
     L += _tolerance(data.get("tolerance_reference"), results)
@@ -258,6 +260,68 @@ def _resolution(data: dict) -> list[str]:
               f"{c.aero.wake_chords:g} root chords, aero step {c.aero.dt:g} s, structural "
               f"substep ≤ {c.structure.max_substep:g} s."]
     return L + [""]
+
+
+def _integrators(rows: list[dict]) -> list[str]:
+    """The candidate integrators of the structure against the criterion of the default."""
+    if not rows:
+        return []
+    from master.study.integrators import ONSET_TOLERANCE
+    L = ["", "## The structure's time integrator", "",
+         "Each candidate integrator through the same measurements (`aefmu study "
+         "--integrators`): the linearised onsets at α = 0 and 4°, `fixed` (the analysis "
+         "steps the structure with the candidate itself), the reduced-mesh α = 4° `fixed` "
+         "ramp to 28.5 m/s, and the LCO at α = 4°, `fixed`, 26 m/s on the paper's wing "
+         "(tip amplitude, fundamental, and the first and third harmonics of the tip v_z). "
+         f"Criterion of a default: both onsets within {100 * ONSET_TOLERANCE:g} % of the "
+         "average acceleration's (ρ∞ = 1), and every run finished.", ""]
+
+    def pct(x):
+        return "—" if x is None else f"{100 * x:+.3f} %"
+
+    def reduced(r):
+        if r.get("reduced_completed"):
+            return f"finished ({r.get('reduced_discarded_steps') or 0} discarded steps)"
+        if r.get("reduced_failed_at_s") is not None:
+            return f"failed at t = {r['reduced_failed_at_s']:.4f} s"
+        return "failed" if r.get("reduced_error") else "—"
+
+    def label(r):
+        if r.get("amplitude_decay"):
+            return f"Newmark, γ = {r['amplitude_decay']:g}"
+        return f"generalized α, ρ∞ = {r.get('rho_infinity', 1.0):g}" \
+            if r.get("rho_infinity", 1.0) != 1.0 else "average acceleration, ρ∞ = 1"
+
+    L += _table(("integrator", "onset α = 0 (m/s)", "shift", "onset α = 4° (m/s)", "shift",
+                 "reduced-mesh ramp", "LCO 26 m/s A/h", "f (Hz)", "v_z 1st (m/s)",
+                 "v_z 3rd (m/s)", "meets criterion"),
+                [(label(r), fmt(r.get("onset_a0"), digits=6), pct(r.get("shift_a0")),
+                  fmt(r.get("onset_a4"), digits=6), pct(r.get("shift_a4")), reduced(r),
+                  fmt(r.get("lco26_amplitude_over_h")), fmt(r.get("lco26_frequency_hz")),
+                  fmt(r.get("lco26_vz_fundamental")), fmt(r.get("lco26_vz_third")),
+                  "yes" if r.get("meets_criterion") else "no") for r in rows])
+    return L
+
+
+def _robustness(rows: list[dict]) -> list[str]:
+    """The robustness cases: each run to its end, and what it cost."""
+    if not rows:
+        return []
+    L = ["", "## Robustness", "",
+         "The runs that once failed or come nearest to failing (`aefmu study --robustness`), "
+         "with the default integrator and the guard on the whole structural state: "
+         "completed or the error, the tip amplitude at the end, the coupling subiterations "
+         "per step, the discarded (rejected and halved) steps, and the wall time.", ""]
+    L += _table(("case", "result", "U (m/s)", "A/h", "f (Hz)", "subiterations mean / max",
+                 "discarded steps", "simulated (s)", "wall (s)"),
+                [(r["description"], "finished" if r.get("completed") else
+                  f"failed: {r.get('error') or 'unknown'}", fmt(r.get("U")),
+                  fmt(r.get("amplitude_over_h")), fmt(r.get("frequency_hz")),
+                  f"{fmt(r.get('subiterations_mean'), digits=3)} / "
+                  f"{fmt(r.get('subiterations_max'))}", fmt(r.get("discarded_steps")),
+                  fmt(r.get("simulated_seconds"), digits=3),
+                  fmt(r.get("wall_seconds"), digits=4)) for r in rows])
+    return L
 
 
 def _convergence(conv: dict) -> list[str]:

@@ -255,12 +255,31 @@ def _config_record(spec: CaseSpec) -> str | None:
         return spec.config_path
 
 
+def effective_integrator(spec: CaseSpec) -> dict:
+    """{rho_infinity, amplitude_decay} of the structure's time integrator the case runs
+    with (:func:`master.study.runners.case_config`'s; the configuration's where it is not
+    readable here, e.g. a path only a cluster's workers see)."""
+    from master.config import config_from_dict, load_config, with_integrator
+
+    try:
+        if spec.config_text is not None:
+            config = config_from_dict(tomllib.loads(spec.config_text))
+        else:
+            config = load_config(spec.config_path)
+    except (AefmuError, tomllib.TOMLDecodeError):
+        return dict(spec.integrator)
+    for field, value in spec.integrator.items():
+        config = with_integrator(config, field, value)
+    return {"rho_infinity": config.structure.rho_infinity,
+            "amplitude_decay": config.structure.amplitude_decay}
+
+
 def flutter_inputs(spec: CaseSpec) -> dict:
     """What a cached flutter summary depends on (besides the code)."""
     return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
             "flutter_speeds": spec.flutter_speeds, "modes": spec.modes,
-            "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION
-            } | spec.integrator
+            "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION,
+            "integrator": effective_integrator(spec)}
 
 
 def run_inputs(spec: CaseSpec) -> dict:
@@ -271,7 +290,10 @@ def run_inputs(spec: CaseSpec) -> dict:
     ignored = ("resume", "flutter_speeds", "modes", "onset_source", "config_text",
                "rho_infinity", "amplitude_decay")
     inputs = {k: v for k, v in dataclasses.asdict(spec).items() if k not in ignored}
-    inputs |= spec.integrator          # recorded only where set (older records match)
+    # the integrator the case runs with, its configuration's or the code's default where
+    # the case sets none: a new default reruns a case recorded before it (records without
+    # this entry differ)
+    inputs["integrator"] = effective_integrator(spec)
     inputs["speeds"] = list(inputs["speeds"])
     inputs["config"] = _config_record(spec)
     return inputs

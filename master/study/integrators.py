@@ -56,10 +56,11 @@ def tasks_of(name: str, fields: dict, tol: float = 1e-4) -> list[CaseSpec]:
 
 
 def run_integrators(out: Path, *, names=None, workers: int | None = None, tol: float = 1e-4,
-                    progress=None) -> list[dict]:
+                    progress=None, run_flutter=None, run_ramp=None) -> list[dict]:
     """Run the candidates' measurements (``names``: patterns of task names, e.g.
     ``gamma0.005-*``; None: all not yet finished) into ``out/integrators/``, then write
-    ``out/integrators.json``."""
+    ``out/integrators.json``. ``run_flutter(spec)`` and ``run_ramp(spec, folder)`` default
+    to the study's runners."""
     from master.study.run import StudyProgress
 
     out = Path(out)
@@ -77,7 +78,7 @@ def run_integrators(out: Path, *, names=None, workers: int | None = None, tol: f
         folder = out / "integrators" / label
         if label.endswith(("-a0", "-a4")):
             value = result.get("value") if result.get("ok") else {"error": result["error"]}
-            write_json(folder.with_suffix(".json"), value)
+            write_json(out / "integrators" / f"{label}.json", value)
         elif not result.get("ok"):
             write_json(folder / "error.json", {"error": result.get("error")})
         progress.event("done" if result.get("ok") else "FAILED", label,
@@ -86,12 +87,14 @@ def run_integrators(out: Path, *, names=None, workers: int | None = None, tol: f
     tasks = []
     for s in selected:
         if s.kind == "flutter":
-            tasks.append((s.name, run_task, ("flutter", run_flutter_analysis, s, None), ""))
+            tasks.append((s.name, run_task, ("flutter", run_flutter or run_flutter_analysis,
+                                             s, None), ""))
         else:
             folder = out / "integrators" / s.name
             if folder.exists():
                 (folder / "error.json").unlink(missing_ok=True)
-            tasks.append((s.name, run_task, ("ramp", run_ramp_case, s, str(folder)), ""))
+            tasks.append((s.name, run_task, ("ramp", run_ramp or run_ramp_case, s,
+                                             str(folder)), ""))
     try:
         run_all(executor, tasks, progress, done)
     finally:
@@ -107,7 +110,7 @@ def _result(out: Path, task: str):
     (or {"error": ...}); None where nothing is recorded."""
     folder = Path(out) / "integrators" / task
     if task.endswith(("-a0", "-a4")):
-        return read_json_or_none(folder.with_suffix(".json"))
+        return read_json_or_none(folder.parent / f"{task}.json")
     error = read_json_or_none(folder / "error.json")
     if error is not None:
         return error

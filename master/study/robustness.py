@@ -16,7 +16,6 @@ Each case runs as ``aefmu run`` / ``aefmu ramp`` would, into ``<out>/robustness/
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from pathlib import Path
 
@@ -126,9 +125,10 @@ def _coupling_counts(summary: dict) -> dict:
 
 
 def run_robustness(out: Path, *, names=None, workers: int | None = None, tol: float = 1e-4,
-                   progress=None, **integrator) -> list[dict]:
+                   progress=None, runner=None, **integrator) -> list[dict]:
     """Run the robustness cases (``names``: patterns as ``--cases``; None: all) into
-    ``out/robustness/`` and merge their rows into ``out/robustness.json``."""
+    ``out/robustness/`` and merge their rows into ``out/robustness.json``; ``runner(case,
+    folder) -> summary`` defaults to :func:`run_case`."""
     from master.study.run import StudyProgress
 
     out = Path(out)
@@ -151,7 +151,7 @@ def run_robustness(out: Path, *, names=None, workers: int | None = None, tol: fl
         progress.event("done" if result.get("ok") else "FAILED", label,
                        "" if result.get("ok") else result.get("error", ""))
 
-    tasks = [(s.name, run_task, ("ramp", _bound_runner(cases), s,
+    tasks = [(s.name, run_task, ("ramp", _bound_runner(cases, runner or run_case), s,
                                  str(out / "robustness" / s.name)), cases[s.name].description)
              for s in selected]
     try:
@@ -166,11 +166,11 @@ class _bound_runner:
     """A picklable runner ``(spec, out_dir) -> summary`` for the cases (a process pool
     sends it to its workers)."""
 
-    def __init__(self, cases: dict) -> None:
-        self.cases = cases
+    def __init__(self, cases: dict, runner) -> None:
+        self.cases, self.runner = cases, runner
 
     def __call__(self, spec: CaseSpec, out_dir: Path) -> dict:
-        return run_case(self.cases[spec.name], Path(out_dir))
+        return self.runner(self.cases[spec.name], Path(out_dir))
 
 
 def robustness_rows(out: Path) -> list[dict]:
@@ -178,6 +178,3 @@ def robustness_rows(out: Path) -> list[dict]:
     rows = read_json_or_none(Path(out) / ROBUSTNESS_FILE)
     return [r for r in rows if isinstance(r, dict)] if isinstance(rows, list) else []
 
-
-def finite(value) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)

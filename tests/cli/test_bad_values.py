@@ -41,7 +41,12 @@ _COUPLED = {
     "--start": [("cold", "must be one of static, rest")],
     "--disturbance": [("-1", ">= 0"), ("nan", ">= 0")],
     "--out": [(FILE, "not a folder")],
+    "--rho-infinity": [("1.5", "must lie in [0, 1]"), ("-0.1", "must lie in [0, 1]"),
+                       ("nan", "must lie in [0, 1]"), ("x", "not a number")],
+    "--amplitude-decay": [("0.6", "must lie in [0, 0.5]"), ("-0.01", "must lie in [0, 0.5]")],
 }
+#: the integrator's options, shared by every command that runs the structure in time
+_INTEGRATOR = {option: _COUPLED[option] for option in ("--rho-infinity", "--amplitude-decay")}
 
 #: (command, option) -> [(bad value, words the line must hold: the rule, or None where the
 #: words are the owner's to choose)]
@@ -77,6 +82,8 @@ CASES = {
     ("flutter", "--modes"): [("0", ">= 1")],
     ("flutter", "--config"): [(MISSING, "cannot read configuration")],
     ("flutter", "--out"): [(FILE, None)],
+    **{("flutter", option): cases for option, cases in _INTEGRATOR.items()},
+    **{("study", option): cases for option, cases in _INTEGRATOR.items()},
     ("study", "--cases"): [("no-such-case", "no such case")],
     ("study", "--workers"): [("0", ">= 1")],
     ("study", "--scheduler"): [("tcp://127.0.0.1:1", "cannot reach a Dask scheduler")],

@@ -18,7 +18,11 @@ from study_fakes import THICKNESS, VERDICTS  # noqa: F401
 def test_results_json_has_the_contract_shape(full_study):
     out, result = full_study
     results = json.loads((out / "results.json").read_text())
-    assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds"}
+    # the contract's keys, and the extensions of issue 22: the integrator candidates and
+    # the robustness cases (empty lists where the study folder holds none)
+    assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds",
+                            "integrators", "robustness"}
+    assert results["integrators"] == [] and results["robustness"] == []
     assert len(results["cases"]) == 15 and len(results["flutter_analysis"]) == 17
     for c in results["cases"]:
         assert set(c) == set(RAMP_KEYS) | {"name", "error"}

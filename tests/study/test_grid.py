@@ -14,7 +14,8 @@ import pytest
 from study_fakes import Quiet, _grid_named
 
 from master.study import grid as study_grid
-from master.study.grid import (StudyError, case_default, case_grid, differing_inputs,
+from master.study.grid import (StudyError, case_default, case_grid, changed_inputs,
+                               differing_inputs,
                                flutter_inputs,
                                ramp_speeds, run_inputs, select_cases, spec_record,
                                with_config_texts, with_speeds)
@@ -131,6 +132,9 @@ def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
 REPO = Path(__file__).resolve().parents[2]
 #: the committed studies and the --config each was run with
 COMMITTED = [("docs/study", None), ("docs/study/reduced_mesh", "configs/study_reduced.toml")]
+#: the integrator the committed studies ran with (the default until issue 22; their inputs
+#: record it, so that `aefmu study` with today's default reruns their cases)
+COMMITTED_INTEGRATOR = {"rho_infinity": 1.0}
 
 
 @pytest.mark.parametrize("folder, config_path", COMMITTED)
@@ -141,7 +145,7 @@ def test_the_grids_inputs_are_those_recorded_by_the_committed_study(folder, conf
     them) must equal every committed inputs.json and flutter/*.inputs.json."""
     monkeypatch.chdir(REPO)                       # --config was given relative to the root
     out = Path(folder)
-    grid = with_config_texts(case_grid(config_path=config_path))
+    grid = with_config_texts(case_grid(config_path=config_path, **COMMITTED_INTEGRATOR))
     for spec in grid:
         recorded = json.loads((out / "flutter" / f"{spec.flutter_key}.inputs.json").read_text())
         assert differing_inputs(recorded, flutter_inputs(spec)) == [], spec.flutter_key
@@ -168,7 +172,12 @@ def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tm
     out = tmp_path / "study"
     for part in ("cases", "flutter"):
         shutil.copytree(Path(folder) / part, out / part)
-    grid = case_grid(config_path=config_path)
+    # with today's default integrator every case would run again: its inputs differ
+    ramp = next(c for c in case_grid(config_path=config_path) if c.kind == "ramp")
+    speeds = tuple(json.loads((out / "cases" / ramp.name / "spec.json").read_text())["speeds"])
+    assert changed_inputs(out / "cases" / ramp.name,
+                          run_inputs(dataclasses.replace(ramp, speeds=speeds))) == ["integrator"]
+    grid = case_grid(config_path=config_path, **COMMITTED_INTEGRATOR)
     # a case whose last attempt failed (reduced_mesh: corotational-fixed-a4, at 28.5 m/s)
     # is not finished: it is run again, and only it
     failed = {c.name for c in grid if (out / "cases" / c.name / "error.json").is_file()}
