@@ -42,7 +42,8 @@ def standin_shell_fmu(tmp_path_factory) -> Path:
         core = root / "standin_core" / "standin_shell"
         core.mkdir(parents=True)
         shutil.copyfile(HERE / "fmu_standins" / "shell_core.py", core / "__init__.py")
-        for name in ("mesh.py", "errors.py", "parameters.py", "stepping.py"):
+        for name in ("mesh.py", "errors.py", "parameters.py", "stepping.py", "guard.py",
+                     "rotations.py", "kernel_cache.py"):
             shutil.copyfile(REPO / "fmus" / "shell_structure" / name, core / name)
         _cache["standin_shell"] = build_fmu("shell_structure", _shell_build_data(TEST_CONFIG),
                                             root / "standin", core)

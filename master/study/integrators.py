@@ -12,8 +12,10 @@ Per candidate (``<out>/integrators/<candidate>-<measurement>/``):
   steps the structure with the candidate itself);
 - ``reduced``: the reduced-mesh wing's alpha = 4 deg ``fixed`` ramp of the companion study
   to 28.5 m/s, the case that failed with the average acceleration;
-- ``lco26``: the paper's wing at alpha = 4 deg, ``fixed``, ramped 24 -> 26 m/s (2 s holds):
-  the LCO's amplitude, fundamental and third harmonic at 26 m/s.
+- ``lco26``: the paper's wing at alpha = 4 deg, ``fixed``, held 2.5 s at 24 m/s, then
+  2.5 s at 26 m/s whatever the verdicts (a fixed-time ramp, so that every candidate's LCO
+  is measured over the same, saturated, stretch): the LCO's amplitude, fundamental, and
+  the first and third harmonics of the tip velocity at 26 m/s.
 
 ``<out>/integrators.json`` has one row per candidate; the report shows them beside the
 onset shifts from rho_infinity = 1 and the criterion of the choice (onsets within 0.1 %,
@@ -28,7 +30,7 @@ from pathlib import Path
 from master.files import read_json_or_none, write_json
 from master.study.executors import make_executor, run_all, run_task
 from master.study.grid import CaseSpec, select_cases, with_config_texts
-from master.study.robustness import REDUCED_CONFIG, REDUCED_SPEEDS
+from master.study.robustness import REDUCED_CONFIG, REDUCED_SPEEDS, fixed_time_ramp
 from master.study.runners import run_flutter_analysis, run_ramp_case
 
 #: (name, integrator fields) of the candidates; the first is the reference of the shifts
@@ -39,7 +41,7 @@ CANDIDATES = (("rho1", {"rho_infinity": 1.0}),
               ("gamma0.005", {"amplitude_decay": 0.005}))
 MEASUREMENTS = ("a0", "a4", "reduced", "lco26")
 LCO_SPEEDS = (24.0, 26.0)
-LCO_DWELL = 2.0
+LCO_DWELL = 2.5
 #: the onsets of a default must stay this close to the average acceleration's
 ONSET_TOLERANCE = 1e-3
 INTEGRATORS_FILE = "integrators.json"
@@ -51,7 +53,7 @@ def tasks_of(name: str, fields: dict, tol: float = 1e-4) -> list[CaseSpec]:
             CaseSpec(f"{name}-a4", "flutter", 4.0, "fixed", "corotational", **fields),
             CaseSpec(f"{name}-reduced", "ramp", 4.0, "fixed", "corotational",
                      speeds=REDUCED_SPEEDS, config_path=REDUCED_CONFIG, tol=tol, **fields),
-            CaseSpec(f"{name}-lco26", "ramp", 4.0, "fixed", "corotational",
+            CaseSpec(f"{name}-lco26", "time_history", 4.0, "fixed", "corotational",
                      speeds=LCO_SPEEDS, dwell=LCO_DWELL, tol=tol, **fields)]
 
 
@@ -93,8 +95,8 @@ def run_integrators(out: Path, *, names=None, workers: int | None = None, tol: f
             folder = out / "integrators" / s.name
             if folder.exists():
                 (folder / "error.json").unlink(missing_ok=True)
-            tasks.append((s.name, run_task, ("ramp", run_ramp or run_ramp_case, s,
-                                             str(folder)), ""))
+            runner = run_ramp or (run_ramp_case if s.kind == "ramp" else fixed_time_ramp)
+            tasks.append((s.name, run_task, ("ramp", runner, s, str(folder)), ""))
     try:
         run_all(executor, tasks, progress, done)
     finally:
@@ -132,8 +134,9 @@ def integrator_rows(out: Path) -> list[dict]:
         row["reduced_failed_at_s"] = _failure_time(out, f"{name}-reduced")
         row["reduced_discarded_steps"] = _discarded(out, f"{name}-reduced")
         lco = _result(out, f"{name}-lco26") or {}
-        point = next((p for p in lco.get("points") or [] if p.get("U") == LCO_SPEEDS[-1]),
-                     {})
+        points = read_json_or_none(out / "integrators" / f"{name}-lco26" / "points.json")
+        point = next((p for p in (points if isinstance(points, list) else [])
+                      if isinstance(p, dict) and p.get("U") == LCO_SPEEDS[-1]), {})
         row["lco26_amplitude_over_h"] = point.get("tip_uz_amplitude_over_h")
         row["lco26_frequency_hz"] = point.get("frequency_hz")
         harmonics = point.get("tip_vz_harmonics") or []

@@ -70,21 +70,30 @@ def robustness_cases(tol: float = 1e-4, **integrator) -> list[RobustnessCase]:
 
 def run_case(case: RobustnessCase, out_dir: Path) -> dict:
     """One case into ``out_dir`` -> its summary (the ramp's)."""
-    from master.coupling.engine import CouplingSettings
-    from master.experiments.case import Case
-    from master.experiments.ramp import Progress, Ramp, RampOptions
     from master.study.runners import run_ramp_case
 
     if not case.hold:
         return run_ramp_case(case.spec, out_dir)
-    spec = case.spec
-    options = RampOptions(speeds=spec.speeds, dwell=spec.dwell, min_dwell=spec.dwell,
-                          transition_s=0.0)
+    return fixed_time_ramp(case.spec, out_dir, transition_s=0.0)
+
+
+def fixed_time_ramp(spec: CaseSpec, out_dir: Path, transition_s: float | None = None) -> dict:
+    """``spec.speeds`` held ``spec.dwell`` each, whatever the hold's verdicts (``aefmu run``
+    for one speed), from the static equilibrium at the first; speed changes over
+    ``transition_s`` (None: the ramp's default) -> the summary."""
+    from master.coupling.engine import CouplingSettings
+    from master.experiments.case import Case
+    from master.experiments.ramp import Progress, Ramp, RampOptions
+
+    extra = {} if transition_s is None else {"transition_s": transition_s}
+    options = RampOptions(speeds=spec.speeds, dwell=spec.dwell, min_dwell=spec.dwell, **extra)
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "progress.log", "a") as stream:
         ramp = Ramp(case_config(spec), Case(spec.alpha_deg, spec.bc, spec.theory), options,
                     CouplingSettings(method=spec.method, tol=spec.tol), out_dir,
-                    progress=Progress(stream=stream, total_sim_s=spec.dwell),
+                    progress=Progress(stream=stream,
+                                      total_sim_s=spec.dwell * len(spec.speeds)),
                     start_equilibrium=True)
         return ramp.run()
 

@@ -88,10 +88,10 @@ class ShellModel:
 def delta_wing_model(root_chord=0.381, span=0.381, n_chord_elements=33, clamp_start=0.2,
                      clamp_end=0.8, thickness=1.6e-3, E=3.3e9, nu=0.35, rho=1299.0,
                      theory="corotational", beta=0.0, root_bc="fixed", k_translation=1e6,
-                     k_rotation=1e3, rho_infinity=1.0):
-    if rho_infinity != 1.0:
-        raise ShellInputError("the stand-in integrates with Newmark's average acceleration "
-                              "only (rho_infinity = 1)")
+                     k_rotation=1e3, rho_infinity=1.0, amplitude_decay=0.0):
+    # the integrator's parameters are accepted (the FMU passes the product's default) and
+    # not used: the stand-in integrates with Newmark's average acceleration, whatever they
+    # say; it tests the FMI machinery, not the physics
     mesh = delta_wing_mesh(root_chord, span, n_chord_elements, clamp_start, clamp_end)
     stiffness = E * thickness**3 / (12.0 * (1.0 - nu**2) * 0.1**4)
     return mesh, ShellModel(len(mesh.nodes), rho * thickness, stiffness, beta)

@@ -27,6 +27,7 @@ def test_each_candidate_has_its_four_measurements():
     reduced, lco = tasks[2], tasks[3]
     assert reduced.config_path == "configs/study_reduced.toml" and reduced.speeds[-1] == 28.5
     assert lco.speeds == (24.0, 26.0) and lco.alpha_deg == 4.0 and lco.bc == "fixed"
+    assert lco.kind == "time_history" and lco.dwell == 2.5       # fixed-time holds
 
 
 def test_a_case_records_the_integrator_it_runs_with():
@@ -66,9 +67,10 @@ def _fake_results(out, onsets, reduced_ok=("gamma0.005", "rho0.9")):
             write_json(folder / f"{name}-reduced" / "failure_state" / "meta.json",
                        {"t": 5.0626})
         write_json(folder / f"{name}-reduced" / "summary.json", {"points": points})
-        write_json(folder / f"{name}-lco26" / "summary.json", {"points": [
-            {"U": 24.0}, {"U": 26.0, "tip_uz_amplitude_over_h": 8.5, "frequency_hz": 16.2,
-                          "tip_vz_harmonics": [1.0, 0.01, 0.05]}]})
+        lco = [{"U": 24.0}, {"U": 26.0, "tip_uz_amplitude_over_h": 8.5, "frequency_hz": 16.2,
+                             "tip_vz_harmonics": [1.0, 0.01, 0.05]}]
+        write_json(folder / f"{name}-lco26" / "summary.json", {"points": lco})
+        write_json(folder / f"{name}-lco26" / "points.json", lco)
 
 
 def test_rows_give_the_shifts_and_the_criterion(tmp_path):

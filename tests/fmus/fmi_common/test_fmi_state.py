@@ -140,8 +140,10 @@ def _blob_without(handle: FmuHandle, key: str) -> bytes:
 
 
 def test_a_shell_state_saved_before_generalized_alpha_restores_exactly(shell_fmu):
+    """A state of the builds before generalized alpha (no a_hat) was stepped with the
+    average acceleration, where a_hat is a: it restores exactly under that integrator."""
     with FmuHandle(shell_fmu, "old") as fmu:
-        fmu.initialize()
+        fmu.initialize(parameters={"rho_infinity": 1.0})
         fmu.set_array("p", np.full(fmu.array_size("p"), 30.0))
         fmu.do_step(0.0, 1e-3)
         full = fmu.get_state()

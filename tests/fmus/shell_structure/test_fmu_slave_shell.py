@@ -17,7 +17,8 @@ def core_model(**overrides):
     args = dict(root_chord=w.root_chord, span=w.span, n_chord_elements=s.n_chord_elements,
                 clamp_start=w.clamp_start, clamp_end=w.clamp_end, thickness=m.thickness,
                 E=m.E, nu=m.nu, rho=m.rho, theory=s.theory, beta=s.beta, root_bc=s.root_bc,
-                k_translation=s.k_translation, k_rotation=s.k_rotation)
+                k_translation=s.k_translation, k_rotation=s.k_rotation,
+                rho_infinity=s.rho_infinity, amplitude_decay=s.amplitude_decay)
     args.update(overrides)
     return delta_wing_model(**args)
 
@@ -223,9 +224,11 @@ def test_shell_static_initial_state_starts_in_equilibrium(shell_fmu):
 
 
 def test_az_is_the_newmark_acceleration(shell_fmu):
+    """With the average acceleration the velocity is the trapezoid of az (the other
+    integrators update it through their pseudo-acceleration)."""
     h = 2.0e-3
     with FmuHandle(shell_fmu, "az") as fmu:
-        fmu.initialize(parameters={"max_substep": h, "theory": "linear"})
+        fmu.initialize(parameters={"max_substep": h, "theory": "linear", "rho_infinity": 1.0})
         pressure = np.zeros(fmu.array_size("p"))
         pressure[-1] = 200.0
         fmu.set_array("p", pressure)
