@@ -71,7 +71,7 @@ import numpy as np
 
 from master.config import Config
 from master.coupling.engine import Coupling, CoupledRun, CouplingSettings, reference_scales
-from master.errors import AefmuError, ConfigError, FmuError
+from master.errors import AefmuError, ConfigError, CouplingError, FmuError
 from master.experiments import hold
 from master.experiments.case import NEWTON_TOL_FACTOR, Case, OpenCase, open_case
 from master.experiments.folder import (SPEED_COMPLETED, CheckpointError,  # noqa: F401
@@ -404,7 +404,7 @@ class Ramp:
                 self._checkpoint()
                 self.folder.write_summary(self.summary())
                 self.folder.write_points(self.points)
-        except BaseException:
+        except BaseException as err:
             # a failed or interrupted hold: keep every accepted step in the histories
             # (the checkpoint stays at the last completed speed, for --resume)
             records = self._run.take_records() if self._run is not None else []
@@ -413,6 +413,10 @@ class Ramp:
                 for record in records:
                     self.history.append(record, branch)
             self.folder.write_history(self.history)
+            if isinstance(err, CouplingError) and self.folder.has_checkpoint() and \
+                    err.args and isinstance(err.args[0], str):
+                err.args = (f"{err.args[0]}; the checkpoint of the last completed speed is "
+                            f"kept: aefmu ramp --resume {self.out}",) + err.args[1:]
             raise
         finally:
             self._open.close()

@@ -335,6 +335,9 @@ def test_a_fault_stops_the_ramp_in_one_line_and_its_checkpoint_resumes(fault, he
     meta = read_json(out / "checkpoint" / "meta.json")
     assert meta["index"] == 1 and meta["t"] == pytest.approx(HOLD)
     failure = RunFolder(out).failure_folder
+    kept = f"; the checkpoint of the last completed speed is kept: aefmu ramp --resume {out}"
+    assert message.endswith(kept)
+    message = message[:-len(kept)]
     if state_saved:
         assert message.endswith(f"last accepted state saved in {failure}")
         assert read_json(failure / "meta.json")["t"] == pytest.approx(T_FAULT)
@@ -395,9 +398,10 @@ def test_the_command_line_reports_a_fault_in_one_line(tmp_path, capsys):
         assert main(["ramp", "--resume", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert [line for line in err if not line.startswith("t = ")] == [
-        f"aefmu ramp: error: --resume {out}: coupled step at t = 0.031 s (h = 0.001 s) failed: structure "
+        f"aefmu ramp: error: coupled step at t = 0.031 s (h = 0.001 s) failed: structure "
         f"failed in its step: RuntimeError: stand-in: the solver blew up; last accepted "
-        f"state saved in {out / 'failure_state'}"]
+        f"state saved in {out / 'failure_state'}; the checkpoint of the last completed speed "
+        f"is kept: aefmu ramp --resume {out}"]
 
 
 # -- the coarse real FMUs ------------------------------------------------------------------
