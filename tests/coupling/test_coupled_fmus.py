@@ -321,6 +321,33 @@ def test_a_run_that_cannot_go_on_stops_with_time_residuals_and_saved_state(fmus,
     assert all(np.isfinite(history[k]).all() for k in history.files)
 
 
+def test_a_runaway_the_guard_refuses_stops_the_run_naming_where_it_started(tmp_path,
+                                                                          monkeypatch):
+    """Every step refused by the shell FMU's guard (a bound no motion meets: 1e-9 rad per
+    time step, built into the FMUs of this configuration): the master halves, and its
+    error says where the runaway was seen, with the node, the dof, the value and the
+    bound; the last accepted state is kept."""
+    import dataclasses
+
+    from master.errors import CouplingError
+
+    monkeypatch.setenv("AEFMU_CACHE", str(tmp_path / "cache"))
+    config = dataclasses.replace(TEST_CONFIG, structure=dataclasses.replace(
+        TEST_CONFIG.structure, guard_rotation_step=1e-9))
+    ramp = Ramp(config, Case(alpha_deg=2.0), RampOptions(speeds=(20.0,), dwell=0.02,
+                                                         min_dwell=0.02),
+                CouplingSettings(max_halvings=2), tmp_path / "guard",
+                start_equilibrium=False)
+    with pytest.raises(CouplingError) as info:
+        ramp.run()
+    message = str(info.value)
+    assert "\n" not in message
+    assert "halved 2 times" in message and "structure discarded the step" in message
+    assert "RunawayError: runaway at t = " in message and " m turned " in message
+    assert "beyond the bound guard_rotation_step = 1e-09 rad" in message
+    assert (tmp_path / "guard" / "failure_state" / "structure.state").is_file()
+
+
 def test_ctrl_c_inside_an_fmu_reaches_the_master_as_keyboard_interrupt(fmus, monkeypatch):
     # Python's own handler raises KeyboardInterrupt inside the FMU's Python code, which
     # pythonfmu turns into a fatal fmi2DoStep without a message: Ctrl-C became an FmuError
