@@ -46,7 +46,7 @@ import numpy as np
 
 from master.experiments.folder import RunFolder
 from master.files import atomic_write, json_safe, read_json_or_none, write_json
-from master.study.integrators import integrator_rows
+from master.study.integrators import recorded_integrator_rows
 from master.study.robustness import robustness_rows
 from master.study.grid import CaseSpec, TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS, \
     finished_summary
@@ -135,7 +135,7 @@ def collect(out: Path, grid_names=None) -> dict:
             "tolerance_reference": read_json_or_none(out / "tolerance_reference.json"),
             "discussion": discussion.read_text().strip() if discussion.is_file() else None,
             "companions": companions(out),
-            "integrators": integrator_rows(out) if (out / "integrators").is_dir() else [],
+            "integrators": recorded_integrator_rows(out),
             "robustness": robustness_rows(out)}
 
 

@@ -168,13 +168,27 @@ def _failure_time(out: Path, task: str) -> float | None:
 
 
 def _discarded(out: Path, task: str) -> int | None:
+    """Discarded (rejected) steps of a ramp: from its per-step diagnostics, else the sum
+    over its completed speeds."""
     import numpy as np
 
-    path = Path(out) / "integrators" / task / "diagnostics.csv"
-    if not path.is_file():
+    folder = Path(out) / "integrators" / task
+    path = folder / "diagnostics.csv"
+    if path.is_file():
+        data = np.genfromtxt(path, delimiter=",", names=True)
+        return int(np.atleast_1d(data["rejections"]).sum()) if data.size else 0
+    points = read_json_or_none(folder / "points.json")
+    if not isinstance(points, list):
         return None
-    data = np.genfromtxt(path, delimiter=",", names=True)
-    return int(np.atleast_1d(data["rejections"]).sum()) if data.size else 0
+    return sum(int(p.get("rejected_steps") or 0) for p in points if isinstance(p, dict))
+
+
+def recorded_integrator_rows(out: Path) -> list[dict]:
+    """The rows ``out/integrators.json`` records (empty where none): what the report shows,
+    so that it is regenerated from the study folder as committed (without the runs' bulky
+    files)."""
+    rows = read_json_or_none(Path(out) / INTEGRATORS_FILE)
+    return [r for r in rows if isinstance(r, dict)] if isinstance(rows, list) else []
 
 
 def chosen(rows: list[dict]) -> list[str]:

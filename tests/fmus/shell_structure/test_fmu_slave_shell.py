@@ -170,6 +170,10 @@ def test_core_failure_is_discard_with_state_unchanged(standin_shell):
     ("theory", "shell", "theory = 'shell': must be one of"),
     ("root_bc", "glued", "root_bc = 'glued'"), ("initial_state", "moving", "initial_state"),
     ("blas_threads", 0, "blas_threads = 0: must lie in [1, 256]"),
+    ("rho_infinity", 1.2, "rho_infinity = 1.2: must lie in [0, 1]"),
+    ("amplitude_decay", 0.6, "amplitude_decay = 0.6: must lie in [0, 0.5]"),
+    ("guard_rotation_step", 0.0, "guard_rotation_step = 0.0: must lie in (0, 3.14159] rad"),
+    ("guard_inplane_ratio", -2.0, "guard_inplane_ratio = -2.0: must lie in (0, inf)"),
 ])
 def test_bad_parameter_is_refused_with_an_error_message_and_no_step(standin_shell, name,
                                                                      value, message):
