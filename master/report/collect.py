@@ -136,6 +136,7 @@ def collect(out: Path, grid_names=None) -> dict:
             "discussion": discussion.read_text().strip() if discussion.is_file() else None,
             "companions": companions(out),
             "integrators": recorded_integrator_rows(out),
+            "integrators_used": _integrators_used(out, folders),
             "robustness": robustness_rows(out)}
 
 
@@ -152,6 +153,18 @@ def companions(out: Path) -> list[tuple[str, dict]]:
 
 
 # -- results.json ------------------------------------------------------------------------
+def _integrators_used(out: Path, folders) -> list[dict | None]:
+    """The structure's time integrators the cases recorded in their inputs.json, each
+    once (None for a case recorded before the integrator was)."""
+    used = []
+    for folder in folders:
+        inputs = read_json_or_none(folder / "inputs.json")
+        entry = inputs.get("integrator") if isinstance(inputs, dict) else None
+        if entry not in used:
+            used.append(entry)
+    return used
+
+
 def results_json(data: dict) -> dict:
     """The ``results.json`` object (see the module docstring); non-finite numbers are
     None."""

@@ -259,7 +259,22 @@ def _resolution(data: dict) -> list[str]:
               f"{c.aero.n_chord} x {c.aero.n_span} vortex rings, wake "
               f"{c.aero.wake_chords:g} root chords, aero step {c.aero.dt:g} s, structural "
               f"substep ≤ {c.structure.max_substep:g} s."]
+    used = data.get("integrators_used") or []
+    if used:
+        L += ["- time integrator of the structure, as the cases recorded it: " + "; ".join(
+            _integrator_words(u) for u in used) + "."]
     return L + [""]
+
+
+def _integrator_words(entry: dict | None) -> str:
+    if not isinstance(entry, dict):
+        return "not recorded (a case run before the integrator was recorded)"
+    rho, decay = entry.get("rho_infinity", 1.0), entry.get("amplitude_decay", 0.0)
+    if decay:
+        return f"Newmark with amplitude decay γ = {decay:g}"
+    if rho == 1.0:
+        return "Newmark's average acceleration (ρ∞ = 1)"
+    return f"generalized α, ρ∞ = {rho:g}"
 
 
 def _integrators(rows: list[dict]) -> list[str]:
