@@ -42,6 +42,11 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None,
                    help="wing configuration TOML (default: the paper's wing)")
     cli_arguments.add_integrator(p)
+    p.add_argument("--dt-study", action="store_true",
+                   help="also run the analysis at 1/2 and 1/4 of the configured aero step "
+                        "and structural substep (refined together) and at the paper's "
+                        "steps, and extrapolate the onset (Richardson, with the observed "
+                        "order); --json gains dt_extrapolated")
     p.add_argument("--out", type=Path, default=None,
                    help="directory for flutter.json and the plots")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -56,17 +61,28 @@ def run(args) -> int:
     config = cli_arguments.with_integrator(load_config(getattr(args, "config", None)), args)
     alpha = 0.0 if args.alpha is None else args.alpha
     speeds = DEFAULT_SPEEDS if args.speeds is None else args.speeds
+    if args.dt_study:
+        from master.flutter.dt_study import check_steps
+        from master.inputs import check_speeds
+        check_steps(config, check_speeds(speeds))      # refused before anything runs
     result = flutter(config, alpha, args.bc, args.theory, speeds, args.modes)
     summary = summary_json(result)
+    if args.dt_study:
+        from master.flutter.dt_study import dt_study
+        summary["dt_extrapolated"] = dt_study(
+            config, alpha, args.bc, args.theory, speeds, args.modes,
+            progress=lambda text: print(text, file=sys.stderr, flush=True))
     written = []
     if args.out is not None:
-        written = write_outputs(result, Path(args.out))
+        written = write_outputs(result, Path(args.out), summary.get("dt_extrapolated"))
     if args.json:
         print(json.dumps(summary))
         for path in written:
             print(f"wrote {path}", file=sys.stderr)
         return 0
     print(report_text(result))
+    if args.dt_study:
+        print(dt_study_text(summary["dt_extrapolated"]))
     for path in written:
         print(f"wrote {path}")
     return 0
@@ -110,12 +126,37 @@ def report_text(result: FlutterResult) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(result: FlutterResult, out: Path) -> list[Path]:
-    """flutter.json (the summary, every crossing and the primary instability) and the plots
-    (damping and frequency vs U, root locus) in ``out``; their paths."""
+def dt_study_text(study: dict) -> str:
+    """The time-step study as a table and its extrapolation."""
+    lines = ["time-step study (aero step and structural substep refined together):",
+             f"{'aero dt (s)':>12} {'structure dt (s)':>17} {'onset (m/s)':>12} "
+             f"{'f (Hz)':>8}"]
+    rows = study["steps"] + [study["paper_steps"]]
+    for k, s in enumerate(rows):
+        onset = "none" if s["flutter_speed"] is None else f"{s['flutter_speed']:.4f}"
+        freq = "" if s["frequency_hz"] is None else f"{s['frequency_hz']:.3f}"
+        note = "  (the paper's steps)" if k == len(rows) - 1 else ""
+        lines.append(f"{s['aero_dt']:12.4g} {s['structure_dt']:17.4g} {onset:>12} "
+                     f"{freq:>8}{note}")
+    if study.get("flutter_speed") is not None:
+        lines.append(f"extrapolated onset {study['flutter_speed']:.4f} m/s (observed order "
+                     f"{study['order']:.3g}, error estimate {study['error_estimate']:.2g} "
+                     f"m/s)" + (f", frequency {study['frequency_hz']:.3f} Hz"
+                                if study.get("frequency_hz") is not None else ""))
+    else:
+        lines.append(f"no extrapolated onset: {study.get('reason')}")
+    return "\n".join(lines)
+
+
+def write_outputs(result: FlutterResult, out: Path, dt_extrapolated: dict | None = None
+                  ) -> list[Path]:
+    """flutter.json (the summary, every crossing and the primary instability, the time-step
+    study where one ran) and the plots (damping and frequency vs U, root locus) in
+    ``out``; their paths."""
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "flutter.json"]
-    write_json(paths[0], summary_json(result) | result.details())
+    extra = {} if dt_extrapolated is None else {"dt_extrapolated": dt_extrapolated}
+    write_json(paths[0], summary_json(result) | result.details() | extra)
     paths.append(plot_damping_frequency(result, out / "damping_frequency.png"))
     paths.append(plot_root_locus(result, out / "root_locus.png"))
     return paths

@@ -1,0 +1,88 @@
+"""The time-step study of the linearised onset (master/flutter/dt_study.py): Richardson
+extrapolation on sequences of known order, the refusals, and the coarse wing at three
+steps through ``aefmu flutter --dt-study``."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from master.cli import main as cli
+from master.config import config_from_dict
+from master.flutter import dt_study
+from master.flutter.structure import FlutterError
+
+
+@pytest.mark.parametrize("order", [1.0, 2.0, 1.37])
+def test_richardson_recovers_the_order_and_the_limit_of_a_known_sequence(order):
+    limit, c = 21.65, 3.0e3
+    values = [limit + c * (1e-3 / k) ** order for k in (1, 2, 4)]
+    out = dt_study.richardson(values)
+    assert out["asymptotic"] and out["reason"] == ""
+    assert out["order"] == pytest.approx(order, rel=1e-9)
+    assert out["value"] == pytest.approx(limit, rel=1e-12)
+    assert out["error_estimate"] == pytest.approx(abs(values[2] - limit), rel=1e-10)
+
+
+def test_a_sequence_that_is_not_monotone_gives_no_number_and_says_why():
+    out = dt_study.richardson([21.65, 22.10, 21.90])
+    assert out["value"] is None and not out["asymptotic"]
+    assert out["reason"] == ("not in the asymptotic range: the values 21.65, 22.1, 21.9 are "
+                             "not monotone")
+
+
+def test_an_order_outside_the_asymptotic_range_gives_no_number():
+    values = [20.0, 20.01, 20.02 - 1e-9]          # differences that barely shrink: p ~ 0
+    out = dt_study.richardson(values)
+    assert out["value"] is None and out["order"] == pytest.approx(0.0, abs=1e-6)
+    assert "lies outside [0.5, 3]" in out["reason"] and "20, 20.01, 20.02" in out["reason"]
+    assert dt_study.richardson([5.0, 5.0, 5.0])["value"] == 5.0
+
+
+def test_a_study_too_fine_for_the_wake_or_the_memory_is_refused_before_it_runs():
+    config = config_from_dict({"aero": {"dt": 2e-5}})
+    with pytest.raises(FlutterError, match=r"the finest aero step 5e-06 s at 10 m/s makes "
+                                           r"30480 wake rows .* MAX_WAKE_ROWS = 10000"):
+        dt_study.check_steps(config, (10.0, 20.0))
+    config = config_from_dict({"aero": {"dt": 6.8e-5, "n_chord": 40, "n_span": 40}})
+    with pytest.raises(FlutterError, match=r"makes 8965 wake rows, a wake influence matrix "
+                                           r"of 4\.3 GiB \(1600 panels x 8965 rows x 40 "
+                                           r"strips\), more than the bound 4 GiB"):
+        dt_study.check_steps(config, (10.0,))
+    dt_study.check_steps(config_from_dict({}), (10.0,))          # the paper's wing: fine
+
+
+def test_the_coarse_wing_at_three_steps(tmp_path, capsys):
+    """``aefmu flutter --dt-study --json`` on the coarse wing: the onsets at h, h/2, h/4 move
+    monotonically, the observed order is that of a converging sequence, and the
+    extrapolation is the one :func:`richardson` gives for them; the paper's steps are a row
+    beside them."""
+    config = tmp_path / "coarse.toml"
+    config.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
+    rc = cli.main(["flutter", "--config", str(config), "--speeds", "15:30:2.5", "--modes", "8",
+                   "--dt-study", "--json", "--out", str(tmp_path / "out")])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    study = json.loads(captured.out)["dt_extrapolated"]
+    steps = study["steps"]
+    assert [s["aero_dt"] for s in steps] == [5e-4, 2.5e-4, 1.25e-4]
+    assert [s["structure_dt"] for s in steps] == [5e-4, 2.5e-4, 1.25e-4]
+    onsets = [s["flutter_speed"] for s in steps]
+    assert {s["branch"] for s in steps} == {"primary"}
+    # the coarse wing converges monotonically (20.54, 20.61, 20.63 m/s here), at an
+    # observed order between the aero step's first and the structure's second
+    assert onsets[0] < onsets[1] < onsets[2]
+    expected = dt_study.richardson(onsets)
+    assert study["asymptotic"] and study["reason"] == ""
+    assert study["flutter_speed"] == expected["value"] and study["order"] == expected["order"]
+    assert 1.0 < study["order"] < 2.0
+    assert study["flutter_speed"] > onsets[2]
+    assert study["error_estimate"] == pytest.approx(study["flutter_speed"] - onsets[2])
+    assert study["paper_steps"]["aero_dt"] == 5e-4
+    assert study["paper_steps"]["structure_dt"] == 3.3e-5
+    assert math.isfinite(study["paper_steps"]["flutter_speed"])
+    written = json.loads((tmp_path / "out" / "flutter.json").read_text())
+    assert written["dt_extrapolated"] == study
+    assert "time-step study: aero step 0.000125 s" in captured.err
