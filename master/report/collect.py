@@ -137,6 +137,7 @@ def collect(out: Path, grid_names=None) -> dict:
             "companions": companions(out),
             "integrators": recorded_integrator_rows(out),
             "integrators_used": _integrators_used(out, folders),
+            "resolution": _resolution(cases),
             "robustness": robustness_rows(out)}
 
 
@@ -153,6 +154,23 @@ def companions(out: Path) -> list[tuple[str, dict]]:
 
 
 # -- results.json ------------------------------------------------------------------------
+def _resolution(cases: dict) -> dict | None:
+    """``results.json``'s ``resolution``: the steps and meshes of the cases' configuration
+    (the first case's; None without cases or where it cannot be read)."""
+    from master.config import load_config
+
+    paths = [spec.config_path for _, _, _, spec in cases.values() if spec is not None]
+    if not paths:
+        return None
+    try:
+        c = load_config(paths[0])
+    except Exception:  # noqa: BLE001 - the report must not fail on a moved file
+        return None
+    return {"aero_dt": c.aero.dt, "structure_dt": c.structure.max_substep,
+            "n_chord_elements": c.structure.n_chord_elements,
+            "lattice": [c.aero.n_chord, c.aero.n_span], "wake_chords": c.aero.wake_chords}
+
+
 def _integrators_used(out: Path, folders) -> list[dict | None]:
     """The structure's time integrators the cases recorded in their inputs.json, each
     once (None for a case recorded before the integrator was)."""
@@ -191,6 +209,7 @@ def results_json(data: dict) -> dict:
     wall = sum(float(r.get("wall_seconds") or 0.0) for r in data["runs"])
     return json_safe({"cases": cases, "flutter_analysis": flutter,
                       "convergence": data["convergence"], "wall_seconds": round(wall, 3),
+                      "resolution": data.get("resolution"),
                       "integrators": data.get("integrators") or [],
                       "robustness": data.get("robustness") or []})
 

@@ -21,8 +21,12 @@ def test_results_json_has_the_contract_shape(full_study):
     # the contract's keys, and the extensions of issue 22: the integrator candidates and
     # the robustness cases (empty lists where the study folder holds none)
     assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds",
-                            "integrators", "robustness"}
+                            "integrators", "robustness", "resolution"}
     assert results["integrators"] == [] and results["robustness"] == []
+    # issue 23's resolution: the steps and meshes the cases ran at (here the default wing)
+    assert results["resolution"] == {"aero_dt": 5e-4, "structure_dt": 5e-4,
+                                     "n_chord_elements": 33, "lattice": [30, 30],
+                                     "wake_chords": 4.0}
     assert len(results["cases"]) == 15 and len(results["flutter_analysis"]) == 17
     for c in results["cases"]:
         assert set(c) == set(RAMP_KEYS) | {"name", "error"}
