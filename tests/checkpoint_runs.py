@@ -25,6 +25,19 @@ OPTIONS = RampOptions(speeds=(18.0, 20.0, 22.0), dwell=0.03, min_dwell=0.03,
 SETTINGS = CouplingSettings(tol=1e-6)
 
 
+@pytest.fixture(scope="module")
+def fmus(shell_fmu, aero_fmu):
+    """The test build's two FMUs (the importing module imports ``shell_fmu`` and
+    ``aero_fmu`` from fmu_fixtures)."""
+    return {"shell_structure": shell_fmu, "vlm_aero": aero_fmu}
+
+
+@pytest.fixture(scope="module")
+def runs(fmus, tmp_path_factory):
+    """The coarse wing's ramps of :func:`ramps`, once per module."""
+    return ramps(fmus, tmp_path_factory)
+
+
 def ramp(out: Path, fmus: dict) -> Ramp:
     return Ramp(TEST_CONFIG, CASE, OPTIONS, SETTINGS, out, fmus=fmus)
 

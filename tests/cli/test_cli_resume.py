@@ -9,19 +9,10 @@ import json
 
 import pytest
 
-from checkpoint_runs import assert_same_results, interrupted_at, ramps, stopped_run, truncate
+from checkpoint_runs import (assert_same_results, fmus, interrupted_at,  # noqa: F401
+                             runs, stopped_run, truncate)
 from fmu_fixtures import aero_fmu, shell_fmu  # noqa: F401
 from master.cli.main import main
-
-
-@pytest.fixture(scope="module")
-def fmus(shell_fmu, aero_fmu):  # noqa: F811
-    return {"shell_structure": shell_fmu, "vlm_aero": aero_fmu}
-
-
-@pytest.fixture(scope="module")
-def runs(fmus, tmp_path_factory):
-    return ramps(fmus, tmp_path_factory)
 
 
 @pytest.fixture()

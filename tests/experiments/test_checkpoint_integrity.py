@@ -17,22 +17,13 @@ import sys
 import numpy as np
 import pytest
 
-from checkpoint_runs import (CASE, OPTIONS, SETTINGS, assert_same_results, interrupted_at,
-                             ramp, ramps, stopped_run, truncate)
+from checkpoint_runs import (CASE, OPTIONS, SETTINGS, assert_same_results,  # noqa: F401
+                             fmus, interrupted_at, ramp, ramps, runs, stopped_run,
+                             truncate)
 from fmu_fixtures import REPO, TEST_CONFIG, aero_fmu, shell_fmu  # noqa: F401
 from master.experiments import folder as folder_module
 from master.experiments.folder import HISTORY_KEYS, CheckpointError, RunFolder
 from master.experiments.ramp import Ramp
-
-@pytest.fixture(scope="module")
-def fmus(shell_fmu, aero_fmu):  # noqa: F811
-    return {"shell_structure": shell_fmu, "vlm_aero": aero_fmu}
-
-
-@pytest.fixture(scope="module")
-def runs(fmus, tmp_path_factory):
-    return ramps(fmus, tmp_path_factory)
-
 
 # -- the unit on disk ------------------------------------------------------------------
 
