@@ -436,6 +436,8 @@ class CoupledRun:
         self.records: list[StepRecord] = []
         self.on_failure = on_failure
         self.after_step = after_step
+        #: (t, h, reason) of the last rejected attempt, for the stall messages
+        self._last_rejection: tuple | None = None
         self._recent_rejections: collections.deque = collections.deque(
             maxlen=settings.stall_window)
         self._recent_steps: collections.deque = collections.deque(
@@ -497,6 +499,7 @@ class CoupledRun:
                 return record
             rejections += 1
             why = norms.get("reason", "failed")
+            self._last_rejection = (t, h, why)
             if first is None:
                 first = (h, why)
             if not grid.halve():
@@ -541,15 +544,23 @@ class CoupledRun:
                 f"coupled run stalled at t = {t:.9g} s: the last {len(steps)} accepted "
                 f"steps advanced {sum(steps):.3g} s, under 1/{settings.stall_slowdown} of "
                 f"{full:.3g} s at the full step ({sum(recent)} rejected attempts among "
-                f"them); an FMU keeps refusing steps (see its log); last accepted state "
-                f"saved in {saved or '(not saved)'}")
+                f"them); {self._refusal()}; last accepted state saved in "
+                f"{saved or '(not saved)'}")
         if sum(recent) >= limit:
             saved = self.on_failure(t, norms) if self.on_failure else None
             raise CouplingError(
                 f"coupled run stalled at t = {t:.9g} s: {sum(recent)} rejected attempts "
                 f"within the last {len(recent)} accepted steps (limit {limit}), now at "
-                f"h = {h:.3g} s; an FMU keeps refusing steps (see its log); last accepted "
-                f"state saved in {saved or '(not saved)'}")
+                f"h = {h:.3g} s; {self._refusal()}; last accepted state saved in "
+                f"{saved or '(not saved)'}")
+
+    def _refusal(self) -> str:
+        """What the stall messages say of the steps refused: the last reason."""
+        last = self._last_rejection
+        if last is None:
+            return "an FMU keeps refusing steps (see its log)"
+        t, h, why = last
+        return f"the last refused attempt (t = {t:.9g} s, h = {h:.3g} s): {why}"
 
     def run_until(self, t_end: float, speed) -> None:
         """Step until t >= t_end - δ/2 (steps are never cut to hit t_end exactly)."""

@@ -240,9 +240,13 @@ def test_a_run_that_only_limps_on_stops_as_stalled():
     run = CoupledRun(SimpleNamespace(settings=settings, try_step=try_step), h0=1e-3,
                      on_failure=lambda t, norms: saved.append(t) or "failure_state")
     with pytest.raises(CouplingError, match=r"stalled at t = .* 10 rejected attempts "
-                                            r"within the last 73 accepted steps"):
+                                            r"within the last 73 accepted steps") as info:
         run.run_until(1.0, lambda t: 20.0)
     assert len(run.records) == 72 and len(saved) == 1    # 9 cycles of refusal + 8 steps
+    # the message says why the steps were refused (the last refusal's reason)
+    assert "; the last refused attempt (t = " in str(info.value)
+    assert "h = 0.001 s): refused; last accepted state saved in failure_state" in \
+        str(info.value)
     with pytest.raises(CouplingError, match="stall_limit"):
         CouplingSettings(stall_limit=0)
 
