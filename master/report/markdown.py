@@ -292,7 +292,9 @@ def _integrators(rows: list[dict]) -> list[str]:
          "average acceleration's (ρ∞ = 1), and every run finished.", ""]
 
     def pct(x):
-        return "—" if x is None else f"{100 * x:+.3f} %"
+        if x is None:
+            return "—"
+        return f"{100 * x:+.3f} %" if abs(x) >= 1e-5 or x == 0 else f"{x:+.1e}"
 
     def reduced(r):
         if r.get("reduced_completed"):
@@ -327,15 +329,20 @@ def _robustness(rows: list[dict]) -> list[str]:
          "with the default integrator and the guard on the whole structural state: "
          "completed or the error, the tip amplitude at the end, the coupling subiterations "
          "per step, the discarded (rejected and halved) steps, and the wall time.", ""]
-    L += _table(("case", "result", "U (m/s)", "A/h", "f (Hz)", "subiterations mean / max",
-                 "discarded steps", "simulated (s)", "wall (s)"),
+    L += _table(("case", "result", "U (m/s)", "state at the end", "LCO A/h",
+                 "end peak A/h", "f (Hz)", "subiterations mean / max", "discarded steps",
+                 "simulated (s)", "wall (s)"),
                 [(r["description"], "finished" if r.get("completed") else
                   f"failed: {r.get('error') or 'unknown'}", fmt(r.get("U")),
-                  fmt(r.get("amplitude_over_h")), fmt(r.get("frequency_hz")),
+                  r.get("state") or "—", fmt(r.get("amplitude_over_h")),
+                  fmt(r.get("peak_over_h")), fmt(r.get("frequency_hz")),
                   f"{fmt(r.get('subiterations_mean'), digits=3)} / "
                   f"{fmt(r.get('subiterations_max'))}", fmt(r.get("discarded_steps")),
                   fmt(r.get("simulated_seconds"), digits=3),
                   fmt(r.get("wall_seconds"), digits=4)) for r in rows])
+    L += ["", "LCO A/h: the last hold's limit-cycle amplitude where its verdict is an LCO; end "
+          "peak A/h: half the tip's peak-to-peak excursion over the run's last 0.5 s, "
+          "whatever the verdict."]
     return L
 
 

@@ -106,11 +106,47 @@ def row(case: RobustnessCase, result: dict) -> dict:
     summary = result.get("value") or {}
     points = summary.get("points") or []
     last = points[-1] if points else {}
-    out.update({"U": last.get("U"), "amplitude_over_h": last.get("tip_uz_amplitude_over_h"),
-                "frequency_hz": last.get("frequency_hz"),
-                "simulated_seconds": summary.get("simulated_seconds")})
+    out.update({"U": last.get("U", case.spec.speeds[-1]),
+                "amplitude_over_h": last.get("tip_uz_amplitude_over_h"),
+                "frequency_hz": last.get("frequency_hz"), "state": _last_state(summary),
+                "simulated_seconds": summary.get("simulated_seconds"),
+                "peak_over_h": _late_peak(summary)})
     out.update(_coupling_counts(summary))
     return out
+
+
+def _last_state(summary: dict) -> str | None:
+    """The last hold's verdict (``points.json``: lco, damped, transient, ...)."""
+    from master.experiments.folder import RunFolder
+
+    folder = summary.get("out")
+    points = RunFolder(Path(folder)).points_or_none() if folder else None
+    if isinstance(points, list) and points and isinstance(points[-1], dict):
+        return points[-1].get("state")
+    return None
+
+
+#: the end of a run over which :func:`_late_peak` measures the tip's excursion, s
+LATE_WINDOW_S = 0.5
+
+
+def _late_peak(summary: dict) -> float | None:
+    """Half the tip u_z's peak-to-peak excursion over the run's last LATE_WINDOW_S, over h:
+    the size of the motion at the end whatever the hold's verdict (an LCO not yet steady,
+    a beating one)."""
+    from master.experiments.folder import RunFolder
+
+    folder = summary.get("out")
+    if not folder:
+        return None
+    try:
+        history = RunFolder(Path(folder)).history()
+        thickness = RunFolder(Path(folder)).run_options()["config"]["material"]["thickness"]
+    except Exception:  # noqa: BLE001 - a diagnostic column, not worth failing a row for
+        return None
+    t, uz = history["t"], history["tip_uz"]
+    late = t >= t[-1] - LATE_WINDOW_S
+    return float((uz[late].max() - uz[late].min()) / 2.0 / thickness)
 
 
 def _coupling_counts(summary: dict) -> dict:

@@ -41,7 +41,7 @@ def test_a_row_counts_subiterations_and_discarded_steps_from_the_diagnostics(tmp
                                    "wall": 12.0})
     assert not failed["completed"] and failed["error"] == "CouplingError: ran away"
     table = "\n".join(_robustness([row, failed]))
-    assert "| corotational, fixed, alpha = 4 deg: 3 s at 30 m/s | finished | 30 | 12.5 |" \
+    assert "| corotational, fixed, alpha = 4 deg: 3 s at 30 m/s | finished | 30 | — | 12.5 |" \
         in table
     assert "failed: CouplingError: ran away" in table
 
