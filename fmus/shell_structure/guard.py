@@ -10,14 +10,16 @@ turns that into fmi2Discard, and the master halves the step.
 
 - **Rotation increment per time step** (``guard_rotation_step``, rad): the largest
   rotation of a node from the step's start to its end (the finite rotation for the
-  corotational theory, the small-rotation increment otherwise). Default 0.1 rad: the
-  paper's wing in its largest committed LCO (alpha = 4 deg, 28.5 m/s, tip 10 h at 16 Hz)
-  turns its nodes by at most about 0.2 rad peak, about 0.01 rad per 5e-4 s step; the
-  bound is ten times that, and a step at the runaway above turns by radians.
+  corotational theory, the small-rotation increment otherwise). Default 0.1 rad. The
+  largest LCO measured (the paper's wing at alpha = 4 deg, ``fixed``, 32 m/s, tip peaks of
+  80 h) turns a node by at most 0.056 rad in a 5e-4 s step
+  (``benchmarks/guard_margins.py --U 32``), a runaway by radians. A genuine motion that
+  exceeds the bound is refused once and passes at the halved step (its rotation per step
+  halves); a runaway does not.
 - **In-plane speed** (``guard_inplane_ratio``): the largest in-plane speed of a node
   against the largest out-of-plane speed of the plate, max(|v_z|, 0.1 m/s). A plate in
-  bending moves in its plane by the foreshortening of its deflection, of order
-  (w / L) |v_z|, 0.05 |v_z| at 10 h; default 10 times the out-of-plane speed. The floor
+  bending moves in its plane by the foreshortening of its deflection; in the same LCO the
+  ratio reaches 0.78, and the bound is 10 (the runaway above: 470 m/s in plane). The floor
   0.1 m/s keeps a plate nearly at rest (a start, a small disturbance) from a bound of zero.
 
 Both are the shell FMU's parameters, validated by :mod:`.parameters`. This module is pure
