@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from plate_modes import modal_response
 from fmus.shell_structure import ShellInputError, delta_wing_model
 from fmus.shell_structure.time_integration import integrator_coefficients
 
@@ -75,17 +76,8 @@ def test_spectral_radius_and_period_error_of_the_decaying_newmark(g):
 def test_linear_plate_modal_coordinate_follows_classical_newmark(g, mode, dt):
     """A linear plate started in one of its modes stays in it, and its modal coordinate
     is classical Newmark's to 1e-9 (mode 12 at omega dt of about 4: strongly damped)."""
-    _, model = delta_wing_model(n_chord_elements=8, theory="linear", amplitude_decay=g)
-    f_hz, shapes = model.modes(mode + 1)
-    omega, shape = 2 * np.pi * f_hz[mode], shapes[mode]
-    m = model.mass.reshape(-1, 6)
     q0 = 1e-4
-    state = model.initial_state(u0=q0 * shape)
-    p = np.zeros(model.n_nodes)
-    got = []
-    for _ in range(30):
-        state, _ = model.step(state, p, dt, tol=1e-12)
-        got.append(np.sum(m * shape * state.u) / np.sum(m * shape * shape))
+    omega, got = modal_response(mode, dt, 30, q0, amplitude_decay=g)
     expected = _scalar_steps(omega, dt, g, q0, 30)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * q0)
     if mode == 11:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from plate_modes import modal_response
 from fmus.shell_structure import (
     ShellInputError,
     delta_wing_model,
@@ -74,17 +75,8 @@ def test_spectral_radius_at_infinite_frequency_is_rho_infinity(rho_inf):
 def test_linear_plate_modal_coordinate_follows_the_scalar_recurrence(rho_inf, mode, dt):
     """A linear plate started in one of its modes stays in it, and its modal coordinate
     is the scalar method's to 1e-9 (mode 12 at omega dt of about 4: strongly damped)."""
-    _, model = delta_wing_model(n_chord_elements=8, theory="linear", rho_infinity=rho_inf)
-    f_hz, shapes = model.modes(mode + 1)
-    omega, shape = 2 * np.pi * f_hz[mode], shapes[mode]
-    m = model.mass.reshape(-1, 6)
     q0 = 1e-4
-    state = model.initial_state(u0=q0 * shape)
-    p = np.zeros(model.n_nodes)
-    got = []
-    for _ in range(30):
-        state, _ = model.step(state, p, dt, tol=1e-12)
-        got.append(np.sum(m * shape * state.u) / np.sum(m * shape * shape))
+    omega, got = modal_response(mode, dt, 30, q0, rho_infinity=rho_inf)
     expected = _scalar_steps(omega, dt, rho_inf, q0, 30)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * q0)
     if mode == 11:
