@@ -173,6 +173,11 @@ class ShellStructureFmu(fmi_common.StepGuardMixin, fmi_common.ReportingMixin,
         for name, meaning in GUARD_OUTPUTS:
             self.ports.scalar(name, OUT, Fmi2Variability.discrete, 0.0, unit="1",
                               description=meaning)
+        fmi_common.register_integer(self, "refactorizations", OUT, Fmi2Variability.discrete,
+                                    lambda: self._stepper.refactorizations
+                                    if self._stepper is not None else 0,
+                                    "iteration matrices factorised in the last communication "
+                                    "step taken (a diagnostic of cost, not part of the state)")
         self.ports.finalize(len(self.vars))
 
         self._model = None

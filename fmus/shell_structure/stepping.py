@@ -74,6 +74,8 @@ class Stepper:
         #: the largest of each guard margin over the last communication step's time steps
         #: (empty without a guard)
         self.margins: tuple[float, ...] = ()
+        #: iteration matrices factorised in the last communication step (0 for a repeat)
+        self.refactorizations = 0
         #: the last communication step taken (None before the first, after a failed one
         #: and after :meth:`forget`)
         self.last: Attempt | None = None
@@ -100,13 +102,16 @@ class Stepper:
         self.last = None
         if repeat is not None:
             results, iterations, margins = repeat.results, repeat.iterations, repeat.margins
+            factorizations = 0
         else:
             current, iterations, results, margins = state, 0, [], ()
+            factorizations = 0
             for k in range(n_sub):
                 current, info = self.model.step(
                     current, pressure, dt, tol=tol,
                     guess=None if guesses is None else guesses[k])
                 iterations += int(info.newton_iterations)
+                factorizations += int(getattr(info, "refactorizations", 0))
                 if not info.converged:
                     raise ShellError(f"Newton did not converge in a substep of {dt:.3g} s")
                 if self.guard is not None:
@@ -117,7 +122,7 @@ class Stepper:
                 results.append(current)
             results = tuple(results)
         self.last = Attempt(state, dt, pressure, tol, results, iterations, margins)
-        self.margins = margins
+        self.margins, self.refactorizations = margins, factorizations
         new_state = results[-1]
         if not (np.isfinite(new_state.u).all() and np.isfinite(new_state.v).all()
                 and np.isfinite(new_state.a).all()):
