@@ -48,12 +48,14 @@ class RunawayError(ShellError):
 @dataclass(frozen=True)
 class StateGuard:
     """The bounds of one model: ``nodes`` (n, 3) m for the messages, ``corotational``
-    whether rotations are finite (rotation vectors composed multiplicatively)."""
+    whether rotations are finite (rotation vectors composed multiplicatively),
+    ``rotation_step`` rad and ``inplane_ratio`` the bounds (the FMU's parameters; their
+    defaults are the wing configuration's, ``master.config.StructureConfig``)."""
 
     nodes: np.ndarray
     corotational: bool
-    rotation_step: float = 0.1
-    inplane_ratio: float = 10.0
+    rotation_step: float
+    inplane_ratio: float
 
     def check(self, before, after, dt: float) -> tuple[float, float]:
         """Raise :class:`RunawayError` if the step ``before`` -> ``after`` (ShellState) of

@@ -36,8 +36,8 @@ PARAMETERS: dict[str, tuple[float, float, bool, bool, str, str]] = {
                             "step is refused as a runaway (guard.py)"),
     "guard_inplane_ratio": (0.0, math.inf, False, False, "1",
                             "the largest in-plane speed of a node, in multiples of the "
-                            "plate's largest out-of-plane speed (at least 0.1 m/s), before "
-                            "the step is refused as a runaway (guard.py)"),
+                            "plate's largest out-of-plane speed (with the floor of guard.py), "
+                            "before the step is refused as a runaway (guard.py)"),
     "newton_tol": (0.0, 1.0e-2, False, False, "1",
                    "relative residual tolerance of the Newton iteration"),
 }

@@ -14,14 +14,19 @@ from fmu_fixtures import shell_fmu  # noqa: F401
 from fmus.shell_structure import delta_wing_model
 from fmus.shell_structure.guard import RunawayError, StateGuard
 from fmus.shell_structure.rotations import rotation_matrix, rotation_vector
-from master.config import ConfigError, config_from_dict
+from master.config import ConfigError, StructureConfig, config_from_dict
 from master.fmi.fmu_handle import FmuHandle
+
+
+#: the configuration's bounds (the FMU's defaults)
+BOUNDS = {"rotation_step": StructureConfig().guard_rotation_step,
+          "inplane_ratio": StructureConfig().guard_inplane_ratio}
 
 
 @pytest.fixture(scope="module")
 def wing():
     mesh, model = delta_wing_model(n_chord_elements=8)
-    return mesh, model, StateGuard(np.asarray(mesh.nodes, float), corotational=True)
+    return mesh, model, StateGuard(np.asarray(mesh.nodes, float), True, **BOUNDS)
 
 
 def _moved(state, **arrays):
@@ -79,7 +84,8 @@ def test_a_non_finite_state_is_a_runaway(wing):
 
 def test_linear_theories_use_the_small_rotation_increment():
     mesh, model = delta_wing_model(n_chord_elements=8, theory="von_karman")
-    guard = StateGuard(np.asarray(mesh.nodes, float), corotational=False, rotation_step=0.05)
+    guard = StateGuard(np.asarray(mesh.nodes, float), False, rotation_step=0.05,
+                       inplane_ratio=BOUNDS["inplane_ratio"])
     before = model.initial_state()
     u = before.u.copy()
     u[9, 3] = 0.06
