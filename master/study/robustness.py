@@ -98,8 +98,9 @@ def fixed_time_ramp(spec: CaseSpec, out_dir: Path, transition_s: float | None = 
         return ramp.run()
 
 
-def row(case: RobustnessCase, result: dict) -> dict:
-    """The table row of one case's task result."""
+def row(case: RobustnessCase, result: dict, folder: Path | None = None) -> dict:
+    """The table row of one case's task result and its run folder (where the verdict, the
+    late excursion and the per-step counts are read, also of a run that failed)."""
     out = {"name": case.name, "description": case.description,
            "completed": bool(result.get("ok")), "error": result.get("error"),
            "wall_seconds": result.get("wall")}
@@ -108,18 +109,17 @@ def row(case: RobustnessCase, result: dict) -> dict:
     last = points[-1] if points else {}
     out.update({"U": last.get("U", case.spec.speeds[-1]),
                 "amplitude_over_h": last.get("tip_uz_amplitude_over_h"),
-                "frequency_hz": last.get("frequency_hz"), "state": _last_state(summary),
+                "frequency_hz": last.get("frequency_hz"), "state": _last_state(folder),
                 "simulated_seconds": summary.get("simulated_seconds"),
-                "peak_over_h": _late_peak(summary)})
-    out.update(_coupling_counts(summary))
+                "peak_over_h": _late_peak(folder)})
+    out.update(_coupling_counts(folder, points))
     return out
 
 
-def _last_state(summary: dict) -> str | None:
+def _last_state(folder: Path | None) -> str | None:
     """The last hold's verdict (``points.json``: lco, damped, transient, ...)."""
     from master.experiments.folder import RunFolder
 
-    folder = summary.get("out")
     points = RunFolder(Path(folder)).points_or_none() if folder else None
     if isinstance(points, list) and points and isinstance(points[-1], dict):
         return points[-1].get("state")
@@ -130,13 +130,12 @@ def _last_state(summary: dict) -> str | None:
 LATE_WINDOW_S = 0.5
 
 
-def _late_peak(summary: dict) -> float | None:
+def _late_peak(folder: Path | None) -> float | None:
     """Half the tip u_z's peak-to-peak excursion over the run's last LATE_WINDOW_S, over h:
     the size of the motion at the end whatever the hold's verdict (an LCO not yet steady,
     a beating one)."""
     from master.experiments.folder import RunFolder
 
-    folder = summary.get("out")
     if not folder:
         return None
     try:
@@ -149,12 +148,11 @@ def _late_peak(summary: dict) -> float | None:
     return float((uz[late].max() - uz[late].min()) / 2.0 / thickness)
 
 
-def _coupling_counts(summary: dict) -> dict:
+def _coupling_counts(folder: Path | None, points: list) -> dict:
     """Subiterations (mean, max) and discarded steps over the whole run, from its
     diagnostics (``diagnostics.csv``) where it has them, else from its points."""
     import numpy as np
 
-    folder = summary.get("out")
     path = Path(folder) / "diagnostics.csv" if folder else None
     if path is not None and path.is_file():
         data = np.genfromtxt(path, delimiter=",", names=True)
@@ -163,7 +161,6 @@ def _coupling_counts(summary: dict) -> dict:
             return {"subiterations_mean": float(its.mean()),
                     "subiterations_max": int(its.max()), "discarded_steps": int(rej.sum()),
                     "steps": int(its.size)}
-    points = summary.get("points") or []
     return {"subiterations_mean": None, "subiterations_max": None,
             "discarded_steps": sum(int(p.get("rejected_steps") or 0) for p in points),
             "steps": None}
@@ -191,12 +188,13 @@ def run_robustness(out: Path, *, names=None, workers: int | None = None, tol: fl
 
     def done(label, result):
         case = cases[label]
-        rows[label] = row(case, result) | {"finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        rows[label] = row(case, result, out / "robustness" / label) | {
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
         write_json(out / ROBUSTNESS_FILE, [rows[k] for k in cases if k in rows])
         progress.event("done" if result.get("ok") else "FAILED", label,
                        "" if result.get("ok") else result.get("error", ""))
 
-    tasks = [(s.name, run_task, ("ramp", _bound_runner(cases, runner or run_case), s,
+    tasks = [(s.name, run_task, ("ramp", _BoundRunner(cases, runner or run_case), s,
                                  str(out / "robustness" / s.name)), cases[s.name].description)
              for s in selected]
     try:
@@ -207,7 +205,7 @@ def run_robustness(out: Path, *, names=None, workers: int | None = None, tol: fl
     return [rows[k] for k in cases if k in rows]
 
 
-class _bound_runner:
+class _BoundRunner:
     """A picklable runner ``(spec, out_dir) -> summary`` for the cases (a process pool
     sends it to its workers)."""
 

@@ -31,15 +31,16 @@ def test_a_row_counts_subiterations_and_discarded_steps_from_the_diagnostics(tmp
         "t,h,U,iterations,rejections,residual_uz,residual_vz,residual_p\n"
         "0.0005,0.0005,30,3,0,0,0,0\n0.001,0.0005,30,5,2,0,0,0\n0.0015,0.0005,30,4,0,0,0,0\n")
     case = robustness.robustness_cases()[1]
-    summary = {"out": str(folder), "simulated_seconds": 3.0,
+    summary = {"simulated_seconds": 3.0,
                "points": [{"U": 30.0, "tip_uz_amplitude_over_h": 12.5, "frequency_hz": 16.4}]}
-    row = robustness.row(case, {"ok": True, "value": summary, "wall": 321.0})
+    row = robustness.row(case, {"ok": True, "value": summary, "wall": 321.0}, folder)
     assert row["completed"] and row["amplitude_over_h"] == 12.5
     assert (row["subiterations_mean"], row["subiterations_max"]) == (4.0, 5)
     assert row["discarded_steps"] == 2 and row["steps"] == 3
     failed = robustness.row(case, {"ok": False, "error": "CouplingError: ran away",
-                                   "wall": 12.0})
+                                   "wall": 12.0}, folder)
     assert not failed["completed"] and failed["error"] == "CouplingError: ran away"
+    assert failed["U"] == 30.0 and failed["discarded_steps"] == 2   # from the run's folder
     table = "\n".join(_robustness([row, failed]))
     assert "| corotational, fixed, alpha = 4 deg: 3 s at 30 m/s | finished | 30 | — | 12.5 |" \
         in table
