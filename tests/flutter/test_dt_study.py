@@ -86,3 +86,14 @@ def test_the_coarse_wing_at_three_steps(tmp_path, capsys):
     written = json.loads((tmp_path / "out" / "flutter.json").read_text())
     assert written["dt_extrapolated"] == study
     assert "time-step study: aero step 0.000125 s" in captured.err
+
+
+def test_the_command_line_refuses_too_fine_a_study_in_one_line(tmp_path, capsys):
+    config = tmp_path / "fine.toml"
+    config.write_text("[aero]\ndt = 2e-5\n")
+    rc = cli.main(["flutter", "--config", str(config), "--dt-study", "--speeds", "10:20:5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert err == ["aefmu flutter: error: --dt-study: the finest aero step 5e-06 s at 10 m/s "
+                   "makes 30480 wake rows (4 root chords), more than the lattice's bound "
+                   "MAX_WAKE_ROWS = 10000: start the speeds higher or shorten the wake"]
