@@ -5,6 +5,8 @@ improved numerical dissipation: the generalized-alpha method", J. Appl. Mech. 60
 the update through the pseudo-acceleration is that of Arnold & Bruls, Multibody Syst.
 Dyn. 18 (2007). For a linear system the shell model's modal coordinates must follow the
 scalar recurrence of the method, written out here independently of the model's code.
+(That rho_infinity = 1 is the default rule bit for bit: test_amplitude_decay.py, with the
+decaying Newmark's neutral value.)
 """
 
 from __future__ import annotations
@@ -81,20 +83,6 @@ def test_linear_plate_modal_coordinate_follows_the_scalar_recurrence(rho_inf, mo
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * q0)
     if mode == 11:
         assert omega * dt > 3 and abs(expected[-1]) < (0.95 if rho_inf else 0.5) * q0
-
-
-def test_rho_infinity_one_is_newmark_bit_for_bit():
-    results = []
-    for kwargs in ({}, {"rho_infinity": 1.0}):
-        mesh, model = delta_wing_model(n_chord_elements=8, **kwargs)
-        tip = mesh.node_sets["tip"][0]
-        state = model.initial_state()
-        p = np.full(model.n_nodes, 40.0)
-        for _ in range(5):
-            state, _ = model.step(state, p, 1e-3, tol=1e-8)
-        assert state.a_hat is None
-        results.append(state.u[tip].copy())
-    np.testing.assert_array_equal(results[0], results[1])
 
 
 def test_damped_large_free_vibration_loses_energy_and_keeps_its_frequency():
