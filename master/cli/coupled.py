@@ -22,12 +22,12 @@ from pathlib import Path
 
 from master.cli import arguments
 from master.cli.arguments import FieldOption, default, fmt
-from master.config import ROOT_BCS, THEORIES
+from master.config import ROOT_BCS, THEORIES, load_config
 from master.coupling.engine import CRITERIA, METHODS, CouplingSettings
 from master.coupling.predictors import PREDICTORS
 from master.errors import ConfigError
 from master.experiments.case import Case
-from master.experiments.ramp import RampOptions
+from master.experiments.ramp import Progress, Ramp, RampOptions
 from master import inputs
 
 #: the option of each field of Case, CouplingSettings and RampOptions the commands set
@@ -117,6 +117,23 @@ def settings_from(args) -> CouplingSettings:
         return CouplingSettings(method=args.method, tol=args.tol, criterion=args.criterion,
                                 predictor=args.predictor,
                                 max_subiterations=args.max_subiterations)
+
+
+def run_new(args, what: str, options_from, fields: dict, total_sim_s) -> int:
+    """``aefmu run`` / ``aefmu ramp`` (``what``) from its parsed arguments: the case, the
+    coupling settings and ``options_from(args)`` (checked in that order), the configuration
+    with the integrator option, the output folder, the run, and its printed summary;
+    ``fields`` names the owners' errors by option, ``total_sim_s(options)`` is the progress
+    line's whole simulated time."""
+    case, settings, options = case_from(args), settings_from(args), options_from(args)
+    config = arguments.with_integrator(load_config(args.config), args)
+    out = out_path(args, what)
+    with arguments.options_named(args, fields):
+        ramp = Ramp(config, case, options, settings, out,
+                    progress=Progress(total_sim_s=total_sim_s(options)),
+                    start_equilibrium=args.start == "static")
+    create(out)
+    return report(ramp.run(), args, what)
 
 
 def out_path(args, what: str) -> Path:

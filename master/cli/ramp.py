@@ -16,7 +16,7 @@ from pathlib import Path
 
 from master.cli import arguments, coupled
 from master.cli.arguments import default, fmt
-from master.config import config_from_dict, load_config
+from master.config import config_from_dict
 from master.errors import ConfigError
 from master.experiments.case import Case
 from master.experiments.folder import CheckpointError, RunFolder
@@ -88,16 +88,8 @@ def cmd_ramp(args) -> int:
         return coupled.report(summary, args, "ramp (re-analysed)")
     if args.resume is not None or args.resume_from is not None:
         return resume(args)
-    case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
-        options_from(args)
-    config = arguments.with_integrator(load_config(args.config), args)
-    out = coupled.out_path(args, "ramp")
-    with arguments.options_named(args, coupled.FIELD_OPTIONS):
-        ramp = Ramp(config, case, options, settings, out,
-                    progress=Progress(total_sim_s=args.dwell * len(options.schedule())),
-                    start_equilibrium=args.start == "static")
-    coupled.create(out)
-    return coupled.report(ramp.run(), args, "ramp")
+    return coupled.run_new(args, "ramp", options_from, coupled.FIELD_OPTIONS,
+                           lambda options: args.dwell * len(options.schedule()))
 
 
 def resume(args) -> int:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from master.cli import arguments, coupled
 from master.cli.arguments import fmt
-from master.config import load_config
-from master.experiments.ramp import Progress, Ramp, RampOptions
+from master.experiments.ramp import RampOptions
 
 #: the run's own defaults (no dataclass owns them): free-stream speed, m/s; simulated time, s
 DEFAULT_U = 25.0
@@ -36,13 +35,5 @@ def options_from(args) -> RampOptions:
 
 
 def cmd_run(args) -> int:
-    case, settings, options = coupled.case_from(args), coupled.settings_from(args), \
-        options_from(args)
-    config = arguments.with_integrator(load_config(args.config), args)
-    out = coupled.out_path(args, "run")
-    with arguments.options_named(args, coupled.RUN_FIELD_OPTIONS):
-        ramp = Ramp(config, case, options, settings, out,
-                    progress=Progress(total_sim_s=args.time),
-                    start_equilibrium=args.start == "static")
-    coupled.create(out)
-    return coupled.report(ramp.run(), args, "run")
+    return coupled.run_new(args, "run", options_from, coupled.RUN_FIELD_OPTIONS,
+                           lambda options: args.time)
