@@ -31,7 +31,7 @@ from .linear_solve import FactorCache
 from .loads import (prepare_compiled_pressure, pressure_forces, reference_pressure_forces,
                     reference_pressure_matrix)
 from .parameters import parameter_error
-from .rotations import rotation_matrix, rotation_vector
+from .rotations import rotate, rotation_matrix, rotation_vector
 from .state import ShellState
 from .von_karman import VonKarmanElements
 
@@ -423,7 +423,7 @@ class ShellModel:
             if R is None:
                 u[:, 3:] += correction[:, 3:]
             else:
-                R = rotation_matrix(correction[:, 3:]) @ R
+                R = rotate(correction[:, 3:], R)
                 u[:, 3:] = rotation_vector(R)
         return None
 

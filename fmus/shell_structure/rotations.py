@@ -140,6 +140,28 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     return q[..., 1:] * scale[..., None]
 
 
+
+def rotate(theta: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """exp(spin(theta)) @ rot for rotation vectors theta (n, 3) and matrices rot (n, 3, 3):
+    the multiplicative update of nodal rotations by an increment."""
+    update = rotation_matrix(theta)
+    if _compiled_product is None:
+        return update @ rot
+    out = np.empty_like(update)
+    _compiled_product(update, np.ascontiguousarray(rot, dtype=float), out, False)
+    return out
+
+
+def relative_rotation_vector(rot: np.ndarray, rot_ref: np.ndarray) -> np.ndarray:
+    """The rotation vectors (n, 3) of rot @ rot_ref^T, rot and rot_ref (n, 3, 3): the
+    rotation from rot_ref to rot."""
+    if _compiled_product is None:
+        return rotation_vector(rot @ rot_ref.transpose(0, 2, 1))
+    relative = np.empty(np.shape(rot))
+    _compiled_product(np.ascontiguousarray(rot, dtype=float),
+                      np.ascontiguousarray(rot_ref, dtype=float), relative, True)
+    return rotation_vector(relative)
+
 # -- the same two maps as loops over the batch (compiled with numba where installed) -------
 # A Newton iteration of the corotational shell composes and measures the rotations of every
 # node (n_nodes, 3): in numpy some 30 array operations each, about 70 us on the paper's
@@ -212,5 +234,21 @@ def _rotation_vector_loop(rot, vec):
             vec[n, m] = q[1 + m] * scale
 
 
+
+def _product_loop(a, b, out, transpose_b):
+    """out[i] = a[i] @ b[i] (or a[i] @ b[i]^T with ``transpose_b``) for (n, 3, 3) stacks:
+    numpy's matmul calls BLAS once per 3 x 3 product (about 0.1 ms for the wing's nodes),
+    this loop a few microseconds."""
+    for i in range(a.shape[0]):
+        for r in range(3):
+            for c in range(3):
+                if transpose_b:
+                    out[i, r, c] = (a[i, r, 0] * b[i, c, 0] + a[i, r, 1] * b[i, c, 1]
+                                    + a[i, r, 2] * b[i, c, 2])
+                else:
+                    out[i, r, c] = (a[i, r, 0] * b[i, 0, c] + a[i, r, 1] * b[i, 1, c]
+                                    + a[i, r, 2] * b[i, 2, c])
+
 _compiled_matrix = None if numba is None else compile_loop(_rotation_matrix_loop)
 _compiled_vector = None if numba is None else compile_loop(_rotation_vector_loop)
+_compiled_product = None if numba is None else compile_loop(_product_loop)

@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from .errors import ConvergenceError, ShellInputError
-from .rotations import rotation_matrix, rotation_vector
+from .rotations import relative_rotation_vector, rotate, rotation_matrix, rotation_vector
 from .state import ShellState, StepInfo, pseudo_acceleration
 
 log = logging.getLogger(__name__)
@@ -176,8 +176,6 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
     u_n, v_n, a_n = state.u, state.v, state.a
     if model.theory == "corotational":
         R_n = rotation_matrix(u_n[:, 3:])
-        R_n_t = np.ascontiguousarray(R_n.transpose(0, 2, 1))   # a transposed view
-                                                              # would slow each product
     c_a = 4.0 / dt**2
     coefficients = model.integrator
     average = is_average_acceleration(coefficients)
@@ -236,7 +234,7 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
             # rotations are updated multiplicatively, R <- exp(spin(d)) R, the
             # parametrisation of the tangent; delta[:, 3:] is then the rotation vector
             # of the step's incremental rotation R R_n^T
-            R = rotation_matrix(delta[:, 3:]) @ R_n
+            R = rotate(delta[:, 3:], R_n)
         first = residual(*end_state(delta)[:3], R if corotational else None)
         if first[1] > 1.0:
             # the predictor's residual exceeds the load and inertia themselves: the
@@ -249,7 +247,7 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
             # discarded steps instead of one in 18)
             for candidate in (dt * v_n, np.zeros_like(v_n)):
                 candidate.reshape(-1)[model.fixed] = 0.0
-                R_c = rotation_matrix(candidate[:, 3:]) @ R_n if corotational else None
+                R_c = rotate(candidate[:, 3:], R_n) if corotational else None
                 trial = residual(*end_state(candidate)[:3], R_c)
                 if trial[1] < first[1]:
                     delta, R, first = candidate, R_c, trial
@@ -261,7 +259,7 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
         delta = guess.u - u_n
         if corotational:
             R = rotation_matrix(guess.u[:, 3:])
-            delta[:, 3:] = rotation_vector(R @ R_n_t)
+            delta[:, 3:] = relative_rotation_vector(R, R_n)
         delta.reshape(-1)[model.fixed] = 0.0
         ref = (guess.tangent_u, guess.tangent_v, guess.tangent_p)
     lu = iteration_matrix(model, *ref, dt)
@@ -315,8 +313,8 @@ def _newmark_step(model, state: ShellState, p: np.ndarray, dt: float, tol: float
         last_correction = correction
         if corotational:
             delta[:, :3] += correction[:, :3]
-            R = rotation_matrix(correction[:, 3:]) @ R
-            delta[:, 3:] = rotation_vector(R @ R_n_t)
+            R = rotate(correction[:, 3:], R)
+            delta[:, 3:] = relative_rotation_vector(R, R_n)
         else:
             delta = delta + correction
         prev_norm = norm

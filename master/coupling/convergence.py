@@ -74,12 +74,15 @@ class FieldMeasure:
     rel_tol : relative tolerance, > 0 (the user's ``--tol``).
     abs_floor : absolute floor of the RMS norm, >= 0, in the field's unit.
     kind : ``"change"`` (between two successive subiterations) or ``"residual"``.
+    decides : whether the field must pass for the subiterations to converge (True), or is
+        only reported (False).
     """
 
     name: str
     rel_tol: float
     abs_floor: float = 0.0
     kind: str = "change"
+    decides: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name):
@@ -137,9 +140,9 @@ class ConvergenceReport:
     """The verdict of one subiteration over all fields.
 
     iteration : 1-based subiteration count within the window.
-    status : ``"converged"`` (all fields pass and at least ``min_iterations`` done),
-        ``"give_up"`` (``max_iterations`` reached without it, or non-finite values) or
-        ``"continue"``.
+    status : ``"converged"`` (every deciding field passes and at least ``min_iterations``
+        done), ``"give_up"`` (``max_iterations`` reached without it, or non-finite
+        values) or ``"continue"``.
     reason : for ``give_up``, ``"max_iterations"`` or ``"non_finite"``; else "".
     fields : one :class:`FieldReport` per measure, in the test's order.
     """
@@ -189,6 +192,8 @@ class ConvergenceTest:
         for m in measures:
             if not isinstance(m, FieldMeasure):
                 raise ConvergenceSetupError(f"measure {m!r} is not a FieldMeasure")
+        if not any(m.decides for m in measures):
+            raise ConvergenceSetupError("no measure decides: at least one field must pass")
         names = [m.name for m in measures]
         if len(set(names)) != len(names):
             raise ConvergenceSetupError(f"measure names {names!r} must be unique")
@@ -246,7 +251,8 @@ class ConvergenceTest:
                                         math.nan, False) for m in self.measures)
             return ConvergenceReport(self.iteration, "give_up", "non_finite", reports)
         reports = tuple(m.evaluate(arrays[m.name], references[m.name]) for m in self.measures)
-        if all(r.passed for r in reports) and self.iteration >= self.min_iterations:
+        passed = all(r.passed for r, m in zip(reports, self.measures) if m.decides)
+        if passed and self.iteration >= self.min_iterations:
             status, reason = "converged", ""
         elif self.iteration >= self.max_iterations:
             status, reason = "give_up", "max_iterations"

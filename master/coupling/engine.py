@@ -10,7 +10,8 @@ One coupled step from t over h (serial Gauss–Seidel: aero first, then structur
 4. the convergence test looks at every transferred field (u_z, v_z, p), each with its
    own relative tolerance and absolute floor: the change between two successive
    subiterations (the paper's criterion; the first subiteration is compared with the
-   prediction) or the fixed-point residual x̃_k − x_k; if it passes the step is
+   prediction) or the fixed-point residual x̃_k − x_k (then u_z and v_z decide, and p's
+   change is reported: it measures the previous iterate); if it passes the step is
    accepted, else both participants are restored and the next iterate x_(k+1) comes
    from the interface update scheme (constant relaxation, Aitken, IQN-ILS) — or, for
    the ``explicit`` scheme, the step is accepted after one pass.
@@ -215,10 +216,14 @@ class Coupling:
         st = self.settings
         floors = st.floors if st.floors is not None else tuple(st.tol * s for s in scales)
         self.floors = floors
+        # p is the aero's answer to the iterate x_k (aero first), p_k = F(x_k): under the
+        # residual criterion the iterate's residual decides, and p's change between two
+        # passes (which measures the previous pass's x_(k-1), one pass late) is reported
         self.test = ConvergenceTest(
             [FieldMeasure("uz", st.tol, floors[0], st.criterion),
              FieldMeasure("vz", st.tol, floors[1], st.criterion),
-             FieldMeasure("p", st.tol, floors[2], "change")],
+             FieldMeasure("p", st.tol, floors[2], "change",
+                          decides=st.criterion == "change")],
             min_iterations=st.min_iterations,
             max_iterations=1 if st.method == "explicit" else st.max_subiterations)
 

@@ -107,6 +107,20 @@ def test_all_fields_must_pass():
     assert report.ratios() == {"uz": 0.0, "p": 0.0}
 
 
+
+def test_a_field_that_does_not_decide_is_reported_only():
+    """The residual criterion's p: judged and reported, but the iterate's residual decides."""
+    test = ConvergenceTest([FieldMeasure("uz", 1e-3, kind="residual"),
+                            FieldMeasure("p", 1e-3, decides=False)], max_iterations=10)
+    test.start_window(previous={"p": np.ones(5)})
+    report = test.check({"uz": np.ones(3), "p": np.full(5, 2.0)}, inputs={"uz": np.ones(3)})
+    assert [f.passed for f in report.fields] == [True, False]
+    assert report.status == "converged"
+    report = test.check({"uz": np.full(3, 2.0), "p": np.full(5, 2.0)},
+                        inputs={"uz": np.ones(3)})
+    assert [f.passed for f in report.fields] == [False, True]
+    assert report.status == "continue"
+
 def test_min_iterations_delays_convergence():
     test = ConvergenceTest([FieldMeasure("uz", 1e-3, kind="residual")], min_iterations=3,
                            max_iterations=5)
@@ -201,6 +215,7 @@ def test_bad_measures_are_named(kwargs, match):
     (dict(min_iterations=2.0), "min_iterations = 2.0"),
     (dict(max_iterations=True), "max_iterations = True"),
     (dict(min_iterations=5, max_iterations=4), r"max_iterations = 4.*>= min_iterations = 5"),
+    (dict(measures=[FieldMeasure("uz", 1e-6, decides=False)]), "no measure decides"),
 ])
 def test_bad_tests_are_named(args, match):
     args.setdefault("measures", [FieldMeasure("uz", 1e-6)])

@@ -114,6 +114,19 @@ def test_each_scheme_reaches_the_monolithic_solution(method):
     assert coupling.stats.rejections == 0
 
 
+
+def test_the_residual_criterion_reaches_the_monolithic_solution_a_pass_sooner():
+    """Under the residual criterion the iterate's residual decides: it is converged as soon
+    as x_k is, where the change criterion needs one more pass to see the change vanish (and
+    p's change, which measures the previous iterate, would need it too)."""
+    change, _, change_errors = run("iqn-ils", tol=1e-8)
+    residual, _, residual_errors = run("iqn-ils", tol=1e-8, criterion="residual")
+    assert residual_errors.max() < 1e-6, residual_errors.max()
+    assert residual.stats.rejections == 0
+    per_step = {name: c.stats.iterations / c.stats.steps
+                for name, c in (("change", change), ("residual", residual))}
+    assert per_step["residual"] <= per_step["change"] - 0.5, per_step
+
 def test_iqn_ils_needs_fewer_subiterations_than_constant_relaxation():
     iters = {}
     for method in ("constant", "aitken", "iqn-ils"):

@@ -91,7 +91,9 @@ def test_the_average_acceleration_is_bitwise_the_default_rule():
     """rho_infinity = 1 with amplitude_decay = 0 is the rule of the default model, bit for
     bit (the pinned numbers are the tip state after five steps computed by the code before
     the integrators were generalised, commit cad6995; they hold to round-off on any CPU,
-    bitwise on the machine that wrote them)."""
+    bitwise on the machine that wrote them). Round-off is that of the largest component:
+    the smallest ones (1e-10 m, 1e-8 rad) carry the round-off of the others, and moved by
+    1e-16 when the rotation updates left numpy's matmul (BLAS) for a compiled loop."""
     pinned_u = ['0x1.64297c03110c8p-32', '-0x1.a696a5b71adc0p-23', '0x1.9de8caa3859bfp-13',
                 '-0x1.92fa65e8f09a2p-17', '0x1.ae8d096745d61p-16', '-0x1.85d99b96ec824p-25']
     results = []
@@ -106,7 +108,8 @@ def test_the_average_acceleration_is_bitwise_the_default_rule():
         results.append(state.u[tip].copy())
     np.testing.assert_array_equal(results[0], results[1])
     pinned = np.array([float.fromhex(x) for x in pinned_u])
-    np.testing.assert_allclose(results[0], pinned, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(results[0], pinned, rtol=1e-9,
+                               atol=1e-12 * np.abs(pinned).max())
 
 
 @pytest.mark.parametrize("bad", [-0.01, 0.51, float("nan"), float("inf")])
