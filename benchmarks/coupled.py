@@ -13,9 +13,15 @@ rebuilds its start state: from the static equilibrium at that speed it holds ``-
 seconds (default 1.5 s, the LCO is grown by then) with the measured scheme, then measures
 the next ``--time`` seconds alone (the counters and clocks of the warm-up subtracted).
 
+``--dt``: the aero step and the structural substep, together (default 5e-4 s, the step
+the benchmark was first measured at, whatever the configuration's default); ``--tol`` the
+coupling tolerance (1e-6; the study runs at 1e-4); ``--criterion`` the convergence
+criterion (the configuration's default, the paper's ``change``, or ``residual``).
+
     python benchmarks/coupled.py [--case default|lco] [--time 0.1] [--warmup 1.5]
                                  [--methods iqn-ils,aitken,constant] [--alpha 4] [--U 28]
-                                 [--n-chord 33] [--blas-threads 1]
+                                 [--n-chord 33] [--blas-threads 1] [--dt 5e-4] [--tol 1e-6]
+                                 [--criterion change|residual]
                                  [--rho-infinity R | --amplitude-decay G]
 """
 
@@ -54,7 +60,8 @@ class _StructureCounters:
 
 
 def run_scheme(config, case, method: str, U: float, sim_time: float, start,
-               tol: float = 1e-6, tips: list | None = None, warmup: float = 0.0) -> dict:
+               tol: float = 1e-6, tips: list | None = None, warmup: float = 0.0,
+               criterion: str | None = None) -> dict:
     """One coupled run from ``start``, measured after ``warmup`` seconds; with ``tips`` (a
     list) each measured step's (t, tip_uz, tip_vz) is appended to it."""
     from master.experiments.case import NEWTON_TOL_FACTOR, open_case
@@ -65,7 +72,9 @@ def run_scheme(config, case, method: str, U: float, sim_time: float, start,
                    newton_tol=min(config.structure.newton_tol, NEWTON_TOL_FACTOR * tol))
     try:
         coupling = Coupling(oc.aero, oc.structure, oc.n_nodes,
-                            CouplingSettings(method=method, tol=tol),
+                            CouplingSettings(method=method, tol=tol,
+                                             **({} if criterion is None
+                                                else {"criterion": criterion})),
                             scales=reference_scales(oc.thickness, U, oc.rho_air),
                             external_pressure=_pulse(0.0, 2.0, 0.01))
         counters = _StructureCounters(oc.structure)
@@ -118,6 +127,10 @@ def main() -> None:
     parser.add_argument("--bc", default="fixed")
     parser.add_argument("--n-chord", type=int, default=33)
     parser.add_argument("--blas-threads", type=int, default=1)
+    parser.add_argument("--dt", type=float, default=5e-4,
+                        help="s, the aero step and the structural substep (default 5e-4)")
+    parser.add_argument("--tol", type=float, default=1e-6)
+    parser.add_argument("--criterion", choices=("change", "residual"), default=None)
     integrator = parser.add_mutually_exclusive_group()
     integrator.add_argument("--rho-infinity", type=float, default=None)
     integrator.add_argument("--amplitude-decay", type=float, default=None)
@@ -130,15 +143,16 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
+    from master.coupling.engine import CouplingSettings
     from master.experiments.case import Case
     from master.config import config_from_dict
     from master.flutter.equilibrium import static_aeroelastic
 
-    structure = {"n_chord_elements": args.n_chord}
+    structure = {"n_chord_elements": args.n_chord, "max_substep": args.dt}
     for name in ("rho_infinity", "amplitude_decay"):
         if getattr(args, name) is not None:
             structure[name] = getattr(args, name)
-    config = config_from_dict({"structure": structure})
+    config = config_from_dict({"structure": structure, "aero": {"dt": args.dt}})
     case = Case(alpha_deg=args.alpha, bc=args.bc)
     with threadpool_limits(args.blas_threads):
         t0 = time.perf_counter()
@@ -150,13 +164,17 @@ def main() -> None:
             start = {"p": solution.p, "uz": solution.uz}
             tip0 = float(abs(solution.uz).max()) / config.material.thickness
         static_s = time.perf_counter() - t0
-        results = [run_scheme(config, case, m, args.U, args.time, start, warmup=args.warmup)
+        results = [run_scheme(config, case, m, args.U, args.time, start, tol=args.tol,
+                              warmup=args.warmup, criterion=args.criterion)
                    for m in args.methods.split(",")]
     print(json.dumps({
         "benchmark": "coupled",
         "machine": machine_info(),
         "case": {"name": args.case, "alpha_deg": args.alpha, "bc": args.bc, "U": args.U,
-                 "tol": 1e-6, "simulated_seconds": args.time, "warmup_seconds": args.warmup,
+                 "tol": args.tol,
+                 "criterion": args.criterion or CouplingSettings().criterion,
+                 "aero_dt": config.aero.dt, "structure_dt": config.structure.max_substep,
+                 "simulated_seconds": args.time, "warmup_seconds": args.warmup,
                  "n_chord_elements": args.n_chord,
                  "rho_infinity": config.structure.rho_infinity,
                  "amplitude_decay": config.structure.amplitude_decay,

@@ -36,3 +36,19 @@ def test_the_coupled_benchmark_prints_its_json(case, tmp_path):
     assert scheme["newton_iterations_per_pass"] >= 1
     assert scheme["refactorizations_per_pass"] >= 0
     assert 1 <= scheme["subiterations_mean"] <= scheme["subiterations_max"]
+
+
+def test_the_benchmark_takes_its_step_tolerance_and_criterion(tmp_path):
+    env = {"AEFMU_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
+    out = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "coupled.py"), "--n-chord", "8",
+         "--time", "0.005", "--methods", "iqn-ils", "--dt", "2.5e-4", "--tol", "1e-4",
+         "--criterion", "residual"], capture_output=True, text=True, env=env,
+        cwd=tmp_path, timeout=600)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    case = report["case"]
+    assert (case["aero_dt"], case["structure_dt"], case["tol"], case["criterion"]) == (
+        2.5e-4, 2.5e-4, 1e-4, "residual")
+    assert report["schemes"][0]["steps"] == 20                      # 0.005 s at 2.5e-4 s

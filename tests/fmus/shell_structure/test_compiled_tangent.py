@@ -145,3 +145,22 @@ def test_compiled_rotation_maps_agree_with_numpy(monkeypatch):
     np.testing.assert_allclose(compiled_v, rot.rotation_vector(numpy_R), rtol=0, atol=2e-15)
     np.testing.assert_allclose(compiled_v.reshape(-1, 3), theta, rtol=0, atol=1e-12)
     assert compiled_R.shape == (6, 10, 3, 3) and compiled_v.shape == (6, 10, 3)
+
+
+def test_compiled_rotation_updates_agree_with_numpy(monkeypatch):
+    """rotate (exp(spin(theta)) R) and relative_rotation_vector (the vector of R R_ref^T),
+    the Newton loop's two compiled products, against numpy's matmul to round-off; and
+    the relative vector of rotate(theta, R) against R is theta again."""
+    from fmus.shell_structure import rotations as rot
+
+    rng = np.random.default_rng(12)
+    theta = rng.standard_normal((40, 3)) * 0.4
+    R = rot.rotation_matrix(rng.standard_normal((40, 3)))
+    compiled = rot.rotate(theta, R)
+    relative = rot.relative_rotation_vector(compiled, R)
+    monkeypatch.setattr(rot, "_compiled_product", None)
+    np.testing.assert_allclose(compiled, rot.rotate(theta, R), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(compiled, rot.rotation_matrix(theta) @ R, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(relative, rot.relative_rotation_vector(compiled, R), rtol=0,
+                               atol=1e-15)
+    np.testing.assert_allclose(relative, theta, rtol=0, atol=1e-14)
