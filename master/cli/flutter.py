@@ -71,7 +71,7 @@ def run(args) -> int:
         from master.flutter.dt_study import dt_study
         summary["dt_extrapolated"] = dt_study(
             config, alpha, args.bc, args.theory, speeds, args.modes,
-            progress=lambda text: print(text, file=sys.stderr, flush=True))
+            progress=lambda text: print(text, file=sys.stderr, flush=True), base=result)
     written = []
     if args.out is not None:
         written = write_outputs(result, Path(args.out), summary.get("dt_extrapolated"))

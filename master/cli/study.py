@@ -2,6 +2,7 @@
 
     aefmu study [--cases NAME|GLOB ...] [--workers N] [--scheduler ADDRESS] [--out DIR]
     aefmu study --report-only | --reanalyse | --convergence [STUDY ...]  [--out DIR]
+    aefmu study --robustness | --integrators | --lco-steps  [--cases NAME ...] [--out DIR]
 
 The command checks its arguments, claims ``--out`` (:class:`~master.study.lock.StudyLock`)
 for the whole command, runs the study (:func:`master.study.run.run_study`), the
@@ -22,9 +23,10 @@ from pathlib import Path
 from master import inputs as arguments
 from master.cli import arguments as cli_arguments
 from master.errors import AefmuError
-from master.study.grid import (DOWN_CASES, DWELL, FLUTTER_SPEEDS, FLUTTER_SPEEDS_ABOVE_100,
-                               FLUTTER_SPEEDS_VK_FIXED, N_SPEEDS, SPAN, TOL, StudyError,
-                               case_default, case_grid, select_cases)
+from master.study.grid import (DOWN_CASES, DT_STUDY_MODES, DWELL, FLUTTER_SPEEDS,
+                               FLUTTER_SPEEDS_ABOVE_100, FLUTTER_SPEEDS_VK_FIXED, N_SPEEDS,
+                               SPAN, TOL, StudyError, case_default, case_grid,
+                               select_cases)
 from master.study.executors import make_executor
 from master.study.lock import StudyLock
 from master.study.run import StudyResult, run_study
@@ -83,6 +85,18 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                    help=f"ramp every case back down too (LCO hysteresis; without it "
                         f"{' and '.join(DOWN_CASES)} are)")
     cli_arguments.add_integrator(p)
+    p.add_argument("--aero-dt", type=arguments.positive_float, default=None, metavar="S",
+                   help="aero step of every case, s (default: the configuration's "
+                        "[aero] dt)")
+    p.add_argument("--structure-dt", type=arguments.positive_float, default=None,
+                   metavar="S", help="largest structural substep of every case, s "
+                                     "(default: the configuration's [structure] "
+                                     "max_substep)")
+    dt_study = case_default("dt_study")
+    p.add_argument("--dt-study", choices=[*DT_STUDY_MODES, "off"], default=dt_study,
+                   help=f"the time-step study of every linearised analysis: centred "
+                        f"(2h, h, h/2 about the study's step h), refined (h, h/2, h/4, as "
+                        f"aefmu flutter --dt-study) or off (default {dt_study})")
     p.add_argument("--tol", type=arguments.tolerance, default=TOL,
                    help=f"coupling tolerance of the ramps (default {TOL:g})")
     p.add_argument("--flutter-speeds", type=_speed_grid_arg, default=None, metavar="A:B:S",
@@ -107,6 +121,11 @@ def add_parser(subparsers, parents=()) -> argparse.ArgumentParser:
                         "alpha = 0 and 4 deg, the reduced-mesh ramp, the LCO at 26 m/s) into "
                         "--out/integrators/ (--cases selects tasks, e.g. 'rho0.9-*'), then "
                         "the report")
+    p.add_argument("--lco-steps", action="store_true",
+                   help="run the LCO at alpha = 0 and 4 deg, fixed, at three time steps "
+                        "(5e-4, 2.5e-4, 1.25e-4 s, aero and structure together) into "
+                        "--out/lco_steps/ (--cases selects runs, e.g. 'lco-a4-*'), then the "
+                        "report")
     p.add_argument("--convergence", nargs="*", default=None, metavar="STUDY",
                    help="run the convergence and sensitivity studies (default: all of "
                         "structural_mesh vlm_mesh time_step time_step_lco wake_length "
@@ -126,10 +145,12 @@ def run(args) -> int:
     arguments.check_tolerance(args.tol, "--tol")
     grid = case_grid(config_path=config_path, dwell=args.dwell, down=args.down, tol=args.tol,
                      modes=args.modes, rho_infinity=args.rho_infinity,
-                     amplitude_decay=args.amplitude_decay)
+                     amplitude_decay=args.amplitude_decay, aero_dt=args.aero_dt,
+                     structure_dt=args.structure_dt,
+                     dt_study=None if args.dt_study == "off" else args.dt_study)
     if args.flutter_speeds:
         grid = [dataclasses.replace(c, flutter_speeds=args.flutter_speeds) for c in grid]
-    if args.robustness or args.integrators:
+    if args.robustness or args.integrators or args.lco_steps:
         return _robustness(args, config_path)
     if args.list:
         for spec in grid:
@@ -156,16 +177,21 @@ def run(args) -> int:
 
 
 def _robustness(args, config_path: str | None) -> int:
-    """``aefmu study --robustness`` / ``--integrators``: those cases, then the report."""
+    """``aefmu study --robustness`` / ``--integrators`` / ``--lco-steps``: those cases, then
+    the report."""
     from master.study.integrators import run_integrators
     from master.study.robustness import robustness_cases, run_robustness
 
-    what = "--robustness" if args.robustness else "--integrators"
-    if args.robustness and args.integrators:
-        raise StudyError("--robustness and --integrators: run one at a time")
+    modes = [m for m in ("robustness", "integrators", "lco_steps") if getattr(args, m)]
+    what = "--" + modes[0].replace("_", "-")
+    if len(modes) > 1:
+        raise StudyError(" and ".join("--" + m.replace("_", "-") for m in modes)
+                         + ": run one at a time")
     if config_path is not None:
         raise StudyError(f"--config {config_path}: the {what} cases use the paper's wing and "
                          f"the reduced-mesh companion's configuration; run without --config")
+    if args.lco_steps:
+        return _lco_steps(args)
     if args.integrators:
         if args.out.exists() and not args.out.is_dir():
             raise StudyError(f"--out {args.out}: exists and is not a folder")
@@ -186,6 +212,25 @@ def _robustness(args, config_path: str | None) -> int:
                               **integrator)
         _report(args.out, _thickness(None))
     failed = [r["name"] for r in rows if not r.get("completed")]
+    return 1 if failed else 0
+
+
+def _lco_steps(args) -> int:
+    """``aefmu study --lco-steps``: the LCO runs at three steps, then the report; 1 where a
+    run failed."""
+    from master.study.lco_steps import lco_step_tasks, run_lco_steps
+
+    if args.list:
+        for spec in lco_step_tasks(args.tol):
+            print(f"{spec.name:40s} alpha = {spec.alpha_deg:g} deg, {spec.speeds[-1]:g} m/s, "
+                  f"step {spec.aero_dt:g} s")
+        return 0
+    if args.out.exists() and not args.out.is_dir():
+        raise StudyError(f"--out {args.out}: exists and is not a folder")
+    with StudyLock(args.out):
+        table = run_lco_steps(args.out, names=args.cases, workers=args.workers, tol=args.tol)
+        _report(args.out, _thickness(None))
+    failed = [r["name"] for c in table["cases"] for r in c["runs"] if r.get("error")]
     return 1 if failed else 0
 
 

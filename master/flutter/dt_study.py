@@ -1,11 +1,23 @@
 """The linearised onset's convergence in the time step, and its Richardson extrapolation
-(``aefmu flutter --dt-study``).
+(``aefmu flutter --dt-study``, and every flutter task of ``aefmu study``).
 
-The onset is the primary instability's (:func:`onset_of`). The analysis runs at the
-configuration's steps (the aero step ``[aero] dt`` and the
-structural substep ``[structure] max_substep``) and at 1/2 and 1/4 of them, the two refined
-together, and once at the paper's steps (aero 5e-4 s, structure 3.3e-5 s) for comparison.
-From the three refined onsets f1, f2, f3 (steps h, h/2, h/4) the observed order is
+The onset is the primary instability's (:func:`onset_of`). The analysis runs at three
+steps, the aero step ``[aero] dt`` and the structural substep ``[structure] max_substep``
+refined together, each a ratio 2 finer than the one before, and once at the paper's steps
+(aero 5e-4 s, structure 3.3e-5 s) for comparison. The three steps are the configured
+ones divided by ``refinements``:
+
+- :data:`REFINEMENTS` (1, 2, 4): h, h/2, h/4 from the configured step h (``aefmu
+  flutter --dt-study``): the configured step is the coarsest;
+- :data:`CENTRED` (1/2, 1, 2): 2h, h, h/2 about it (the study's, :data:`MODES`
+  ``"centred"``): the configured step, the one the study's ramps run at, is the middle
+  value, so that the extrapolation comes from a step coarser and a step finer than the
+  ramps' at the cost of one analysis at h/2 (refining h to h/4 would cost about four
+  times the analysis at h/2: the wake's rows double with each halving).
+
+The analysis at the configured step is the one the caller may already have (``base``):
+it is not run again. From the three onsets f1, f2, f3 (coarse to fine) the observed
+order is
 
     p = log2((f1 - f2) / (f2 - f3)),
 
@@ -29,8 +41,12 @@ import math
 from master.config import Config
 from master.flutter.structure import FlutterError
 
-#: refinements of the configured steps: h, h/2, h/4
+#: refinements of the configured steps: h, h/2, h/4 (``aefmu flutter --dt-study``)
 REFINEMENTS = (1, 2, 4)
+#: refinements about the configured step: 2h, h, h/2 (the study's)
+CENTRED = (0.5, 1, 2)
+#: the time-step studies by name (the study's ``CaseSpec.dt_study``)
+MODES = {"centred": CENTRED, "refined": REFINEMENTS}
 #: the paper's steps (aero, structure), s
 PAPER_STEPS = (5.0e-4, 3.3e-5)
 #: the observed orders taken as asymptotic: the aero step's first-order difference of the
@@ -53,13 +69,15 @@ def with_steps(config: Config, aero_dt: float, structure_dt: float) -> Config:
         structure=dataclasses.replace(config.structure, max_substep=structure_dt))
 
 
-def check_steps(config: Config, speeds) -> None:
-    """Refuse a study whose finest step needs more wake rows than the lattice allows, or a
-    wake influence matrix above :data:`MEMORY_LIMIT_BYTES`, at the lowest speed."""
+def check_steps(config: Config, speeds, refinements=REFINEMENTS) -> None:
+    """Refuse a study whose finest step (the configured one over the largest of
+    ``refinements``) needs more wake rows than the lattice allows, or a wake influence
+    matrix above :data:`MEMORY_LIMIT_BYTES`, at the lowest speed."""
     from fmus.vlm_aero.vortex_lattice import MAX_WAKE_ROWS
 
+    _check_refinements(refinements)
     aero = config.aero
-    dt = aero.dt / REFINEMENTS[-1]             # the finest step (not built: it may be refused)
+    dt = aero.dt / max(refinements)            # the finest step (not built: it may be refused)
     U = min(speeds)
     rows = math.ceil(aero.wake_chords * config.wing.root_chord / (U * dt))
     if rows > MAX_WAKE_ROWS:
@@ -75,6 +93,13 @@ def check_steps(config: Config, speeds) -> None:
                            f"{size / 2**30:.1f} GiB ({n_panels} panels x {rows} rows x "
                            f"{aero.n_span} strips), more than the bound "
                            f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB")
+
+
+def _check_refinements(refinements) -> None:
+    r = tuple(refinements)
+    if len(r) != 3 or 1 not in r or any(b != 2 * a for a, b in zip(r, r[1:])):
+        raise FlutterError(f"refinements {r}: must be three, each twice the one before, "
+                           f"one of them 1 (the configured step)")
 
 
 def richardson(values, ratio: float = 2.0) -> dict:
@@ -117,22 +142,30 @@ def onset_of(result) -> dict:
 
 
 def dt_study(config: Config, alpha_deg: float, root_bc: str | None, theory: str | None,
-             speeds, n_modes: int, progress=None) -> dict:
-    """The ``dt_extrapolated`` object: the onsets and frequencies at the refined steps,
-    their extrapolation (onset and frequency each with the observed order of the onset's
-    sequence and its own), and the paper's steps as a row beside them."""
+             speeds, n_modes: int, progress=None, base=None, refinements=REFINEMENTS) -> dict:
+    """The ``dt_extrapolated`` object: the onsets and frequencies at the three steps of
+    ``refinements`` (coarse to fine, see the module docstring), their extrapolation (onset
+    and frequency each with the observed order of the onset's sequence and its own), and
+    the paper's steps as a row beside them. ``base``: the analysis at the configured steps
+    where the caller has it (a :class:`~master.flutter.sweep.FlutterResult` of the same
+    case and speeds), used instead of running it again. ``refinements`` other than
+    :data:`REFINEMENTS` are recorded in the object (``"refinements"``)."""
     from master.flutter.sweep import flutter
     from master.inputs import check_speeds
 
+    refinements = tuple(refinements)
     speeds = check_speeds(speeds)
-    check_steps(config, speeds)
+    check_steps(config, speeds, refinements)
     steps = []
-    for factor in REFINEMENTS:
+    for factor in refinements:
         c = refined(config, factor)
+        reused = factor == 1 and base is not None
         if progress:
             progress(f"time-step study: aero step {c.aero.dt:.4g} s, structural substep "
-                     f"{c.structure.max_substep:.4g} s")
-        result = flutter(c, alpha_deg, root_bc, theory, speeds, n_modes)
+                     f"{c.structure.max_substep:.4g} s"
+                     + (" (the analysis at the configured steps, already run)"
+                        if reused else ""))
+        result = base if reused else flutter(c, alpha_deg, root_bc, theory, speeds, n_modes)
         steps.append({"aero_dt": c.aero.dt, "structure_dt": c.structure.max_substep}
                      | onset_of(result))
     if progress:
@@ -143,6 +176,8 @@ def dt_study(config: Config, alpha_deg: float, root_bc: str | None, theory: str 
     out = {"steps": steps,
            "paper_steps": {"aero_dt": PAPER_STEPS[0], "structure_dt": PAPER_STEPS[1]}
            | onset_of(paper)}
+    if refinements != REFINEMENTS:
+        out["refinements"] = list(refinements)
     onsets = [s["flutter_speed"] for s in steps]
     if any(v is None for v in onsets):
         return out | {"flutter_speed": None, "frequency_hz": None, "order": None,
@@ -156,3 +191,8 @@ def dt_study(config: Config, alpha_deg: float, root_bc: str | None, theory: str 
                   "frequency_order": frequency["order"],
                   "frequency_error_estimate": frequency["error_estimate"],
                   "frequency_reason": frequency["reason"]}
+
+
+def configured_index(study: dict) -> int:
+    """The index in ``study["steps"]`` of the configured steps (the study's step)."""
+    return list(study.get("refinements", REFINEMENTS)).index(1)

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from master.report.time_step import converged_onset
 from master.study.grid import TIME_HISTORY_CASE
 
 NOT_COMPUTED = "not computed"
@@ -64,6 +65,11 @@ class Numbers:
         """The linearised analysis with ``flutter_speed`` and ``flutter_frequency_hz`` of
         its primary instability (the first crossing kept as ``first_crossing_*``)."""
         return primary_view(self.flutter.get(f"{theory}-{bc}-a{alpha:g}"))
+
+    def converged(self, theory: str, bc: str, alpha: float) -> dict:
+        """The linearised onset extrapolated in the time step
+        (:func:`master.report.time_step.converged_onset`)."""
+        return converged_onset(self.flutter.get(f"{theory}-{bc}-a{alpha:g}"))
 
     def onset(self, theory: str, bc: str, alpha: float) -> tuple[float | None, float | None,
                                                                   str]:
@@ -233,16 +239,48 @@ def _trend_row(lco) -> dict:
                 "agree" if slope < 0 else "disagree")
 
 
+#: which of our numbers a comparison with the paper uses, in this order
+CONVERGED_FIRST = ("the linearised onset extrapolated in the time step (converged) first, "
+                   "else the ramp, else the linearised at the study's step")
+EXTRAPOLATED = "linearised, extrapolated in the time step"
+
+
+def _extrapolated_words(converged: dict, key: str, unit: str) -> str:
+    """``ours`` words of the time-step extrapolation of ``key`` (flutter_speed or
+    frequency_hz): the number, or why there is none."""
+    value = converged.get(key)
+    if value is not None:
+        error = converged.get("error_estimate") if key == "flutter_speed" else None
+        return f"extrapolated in the time step {fmt(value, unit)}" + (
+            f" (± {fmt(error, digits=2)}, order {fmt(converged.get('order'), digits=3)})"
+            if error is not None else "")
+    if converged.get("flutter_speed") is not None:      # the onset, but not the frequency
+        return "extrapolated frequency: not in the asymptotic range"
+    return f"extrapolation: {converged.get('status') or NOT_COMPUTED}"
+
+
+def _basis(converged: dict, key: str, ramp, lin) -> tuple[str, float | None]:
+    """(which, value) of the number compared with the paper: see :data:`CONVERGED_FIRST`."""
+    for which, value in ((EXTRAPOLATED, converged.get(key)), ("ramp", ramp),
+                         ("linearised at the study's step", lin)):
+        if value is not None:
+            return which, value
+    return "", None
+
+
 def _paper_number_row(n: Numbers, alpha: float, speed: float, freq: float) -> list[dict]:
     ramp = n.ramp(f"von_karman-fixed-a{alpha:g}")
     lin = n.linear("von_karman", "fixed", alpha)
+    converged = n.converged("von_karman", "fixed", alpha)
     out = []
-    for what, paper, unit, key in (("flutter speed", speed, "m/s", "flutter_speed"),
-                                   ("flutter frequency", freq, "Hz", "flutter_frequency_hz")):
+    for what, paper, unit, key, ckey in (
+            ("flutter speed", speed, "m/s", "flutter_speed", "flutter_speed"),
+            ("flutter frequency", freq, "Hz", "flutter_frequency_hz", "frequency_hz")):
         r = None if ramp is None else ramp.get(key)
         l = None if lin is None else lin.get(key)
-        basis, value = ("ramp", r) if r is not None else ("linearised", l)
-        ours = f"ramp {fmt(r, unit)}, linearised {fmt(l, unit)}"
+        basis, value = _basis(converged, ckey, r, l)
+        ours = (f"ramp {fmt(r, unit)}, linearised {fmt(l, unit)} at the study's step, "
+                + _extrapolated_words(converged, ckey, unit))
         if value is None:
             verdict = NOT_COMPUTED
         else:
@@ -250,8 +288,8 @@ def _paper_number_row(n: Numbers, alpha: float, speed: float, freq: float) -> li
             verdict = ("agree" if rel <= PAPER_NUMBER_TOL else "disagree") + \
                 f" ({basis}: {100 * (value - paper) / paper:+.1f} %)"
         out.append(_row(f"von Kármán, fixed, α = {alpha:g}°: {what}", f"{paper:g} {unit}",
-                        ours, f"|ours − paper| / paper ≤ {PAPER_NUMBER_TOL:.0%} (ramp "
-                        f"first, else linearised)", verdict))
+                        ours, f"|ours − paper| / paper ≤ {PAPER_NUMBER_TOL:.0%} "
+                        f"({CONVERGED_FIRST})", verdict))
     return out
 
 
@@ -260,17 +298,21 @@ def _above_100_row(n: Numbers) -> dict:
     for alpha in (3, 4):
         lin = n.linear("von_karman", "fixed", alpha)
         ramp = n.ramp(f"von_karman-fixed-a{alpha}")
+        converged = n.converged("von_karman", "fixed", alpha).get("flutter_speed")
         u = None
         top = None
-        if ramp is not None and ramp.get("flutter_speed") is not None:
-            u = ramp["flutter_speed"]
+        basis = ""
+        if converged is not None:
+            u, basis = converged, EXTRAPOLATED
+        elif ramp is not None and ramp.get("flutter_speed") is not None:
+            u, basis = ramp["flutter_speed"], "ramp"
         elif lin is not None:
-            u = lin.get("flutter_speed")
+            u, basis = lin.get("flutter_speed"), "linearised at the study's step"
             top = max((p["U"] for p in lin.get("points", [])), default=None)
         if lin is None and ramp is None:
             continue
         if u is not None:
-            parts.append(f"α = {alpha}°: {fmt(u, 'm/s')}")
+            parts.append(f"α = {alpha}°: {fmt(u, 'm/s')} ({basis})")
             verdicts.append(u > 100.0)
         elif top is not None and top >= 100.0:
             parts.append(f"α = {alpha}°: no flutter up to {top:g} m/s")
@@ -280,25 +322,27 @@ def _above_100_row(n: Numbers) -> dict:
     verdict = NOT_COMPUTED if not verdicts else ("agree" if all(verdicts) else "disagree")
     return _row("von Kármán, fixed, α > 2°: flutter speed", "above 100 m/s",
                 "; ".join(parts) or "—", "onset > 100 m/s, or none found in a search "
-                "reaching ≥ 100 m/s", verdict)
+                f"reaching ≥ 100 m/s ({CONVERGED_FIRST})", verdict)
 
 
 def _fig18_row(n: Numbers) -> dict:
     lo, hi = FIG18_ONSET
     ramp = n.ramp(TIME_HISTORY_CASE)
     lin = n.linear("corotational", "fixed", 4)
-    values = [("ramp", None if ramp is None else ramp.get("flutter_speed")),
-              ("linearised", None if lin is None else lin.get("flutter_speed"))]
-    ours = ", ".join(f"{k} {fmt(v, 'm/s')}" for k, v in values)
-    basis = next(((k, v) for k, v in values if v is not None), None)
-    if basis is None:
+    converged = n.converged("corotational", "fixed", 4)
+    r = None if ramp is None else ramp.get("flutter_speed")
+    l = None if lin is None else lin.get("flutter_speed")
+    ours = (f"ramp {fmt(r, 'm/s')}, linearised {fmt(l, 'm/s')} at the study's step, "
+            + _extrapolated_words(converged, "flutter_speed", "m/s"))
+    basis, value = _basis(converged, "flutter_speed", r, l)
+    if value is None:
         verdict = NOT_COMPUTED
     else:
-        verdict = ("agree" if lo <= basis[1] <= hi else "disagree") + f" ({basis[0]})"
+        verdict = ("agree" if lo <= value <= hi else "disagree") + f" ({basis})"
     return _row("corotational, fixed, α = 4°: flutter speed implied by Fig. 18's caption",
                 f"21 m/s ≈ 20 % below and 28.5 m/s ≈ 5 % above: {lo:.1f}–{hi:.1f} m/s",
                 ours, f"ours in [{lo:.2f}, {hi:.2f}] m/s (21/0.85…21/0.75 ∩ "
-                      "28.5/1.1…28.5/1.0); ramp first", verdict)
+                      f"28.5/1.1…28.5/1.0); {CONVERGED_FIRST}", verdict)
 
 
 def _lco_shape_rows(n: Numbers) -> list[dict]:

@@ -12,9 +12,14 @@ are null and ``points`` holds the speeds it completed before it failed); each en
 ``aefmu flutter --json`` (``flutter_speed``: the first crossing of the unit circle) plus
 ``name``, ``error``, ``primary`` (the primary instability: the branch whose damping falls
 lowest over the speed grid, refined) and ``crossings`` (every crossing, with its branch's
-lowest damping ratio). The report compares the primary onset with the ramps and the paper;
-the weaker branches that cross first are reported on their own. ``wall_seconds`` sums the wall
-time of every study invocation that wrote into the folder.
+lowest damping ratio) and ``dt_extrapolated`` (its time-step study, as ``aefmu flutter
+--dt-study --json`` gives it; null for an analysis run without one, e.g. by older code).
+The report compares the primary onset with the ramps and, extrapolated in the time step
+where it can be, with the paper; the weaker branches that cross first are reported on
+their own. ``wall_seconds`` sums the wall time of every study invocation that wrote into
+the folder. ``resolution`` gives the steps and meshes the cases ran with; ``integrators``,
+``robustness`` and ``lco_steps`` the tables of ``aefmu study --integrators``,
+``--robustness`` and ``--lco-steps`` (:mod:`master.study.lco_steps`; null without one).
 
 ``convergence.json`` (optional, from the convergence studies) maps a study name
 (``structural_mesh``, ``vlm_mesh``, ``time_step``, ``wake_length``, ``spring_stiffness``,
@@ -47,6 +52,7 @@ import numpy as np
 from master.experiments.folder import RunFolder
 from master.files import atomic_write, json_safe, read_json_or_none, write_json
 from master.study.integrators import recorded_integrator_rows
+from master.study.lco_steps import recorded_lco_steps
 from master.study.robustness import robustness_rows
 from master.study.grid import CaseSpec, TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS, \
     finished_summary
@@ -85,7 +91,7 @@ def collect(out: Path, grid_names=None) -> dict:
             spec_data["speeds"] = tuple(spec_data.get("speeds", ()))
             try:
                 spec = CaseSpec(**spec_data)
-            except TypeError:
+            except (TypeError, ValueError):
                 spec = None
         error = read_json_or_none(folder / "error.json")
         summary = finished_summary(spec, folder) if spec is not None else None
@@ -137,8 +143,10 @@ def collect(out: Path, grid_names=None) -> dict:
             "companions": companions(out),
             "integrators": recorded_integrator_rows(out),
             "integrators_used": _integrators_used(out, folders),
+            "steps_used": _recorded_used(folders, "steps"),
             "resolution": _resolution(cases),
-            "robustness": robustness_rows(out)}
+            "robustness": robustness_rows(out),
+            "lco_steps": recorded_lco_steps(out)}
 
 
 def companions(out: Path) -> list[tuple[str, dict]]:
@@ -159,14 +167,16 @@ def _resolution(cases: dict) -> dict | None:
     (the first case's; None without cases or where it cannot be read)."""
     from master.config import load_config
 
-    paths = [spec.config_path for _, _, _, spec in cases.values() if spec is not None]
-    if not paths:
+    specs = [spec for _, _, _, spec in cases.values() if spec is not None]
+    if not specs:
         return None
     try:
-        c = load_config(paths[0])
+        c = load_config(specs[0].config_path)
     except Exception:  # noqa: BLE001 - the report must not fail on a moved file
         return None
-    return {"aero_dt": c.aero.dt, "structure_dt": c.structure.max_substep,
+    steps = specs[0].steps
+    return {"aero_dt": steps.get("aero_dt", c.aero.dt),
+            "structure_dt": steps.get("structure_dt", c.structure.max_substep),
             "n_chord_elements": c.structure.n_chord_elements,
             "lattice": [c.aero.n_chord, c.aero.n_span], "wake_chords": c.aero.wake_chords}
 
@@ -174,10 +184,16 @@ def _resolution(cases: dict) -> dict | None:
 def _integrators_used(out: Path, folders) -> list[dict | None]:
     """The structure's time integrators the cases recorded in their inputs.json, each
     once (None for a case recorded before the integrator was)."""
+    return _recorded_used(folders, "integrator")
+
+
+def _recorded_used(folders, key: str) -> list:
+    """The values of ``key`` the cases recorded in their inputs.json, each once (None for
+    a case recorded before it was)."""
     used = []
     for folder in folders:
         inputs = read_json_or_none(folder / "inputs.json")
-        entry = inputs.get("integrator") if isinstance(inputs, dict) else None
+        entry = inputs.get(key) if isinstance(inputs, dict) else None
         if entry not in used:
             used.append(entry)
     return used
@@ -204,14 +220,16 @@ def results_json(data: dict) -> dict:
         if summary is None:
             entry["points"] = []
         entry.update(name=key, error=error, primary=(summary or {}).get("primary"),
-                     crossings=(summary or {}).get("crossings", []))
+                     crossings=(summary or {}).get("crossings", []),
+                     dt_extrapolated=(summary or {}).get("dt_extrapolated"))
         flutter.append(entry)
     wall = sum(float(r.get("wall_seconds") or 0.0) for r in data["runs"])
     return json_safe({"cases": cases, "flutter_analysis": flutter,
                       "convergence": data["convergence"], "wall_seconds": round(wall, 3),
                       "resolution": data.get("resolution"),
                       "integrators": data.get("integrators") or [],
-                      "robustness": data.get("robustness") or []})
+                      "robustness": data.get("robustness") or [],
+                      "lco_steps": data.get("lco_steps")})
 
 
 def write_results(out: Path, results: dict) -> Path:

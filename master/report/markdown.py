@@ -3,10 +3,12 @@
 :func:`readme` puts together, from what :func:`master.report.collect.collect` read and the
 ``results.json`` object: how to regenerate the study, the resolution, the paper's claims
 with their verdicts (:mod:`master.report.claims`), the figures (drawn by
-:mod:`master.report.figures`), the cases and linearised analyses, the onsets against the
-linearised ones, the LCO harmonics, the mechanism, the companion studies, the convergence
-and sensitivity studies, the run at another coupling tolerance, the second instability,
-the subcritical branches and the wall time.
+:mod:`master.report.figures`), the cases and linearised analyses, the linearised onsets
+at the study's step and extrapolated in the step (:mod:`master.report.time_step`), the
+onsets against the linearised ones, the LCO harmonics, the LCO at three time steps, the
+mechanism, the companion studies, the convergence and sensitivity studies, the run at
+another coupling tolerance, the second instability, the subcritical branches and the wall
+time.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 from master.config import load_config
 from master.report.claims import (NOT_COMPUTED, claims, fmt, onset_comparison, primary_view,
                                   second_instabilities, subcritical_branches, tolerance_rows)
+from master.report.time_step import CONVERGED_TOL, lco_run_rows, lco_step_rows, onset_rows
 from master.study.grid import case_grid, command_line
 
 PAPER = ("Attar, Dowell & White, \"Modeling Delta Wing Limit-Cycle Oscillations Using a "
@@ -107,6 +110,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
     L += _table(("analysis", "status", "primary onset (m/s)", "frequency (Hz)",
                  "lowest ζ", "first crossing (m/s)", "at (Hz)", "modes"),
                 flutter_rows) if flutter_rows else ["None run."]
+    L += _onsets_in_the_step(results)
     L += ["", "## Time-domain onset against the linearised analysis", "",
           "Criterion: the ramp's damping-crossing onset within one speed spacing of the "
           "linearised onset.", ""]
@@ -116,6 +120,7 @@ def readme(data: dict, results: dict, drawn, problems) -> str:
                   fmt(r["spacing"], digits=3), r["verdict"])
                  for r in onset_comparison(results)]) or [NOT_COMPUTED]
     L += _harmonics(data.get("harmonics") or {})
+    L += _lco_steps(results.get("lco_steps"))
     L += _mechanism(data.get("mechanism"))
     L += _companions(data.get("companions") or [], results)
     L += _integrators(data.get("integrators") or [])
@@ -241,6 +246,81 @@ def _harmonics(harmonics: dict) -> list[str]:
                       "before they were: `aefmu study --reanalyse` adds them)."])
 
 
+def _onsets_in_the_step(results: dict) -> list[str]:
+    """Each linearised onset at the study's step and extrapolated in the time step."""
+    rows = onset_rows(results)
+    if not rows:
+        return []
+    L = ["", "### Linearised onsets converged in the time step", "",
+         "Each analysis's primary onset at the study's step h (the ramps' step) and at two "
+         "more steps, the aero step and the structural substep refined together (`aefmu "
+         "flutter --dt-study`; the study's: 2h, h, h/2), extrapolated with the observed "
+         "order (Richardson; error estimate: |extrapolated − the finest step's onset|). "
+         "Where the three onsets are not monotone, or their order is out of range, the "
+         "sequence is not in the asymptotic range and no extrapolated number is given.", ""]
+    table = []
+    for r in rows:
+        c = r["converged"]
+        step = "—" if r["study_step"] is None else \
+            f"{r['study_step'][0]:g} / {r['study_step'][1]:g}"
+        steps = "; ".join(f"{label} = {dt:g} s: {fmt(u)}" for label, dt, u in r["steps"]) \
+            or "—"
+        extrapolated = c["status"] if c["flutter_speed"] is None else \
+            f"{fmt(c['flutter_speed'])} ± {fmt(c['error_estimate'], digits=2)}"
+        table.append((r["name"], step, fmt(r["flutter_speed"]), fmt(r["frequency_hz"]),
+                      steps, extrapolated, fmt(c["order"], digits=3),
+                      fmt(c["frequency_hz"]), fmt(r["paper_steps"])))
+    return L + _table(("analysis", "study step, aero / structure (s)",
+                       "onset at the study's step (m/s)", "frequency (Hz)",
+                       "onsets at the three steps (m/s)", "extrapolated onset (m/s)",
+                       "observed order", "extrapolated frequency (Hz)",
+                       "at the paper's steps (m/s)"), table)
+
+
+def _lco_steps(table) -> list[str]:
+    """The LCO at three time steps: which of its quantities are converged, and to how
+    much."""
+    rows = lco_step_rows(table)
+    L = ["", "## The LCO at three time steps", ""]
+    if not rows:
+        return L + [NOT_COMPUTED + " (`aefmu study --lco-steps`)."]
+    steps = ", ".join(f"{dt:g}" for dt in table.get("steps", []))
+    L += [f"One LCO speed at α = 0 and 4°, `fixed`, on the paper's wing, run at the steps "
+          f"{steps} s (the aero step and the structural substep together; `aefmu study "
+          f"--lco-steps`). Each hold ended when its LCO amplitude changed by less than "
+          f"{100 * table.get('lco_change', 0):g} % per cycle (or at "
+          f"{table.get('dwell', 0):g} s), so changes between steps below about that are "
+          f"not resolved. The fundamental and the third harmonic of the tip velocity are "
+          f"fitted over the hold's last three cycles. Converged: the finest step's value "
+          f"within {100 * CONVERGED_TOL:g} % of the Richardson estimate.", ""]
+    L += _table(("α (°)", "U (m/s)", "step (s)", "state", "v_z peak (m/s)",
+                 "fundamental (m/s)", "third (m/s)", "u_z/h", "f (Hz)", "simulated (s)",
+                 "wall (s)"),
+                [(f"{r['alpha_deg']:g}", fmt(r["U"]), f"{r['aero_dt']:g}",
+                  f"failed: {r['error']}" if r.get("error") else (r.get("state") or "not run"),
+                  fmt(r.get("tip_vz_amplitude")), fmt(r.get("fundamental")),
+                  fmt(r.get("third_harmonic")), fmt(r.get("tip_uz_amplitude_over_h")),
+                  fmt(r.get("frequency_hz")), fmt(r.get("simulated_seconds"), digits=3),
+                  fmt(r.get("wall_seconds"), digits=4)) for r in lco_run_rows(table)])
+
+    def changes(r):
+        return ", ".join("—" if d is None else f"{100 * d:+.2f} %"
+                         for d in r["relative_differences"]) or "—"
+
+    L += [""] + _table(("α (°)", "U (m/s)", "quantity", "values, coarse to fine",
+                        "change between steps", "extrapolated", "verdict"),
+                       [(f"{r['alpha_deg']:g}", fmt(r["U"]), r["quantity"],
+                         " / ".join(fmt(v) for v in r["values"]), changes(r),
+                         "—" if r["value"] is None else
+                         f"{fmt(r['value'])} ± {fmt(r['error_estimate'], digits=2)}"
+                         f"{(' ' + r['unit']) if r['unit'] else ''}", r["verdict"])
+                        for r in rows])
+    converged = [f"{r['quantity']} at α = {r['alpha_deg']:g}°" for r in rows
+                 if r["verdict"].startswith("converged")]
+    return L + ["", f"Converged (within {100 * CONVERGED_TOL:g} %): "
+                + (", ".join(converged) if converged else "none") + "."]
+
+
 def _resolution(data: dict) -> list[str]:
     """Which wing configuration (and so which meshes and steps) the cases ran on."""
     paths = sorted({spec.config_path or "" for _, _, _, spec in data["cases"].values()
@@ -263,6 +343,12 @@ def _resolution(data: dict) -> list[str]:
     if used:
         L += ["- time integrator of the structure, as the cases recorded it: " + "; ".join(
             _integrator_words(u) for u in used) + "."]
+    steps = data.get("steps_used") or []
+    if steps:
+        L += ["- time steps, as the cases recorded them: " + "; ".join(
+            f"aero {u['aero_dt']:g} s, structure {u['structure_dt']:g} s"
+            if isinstance(u, dict) and {"aero_dt", "structure_dt"} <= set(u) else
+            "not recorded (a case run before the steps were recorded)" for u in steps) + "."]
     return L + [""]
 
 

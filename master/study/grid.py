@@ -20,6 +20,7 @@ from pathlib import Path
 from master.config import MAX_CONFIG_BYTES, read_text
 from master.errors import AefmuError
 from master.experiments.folder import RunFolder
+from master.flutter.dt_study import MODES as DT_STUDY_MODES
 from master.flutter.sweep import DEFAULT_MODES
 from master.experiments.ramp import AT_REST, RampOptions
 from master.files import read_json_or_none
@@ -64,6 +65,11 @@ FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
 
 KINDS = ("ramp", "time_history", "flutter")
 
+#: the time-step study each flutter task runs beside its analysis (``CaseSpec.dt_study``):
+#: 2h, h, h/2 about the study's step h (:data:`master.flutter.dt_study.CENTRED`), so that
+#: the ramps' step is the middle one and the finest costs one analysis at h/2
+DT_STUDY = "centred"
+
 
 class StudyError(AefmuError, ValueError):
     """Bad study input (case names, workers, scheduler) found before anything runs."""
@@ -103,6 +109,32 @@ class CaseSpec:
     #: --rho-infinity`` / ``--amplitude-decay``); None: the configuration's
     rho_infinity: float | None = None
     amplitude_decay: float | None = None
+    #: the aero step and the structural substep (s) replacing the configuration's (``aefmu
+    #: study --aero-dt`` / ``--structure-dt``); None: the configuration's
+    aero_dt: float | None = None
+    structure_dt: float | None = None
+    #: the time-step study of the flutter task (a name of
+    #: :data:`master.flutter.dt_study.MODES`: "centred" 2h, h, h/2 about the case's step,
+    #: "refined" h, h/2, h/4 below it); None: none (the analysis alone, as before)
+    dt_study: str | None = DT_STUDY
+
+    def __post_init__(self) -> None:
+        if self.dt_study is not None and self.dt_study not in DT_STUDY_MODES:
+            raise StudyError(f"dt_study = {self.dt_study!r}: must be one of "
+                             f"{', '.join(DT_STUDY_MODES)}, or None (off)")
+        for name in ("aero_dt", "structure_dt"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float))
+                                          and not isinstance(value, bool)
+                                          and math.isfinite(value) and value > 0):
+                raise StudyError(f"{name} = {value!r}: must be a step > 0 s, or None (the "
+                                 f"configuration's)")
+
+    @property
+    def steps(self) -> dict:
+        """{aero_dt, structure_dt} of the steps the case sets over its configuration."""
+        return {k: v for k, v in (("aero_dt", self.aero_dt),
+                                  ("structure_dt", self.structure_dt)) if v is not None}
 
     @property
     def integrator(self) -> dict:
@@ -255,18 +287,27 @@ def _config_record(spec: CaseSpec) -> str | None:
         return spec.config_path
 
 
+def _configuration(spec: CaseSpec):
+    """The case's configuration as read here (before the case's own settings), None where
+    it is not readable here (e.g. a path only a cluster's workers see)."""
+    from master.config import config_from_dict, load_config
+
+    try:
+        if spec.config_text is not None:
+            return config_from_dict(tomllib.loads(spec.config_text))
+        return load_config(spec.config_path)
+    except (AefmuError, tomllib.TOMLDecodeError):
+        return None
+
+
 def effective_integrator(spec: CaseSpec) -> dict:
     """{rho_infinity, amplitude_decay} of the structure's time integrator the case runs
     with (:func:`master.study.runners.case_config`'s; the configuration's where it is not
     readable here, e.g. a path only a cluster's workers see)."""
-    from master.config import config_from_dict, load_config, with_integrator
+    from master.config import with_integrator
 
-    try:
-        if spec.config_text is not None:
-            config = config_from_dict(tomllib.loads(spec.config_text))
-        else:
-            config = load_config(spec.config_path)
-    except (AefmuError, tomllib.TOMLDecodeError):
+    config = _configuration(spec)
+    if config is None:
         return dict(spec.integrator)
     for field, value in spec.integrator.items():
         config = with_integrator(config, field, value)
@@ -274,12 +315,28 @@ def effective_integrator(spec: CaseSpec) -> dict:
             "amplitude_decay": config.structure.amplitude_decay}
 
 
+def effective_steps(spec: CaseSpec) -> dict:
+    """{aero_dt, structure_dt} (s) of the steps the case runs with: the case's own
+    (``spec.steps``), else its configuration's (``[aero] dt``, ``[structure]
+    max_substep``), else the code's defaults, as :func:`master.study.runners.case_config`
+    builds them (only the case's own where the configuration is not readable here)."""
+    config = _configuration(spec)
+    if config is None:
+        return dict(spec.steps)
+    return {"aero_dt": config.aero.dt, "structure_dt": config.structure.max_substep} \
+        | spec.steps
+
+
 def flutter_inputs(spec: CaseSpec) -> dict:
-    """What a cached flutter summary depends on (besides the code)."""
+    """What a cached flutter summary depends on (besides the code), with the steps it ran
+    at and its time-step study: a summary recorded before the steps were has no such
+    entry, and is computed again; one recorded before the time-step study was (no
+    ``dt_study`` entry) is the same input as ``dt_study`` None."""
     return {"alpha_deg": spec.alpha_deg, "bc": spec.bc, "theory": spec.theory,
             "flutter_speeds": spec.flutter_speeds, "modes": spec.modes,
             "config": _config_record(spec), "summary": FLUTTER_SUMMARY_VERSION,
-            "integrator": effective_integrator(spec)}
+            "integrator": effective_integrator(spec), "steps": effective_steps(spec),
+            "dt_study": spec.dt_study}
 
 
 def run_inputs(spec: CaseSpec) -> dict:
@@ -288,12 +345,13 @@ def run_inputs(spec: CaseSpec) -> dict:
     The flutter analysis's settings act through the speeds only (the same onset gives
     the same ramp), so they are left out."""
     ignored = ("resume", "flutter_speeds", "modes", "onset_source", "config_text",
-               "rho_infinity", "amplitude_decay")
+               "rho_infinity", "amplitude_decay", "aero_dt", "structure_dt", "dt_study")
     inputs = {k: v for k, v in dataclasses.asdict(spec).items() if k not in ignored}
-    # the integrator the case runs with, its configuration's or the code's default where
-    # the case sets none: a new default reruns a case recorded before it (records without
-    # this entry differ)
+    # the integrator and the steps the case runs with, its configuration's or the code's
+    # defaults where the case sets none: a new default reruns a case recorded before it
+    # (records without these entries differ)
     inputs["integrator"] = effective_integrator(spec)
+    inputs["steps"] = effective_steps(spec)
     inputs["speeds"] = list(inputs["speeds"])
     inputs["config"] = _config_record(spec)
     return inputs
@@ -373,7 +431,9 @@ def command_line(settings: dict, out: str = "docs/study") -> str:
         words.append(f"--tol {settings['tol']:g}")
     if settings.get("modes", case_default("modes")) != case_default("modes"):
         words.append(f"--modes {settings['modes']}")
-    for name in ("rho_infinity", "amplitude_decay"):
+    for name in ("rho_infinity", "amplitude_decay", "aero_dt", "structure_dt"):
         if settings.get(name) is not None:
             words.append(f"--{name.replace('_', '-')} {settings[name]:g}")
+    if settings.get("dt_study", DT_STUDY) != DT_STUDY:
+        words.append(f"--dt-study {settings['dt_study'] or 'off'}")
     return " ".join(words + [f"--out {out}"])

@@ -17,7 +17,11 @@ from the flutter analysis as every ramp's, and from 21 m/s on they are the figur
 lay between 21 and 28.5 m/s.)
 
 Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
-``flutter_speeds``; its ramp then spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
+``flutter_speeds``, with its time-step study (``CaseSpec.dt_study``, default
+``"centred"``: the analysis again at twice and at half the study's step, the aero step
+and the structural substep together, and at the paper's steps; the onset extrapolated
+from the three, :mod:`master.flutter.dt_study`; ``--dt-study off``: none); its ramp then
+spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
 20 % below to 20 % above that onset, each held for at most ``DWELL`` (1.5 s), coupled to
 the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``: all
 of them). Where the analysis finds no flutter (or fails) the span is centred on a nominal
@@ -39,9 +43,11 @@ absolute paths: a worker's folder is not this process's.
 
 On disk, under ``--out`` (default ``docs/study``):
 
-``flutter/<theory>-<bc>-a<α>.json``  one ``aefmu flutter --json`` summary per analysis
-                                     (``.inputs.json`` beside it: what it was run with;
-                                     reused only for the same inputs)
+``flutter/<theory>-<bc>-a<α>.json``  one ``aefmu flutter --json`` summary per analysis,
+                                     with ``dt_extrapolated`` where its time-step study
+                                     ran (``.inputs.json`` beside it: what it was run
+                                     with, its steps too; reused only for the same
+                                     inputs)
 ``cases/<name>/``                    one ramp folder per case (``summary.json``,
                                      ``history.npz``, ``checkpoint/``, ``progress.log``);
                                      ``error.json`` while the case's last attempt failed
@@ -81,7 +87,7 @@ from master.study.grid import (N_SPEEDS, CaseSpec, StudyError, changed_inputs,
                                flutter_inputs, run_inputs, spec_record, with_config_texts,
                                with_speeds)
 from master.study.lock import StudyLock
-from master.study.runners import run_flutter_analysis, run_ramp_case
+from master.study.runners import case_config, run_flutter_analysis, run_ramp_case
 
 
 class StudyProgress:
@@ -125,6 +131,7 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
     if n_speeds < 2:
         raise StudyError(f"n_speeds = {n_speeds}: must be >= 2")
     cases = with_config_texts(cases)
+    check_dt_studies(cases)
     own_executor = executor is None
     executor = executor or make_executor(workers, scheduler)
     try:
@@ -163,11 +170,39 @@ def run_study(cases: list[CaseSpec], out: Path, *, workers: int | None = None,
     return result
 
 
+def check_dt_studies(cases: list[CaseSpec]) -> None:
+    """:class:`StudyError` before anything runs where a case's time-step study would be
+    refused (:func:`master.flutter.dt_study.check_steps`: its finest step makes too many
+    wake rows, or too large a wake matrix, at the lowest speed of its grid). A case whose
+    configuration cannot be built here is left to its worker, which reports why."""
+    from master.errors import AefmuError
+    from master.flutter.dt_study import MODES, check_steps
+    from master.inputs import check_speeds
+
+    checked = set()
+    for spec in cases:
+        key = (spec.flutter_key, spec.flutter_speeds, spec.config_text, spec.config_path,
+               spec.aero_dt, spec.structure_dt, spec.dt_study)
+        if spec.kind not in ("ramp", "flutter") or spec.dt_study is None or key in checked:
+            continue
+        checked.add(key)
+        try:
+            config = case_config(spec)
+            speeds = check_speeds(spec.flutter_speeds)
+        except AefmuError:
+            continue
+        try:
+            check_steps(config, speeds, MODES[spec.dt_study])
+        except AefmuError as err:
+            raise StudyError(f"{spec.name}: {err} (or switch the time-step study off: "
+                             f"--dt-study off)") from None
+
+
 def _settings(cases: list[CaseSpec], n_speeds: int) -> dict:
     """The command-line settings the cases were run with (those common to all of them)."""
     out = {"n_speeds": n_speeds}
     for name in ("config_path", "dwell", "down", "tol", "method", "modes", "rho_infinity",
-                 "amplitude_decay"):
+                 "amplitude_decay", "aero_dt", "structure_dt", "dt_study"):
         values = {getattr(c, name) for c in cases}
         if len(values) == 1:
             out[name] = values.pop()

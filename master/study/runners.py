@@ -1,6 +1,7 @@
 """The study's default tasks: the linearised flutter analysis of a case
-(:func:`run_flutter_analysis`, ``aefmu flutter --json``) and its ramp
-(:func:`run_ramp_case`, ``aefmu ramp --json``, resumed from its checkpoint).
+(:func:`run_flutter_analysis`, ``aefmu flutter --json``, with the time-step study of
+``aefmu flutter --dt-study`` about the case's step unless the case switches it off) and
+its ramp (:func:`run_ramp_case`, ``aefmu ramp --json``, resumed from its checkpoint).
 
 They run in the workers, which may sit in another folder or on another machine: the wing
 is built from the configuration's text the case carries (:func:`case_config`), never from
@@ -24,7 +25,8 @@ log = logging.getLogger(__name__)
 def case_config(spec: CaseSpec):
     """The case's wing configuration: built from ``spec.config_text`` where the case
     carries it (messages name ``spec.config_path``), else read from ``spec.config_path``
-    (None: the paper's wing); with the integrator the case sets (``spec.integrator``)."""
+    (None: the paper's wing); with the integrator and the steps the case sets
+    (``spec.integrator``, ``spec.steps``)."""
     from master.config import config_from_dict, load_config, with_integrator
 
     if spec.config_text is None:
@@ -38,16 +40,42 @@ def case_config(spec: CaseSpec):
         config = config_from_dict(data, str(source))
     for field, value in spec.integrator.items():
         config = with_integrator(config, field, value)
+    steps = spec.steps
+    if steps:
+        config = dataclasses.replace(
+            config,
+            aero=dataclasses.replace(config.aero, dt=steps.get("aero_dt", config.aero.dt)),
+            structure=dataclasses.replace(config.structure, max_substep=steps.get(
+                "structure_dt", config.structure.max_substep)))
     return config
 
 
 def run_flutter_analysis(spec: CaseSpec) -> dict:
-    """``aefmu flutter --json`` for the case's α, root condition and theory."""
+    """``aefmu flutter --json`` for the case's α, root condition and theory (with every
+    crossing and the primary instability), and, where ``spec.dt_study`` names one, its
+    time-step study as ``dt_extrapolated`` (:func:`master.flutter.dt_study.dt_study` about
+    the analysis just run, which it does not run again; a study too fine for the lattice
+    is refused before the analysis runs)."""
     from master.flutter.sweep import flutter
 
-    result = flutter(case_config(spec), spec.alpha_deg, spec.bc, spec.theory,
-                     spec.flutter_speeds, spec.modes)
-    return result.summary() | result.details()
+    config = case_config(spec)
+    refinements = None
+    if spec.dt_study is not None:
+        from master.flutter.dt_study import MODES, check_steps
+        from master.inputs import check_speeds
+
+        refinements = MODES[spec.dt_study]
+        check_steps(config, check_speeds(spec.flutter_speeds), refinements)
+    result = flutter(config, spec.alpha_deg, spec.bc, spec.theory, spec.flutter_speeds,
+                     spec.modes)
+    summary = result.summary() | result.details()
+    if refinements is not None:
+        from master.flutter.dt_study import dt_study
+
+        summary["dt_extrapolated"] = dt_study(config, spec.alpha_deg, spec.bc, spec.theory,
+                                              spec.flutter_speeds, spec.modes, base=result,
+                                              refinements=refinements)
+    return summary
 
 
 def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:

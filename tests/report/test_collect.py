@@ -19,10 +19,12 @@ def test_results_json_has_the_contract_shape(full_study):
     out, result = full_study
     results = json.loads((out / "results.json").read_text())
     # the contract's keys, and the extensions of issue 22: the integrator candidates and
-    # the robustness cases (empty lists where the study folder holds none)
+    # the robustness cases (empty lists where the study folder holds none); of issue 23:
+    # the LCO at three steps (None where the folder holds none)
     assert set(results) == {"cases", "flutter_analysis", "convergence", "wall_seconds",
-                            "integrators", "robustness", "resolution"}
+                            "integrators", "robustness", "resolution", "lco_steps"}
     assert results["integrators"] == [] and results["robustness"] == []
+    assert results["lco_steps"] is None
     # issue 23's resolution: the steps and meshes the cases ran at (here the default wing)
     assert results["resolution"] == {"aero_dt": 5e-4, "structure_dt": 5e-4,
                                      "n_chord_elements": 33, "lattice": [30, 30],
@@ -36,7 +38,9 @@ def test_results_json_has_the_contract_shape(full_study):
                                        "inplane_frequency_hz", "damping_ratio",
                                        "subiterations_mean", "rejected_steps"}
     for f in results["flutter_analysis"]:
-        assert set(f) == set(FLUTTER_KEYS) | {"name", "error", "primary", "crossings"}
+        assert set(f) == set(FLUTTER_KEYS) | {"name", "error", "primary", "crossings",
+                                              "dt_extrapolated"}
+        assert f["dt_extrapolated"] is None     # the fake analyses have no time-step study
     runs = json.loads((out / "study_runs.json").read_text())
     assert set(runs[0]["task_wall_seconds"]) == {c["name"] for c in results["cases"]} | {
         f"flutter {f['name']}" for f in results["flutter_analysis"]}

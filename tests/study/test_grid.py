@@ -135,6 +135,12 @@ COMMITTED = [("docs/study", None), ("docs/study/reduced_mesh", "configs/study_re
 #: the integrator the committed studies ran with (the default until issue 22; their inputs
 #: record it, so that `aefmu study` with today's default reruns their cases)
 COMMITTED_INTEGRATOR = {"rho_infinity": 1.0}
+#: the steps the committed studies ran with (docs/study/results.json's resolution; their
+#: inputs record them, so that `aefmu study` with another default step reruns their cases)
+COMMITTED_STEPS = {"aero_dt": 5e-4, "structure_dt": 5e-4}
+#: the committed flutter analyses ran without a time-step study
+COMMITTED_DT_STUDY = {"dt_study": None}
+COMMITTED_SETTINGS = COMMITTED_INTEGRATOR | COMMITTED_STEPS | COMMITTED_DT_STUDY
 
 
 @pytest.mark.parametrize("folder, config_path", COMMITTED)
@@ -145,7 +151,7 @@ def test_the_grids_inputs_are_those_recorded_by_the_committed_study(folder, conf
     them) must equal every committed inputs.json and flutter/*.inputs.json."""
     monkeypatch.chdir(REPO)                       # --config was given relative to the root
     out = Path(folder)
-    grid = with_config_texts(case_grid(config_path=config_path, **COMMITTED_INTEGRATOR))
+    grid = with_config_texts(case_grid(config_path=config_path, **COMMITTED_SETTINGS))
     for spec in grid:
         recorded = json.loads((out / "flutter" / f"{spec.flutter_key}.inputs.json").read_text())
         assert differing_inputs(recorded, flutter_inputs(spec)) == [], spec.flutter_key
@@ -172,12 +178,23 @@ def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tm
     out = tmp_path / "study"
     for part in ("cases", "flutter"):
         shutil.copytree(Path(folder) / part, out / part)
-    # with today's default integrator every case would run again: its inputs differ
+    # with today's default integrator every case would run again: its inputs differ; and
+    # so would it with a default step other than the committed one
     ramp = next(c for c in case_grid(config_path=config_path) if c.kind == "ramp")
     speeds = tuple(json.loads((out / "cases" / ramp.name / "spec.json").read_text())["speeds"])
-    assert changed_inputs(out / "cases" / ramp.name,
-                          run_inputs(dataclasses.replace(ramp, speeds=speeds))) == ["integrator"]
-    grid = case_grid(config_path=config_path, **COMMITTED_INTEGRATOR)
+    changed = changed_inputs(out / "cases" / ramp.name,
+                             run_inputs(dataclasses.replace(ramp, speeds=speeds)))
+    default_steps = study_grid.effective_steps(ramp)
+    assert changed == ["integrator"] + (["steps"] if default_steps != COMMITTED_STEPS else [])
+    other_step = dataclasses.replace(ramp, speeds=speeds, **COMMITTED_INTEGRATOR,
+                                     aero_dt=2.5e-4, structure_dt=2.5e-4)
+    assert changed_inputs(out / "cases" / ramp.name, run_inputs(other_step)) == ["steps"]
+    # the flutter analyses: with today's time-step study they run again (their summaries
+    # have no dt_extrapolated)
+    recorded = json.loads((out / "flutter" / f"{ramp.flutter_key}.inputs.json").read_text())
+    assert "dt_study" in differing_inputs(recorded, flutter_inputs(
+        dataclasses.replace(ramp, **COMMITTED_INTEGRATOR, **COMMITTED_STEPS)))
+    grid = case_grid(config_path=config_path, **COMMITTED_SETTINGS)
     # a case whose last attempt failed (reduced_mesh: corotational-fixed-a4, at 28.5 m/s)
     # is not finished: it is run again, and only it
     failed = {c.name for c in grid if (out / "cases" / c.name / "error.json").is_file()}
