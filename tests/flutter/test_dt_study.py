@@ -97,3 +97,73 @@ def test_the_command_line_refuses_too_fine_a_study_in_one_line(tmp_path, capsys)
     assert err == ["aefmu flutter: error: --dt-study: the finest aero step 5e-06 s at 10 m/s "
                    "makes 30480 wake rows (4 root chords), more than the lattice's bound "
                    "MAX_WAKE_ROWS = 10000: start the speeds higher or shorten the wake"]
+
+
+class _Result:
+    """A stand-in of :class:`master.flutter.sweep.FlutterResult`: the onset of a sequence of
+    known order in the aero step, f(h) = 22.81 - 5e3 h^1.5 m/s."""
+
+    def __init__(self, config):
+        self.aero_dt, self.structure_dt = config.aero.dt, config.structure.max_substep
+        self.flutter_speed = 22.81 - 5e3 * config.aero.dt ** 1.5
+        self.flutter_frequency_hz = 15.0 + 100.0 * config.aero.dt
+        self.primary = {"flutter_speed": self.flutter_speed,
+                        "flutter_frequency_hz": self.flutter_frequency_hz}
+
+
+def _counting_flutter(monkeypatch):
+    from master.flutter import sweep
+
+    calls = []
+
+    def fake(config, alpha_deg, root_bc, theory, speeds, n_modes):
+        calls.append((config.aero.dt, config.structure.max_substep))
+        return _Result(config)
+
+    monkeypatch.setattr(sweep, "flutter", fake)
+    return calls
+
+
+@pytest.mark.parametrize("refinements, expected", [
+    (dt_study.REFINEMENTS, [2.5e-4, 1.25e-4, 6.25e-5]),
+    (dt_study.CENTRED, [5e-4, 2.5e-4, 1.25e-4])])
+def test_the_analysis_at_the_configured_step_is_not_run_again(monkeypatch, refinements,
+                                                              expected):
+    """Given the analysis at the configured steps (``base``), the study runs the other two
+    and the paper's steps only; the centred study's steps are 2h, h, h/2 about h, and its
+    extrapolation is that of those three."""
+    calls = _counting_flutter(monkeypatch)
+    config = config_from_dict({"aero": {"dt": 2.5e-4}, "structure": {"max_substep": 2.5e-4}})
+    base = _Result(config)
+    lines = []
+    study = dt_study.dt_study(config, 0.0, "fixed", "corotational", (15.0, 30.0), 8,
+                              progress=lines.append, base=base, refinements=refinements)
+    assert [s["aero_dt"] for s in study["steps"]] == expected
+    assert [s["structure_dt"] for s in study["steps"]] == expected
+    assert (2.5e-4, 2.5e-4) not in calls                    # the base is not run again
+    assert calls == [(dt, dt) for dt in expected if dt != 2.5e-4] + [dt_study.PAPER_STEPS]
+    index = dt_study.configured_index(study)
+    assert study["steps"][index]["flutter_speed"] == base.flutter_speed
+    onsets = [22.81 - 5e3 * dt ** 1.5 for dt in expected]
+    assert [s["flutter_speed"] for s in study["steps"]] == pytest.approx(onsets, rel=1e-15)
+    assert study["order"] == pytest.approx(1.5, rel=1e-9)
+    assert study["flutter_speed"] == pytest.approx(22.81, rel=1e-12)
+    assert study["error_estimate"] == pytest.approx(22.81 - onsets[-1], rel=1e-9)
+    assert ("refinements" in study) == (refinements != dt_study.REFINEMENTS)
+    assert any("already run" in line for line in lines)
+    # without the base, the same object from three analyses of its own
+    calls.clear()
+    again = dt_study.dt_study(config, 0.0, "fixed", "corotational", (15.0, 30.0), 8,
+                              refinements=refinements)
+    assert again == study and len(calls) == 4
+
+
+def test_the_refinements_are_checked_and_bound_the_finest_step():
+    with pytest.raises(FlutterError, match=r"refinements \(1, 3, 9\): must be three, each "
+                                           r"twice the one before"):
+        dt_study.check_steps(config_from_dict({}), (10.0,), (1, 3, 9))
+    config = config_from_dict({"aero": {"dt": 4e-5}})
+    # h/4 = 1e-5 s at 10 m/s: 15240 rows, refused; h/2 = 2e-5 s (the centred study): 7620
+    with pytest.raises(FlutterError, match=r"the finest aero step 1e-05 s at 10 m/s"):
+        dt_study.check_steps(config, (10.0,))
+    dt_study.check_steps(config, (10.0,), dt_study.CENTRED)

@@ -14,7 +14,7 @@ import pytest
 from study_fakes import Quiet, _grid_named
 
 from master.study import grid as study_grid
-from master.study.grid import (StudyError, case_default, case_grid, changed_inputs,
+from master.study.grid import (CaseSpec, StudyError, case_default, case_grid, changed_inputs,
                                differing_inputs,
                                flutter_inputs,
                                ramp_speeds, run_inputs, select_cases, spec_record,
@@ -238,3 +238,58 @@ def test_a_configuration_edited_only_in_its_comments_is_the_same_input():
     assert differing_inputs({"config": text},
                             {"config": text.replace("16", "17")}) == ["config"]
     assert differing_inputs({"config": text}, {"config": "not [toml"}) == ["config"]
+
+
+def test_a_case_records_the_steps_it_runs_with(tmp_path, monkeypatch):
+    """The recorded inputs carry the effective steps (the case's own, else its
+    configuration's, else the code's defaults), so that a record from before a change of
+    the default step (no such entry, or another value) differs and the case reruns; the
+    flutter task's inputs carry its time-step study too, and a record from before it (no
+    entry) is the same input as none."""
+    from master.config import AeroConfig, StructureConfig
+
+    defaults = {"aero_dt": AeroConfig().dt, "structure_dt": StructureConfig().max_substep}
+    plain = CaseSpec("corotational-fixed-a4", "ramp", 4.0, "fixed", "corotational")
+    assert study_grid.effective_steps(plain) == defaults
+    assert run_inputs(plain)["steps"] == defaults == flutter_inputs(plain)["steps"]
+    older = {k: v for k, v in run_inputs(plain).items() if k != "steps"}
+    assert differing_inputs(older, run_inputs(plain)) == ["steps"]
+    for name in ("aero_dt", "structure_dt", "dt_study"):
+        assert name not in run_inputs(plain)             # acting through "steps" / the onset
+    finer = dataclasses.replace(plain, aero_dt=2.5e-4, structure_dt=2.5e-4)
+    assert run_inputs(finer)["steps"] == {"aero_dt": 2.5e-4, "structure_dt": 2.5e-4}
+    assert differing_inputs(run_inputs(plain), run_inputs(finer)) == ["steps"]
+    monkeypatch.chdir(tmp_path)
+    Path("wing.toml").write_text("[aero]\ndt = 1e-3\n")
+    from_file = with_config_texts([dataclasses.replace(plain, config_path="wing.toml")])[0]
+    assert run_inputs(from_file)["steps"] == {"aero_dt": 1e-3,
+                                              "structure_dt": defaults["structure_dt"]}
+    assert run_inputs(dataclasses.replace(from_file, aero_dt=5e-4))["steps"]["aero_dt"] == 5e-4
+    # a configuration not readable here: the case's own steps only
+    elsewhere = dataclasses.replace(plain, config_path="/nowhere/wing.toml", aero_dt=2.5e-4)
+    assert run_inputs(elsewhere)["steps"] == {"aero_dt": 2.5e-4}
+    # the flutter task's time-step study
+    assert flutter_inputs(plain)["dt_study"] == study_grid.DT_STUDY == "centred"
+    off = dataclasses.replace(plain, dt_study=None)
+    before = {k: v for k, v in flutter_inputs(off).items() if k != "dt_study"}
+    assert differing_inputs(before, flutter_inputs(off)) == []
+    assert differing_inputs(before, flutter_inputs(plain)) == ["dt_study"]
+
+
+def test_bad_steps_or_time_step_studies_are_refused_when_the_case_is_built():
+    with pytest.raises(StudyError, match=r"dt_study = 'quartered': must be one of centred, "
+                                         r"refined, or None \(off\)"):
+        CaseSpec("x", "ramp", 0.0, "fixed", "corotational", dt_study="quartered")
+    with pytest.raises(StudyError, match=r"aero_dt = -0.001: must be a step > 0 s"):
+        CaseSpec("x", "ramp", 0.0, "fixed", "corotational", aero_dt=-1e-3)
+    with pytest.raises(StudyError, match=r"structure_dt = nan"):
+        CaseSpec("x", "ramp", 0.0, "fixed", "corotational", structure_dt=float("nan"))
+
+
+def test_the_regenerate_command_carries_the_steps_and_the_time_step_study():
+    line = study_grid.command_line({"aero_dt": 2.5e-4, "structure_dt": 2.5e-4,
+                                    "dt_study": None})
+    assert "--aero-dt 0.00025 --structure-dt 0.00025 --dt-study off" in line
+    assert "--dt-study" not in study_grid.command_line({"dt_study": "centred"})
+    assert "--dt-study refined" in study_grid.command_line({"dt_study": "refined"})
+    assert "--aero-dt" not in study_grid.command_line({})

@@ -134,3 +134,21 @@ def test_the_flutter_only_analyses_run_after_the_ramps(tmp_path):
     progress = Quiet()
     _run(cases, tmp_path, progress=progress)
     assert not [e for e in progress.lines if e[0] == "started"]
+
+
+def test_a_time_step_study_too_fine_for_the_lattice_is_refused_before_anything_runs(
+        tmp_path):
+    """At an aero step of 4e-5 s the centred study's finest step, 2e-5 s, is fine at 10 m/s
+    (7620 wake rows); the refined one's, 1e-5 s, is not (15240 rows > 10000): refused, with
+    the case and the way out, before a task runs or the folder is claimed."""
+    cases = [dataclasses.replace(c, aero_dt=4e-5)
+             for c in _grid_named("corotational-fixed-a0")]
+    refined = [dataclasses.replace(c, dt_study="refined") for c in cases]
+    with pytest.raises(study_grid.StudyError,
+                       match=r"corotational-fixed-a0: --dt-study: the finest aero step 1e-05 s "
+                             r"at 10 m/s makes 15240 wake rows .* \(or switch the time-step "
+                             r"study off: --dt-study off\)"):
+        _run(refined, tmp_path / "refused", report=False)
+    assert not (tmp_path / "refused").exists()
+    run.check_dt_studies(cases)                                  # the centred one: fine
+    run.check_dt_studies([dataclasses.replace(c, dt_study=None) for c in refined])

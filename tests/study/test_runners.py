@@ -78,3 +78,49 @@ def test_the_wing_is_built_from_the_configuration_the_case_carries(tmp_path, mon
         runners.case_config(dataclasses.replace(spec, config_text="[structure\n"))
     with pytest.raises(ConfigError, match="coarse.toml: .*unknown field"):
         runners.case_config(dataclasses.replace(spec, config_text="[aero]\nn_cord = 8\n"))
+
+
+def test_the_flutter_task_without_its_time_step_study_gives_the_entry_it_gave_before(
+        tmp_path):
+    """``dt_study`` None: the analysis alone, the summary of before (the contract's keys,
+    the crossings and the primary instability), bitwise; no ``dt_extrapolated``. The
+    study's default (centred): the same entry and its time-step study at 2h, h, h/2, whose
+    middle row is that analysis (not run again) and whose extrapolation is
+    :func:`richardson` of the three."""
+    from master.flutter import dt_study
+    from master.flutter.sweep import flutter
+    from master.study.grid import DT_STUDY, with_config_texts
+
+    (tmp_path / "coarse.toml").write_text(COARSE_TOML)
+    spec = with_config_texts([CaseSpec("coarse-a0", "flutter", 0.0, "fixed", "corotational",
+                                       flutter_speeds="18:24:2", modes=8,
+                                       config_path=str(tmp_path / "coarse.toml"),
+                                       dt_study=None)])[0]
+    alone = runners.run_flutter_analysis(spec)
+    result = flutter(runners.case_config(spec), 0.0, "fixed", "corotational", "18:24:2", 8)
+    assert alone == result.summary() | result.details()
+    assert "dt_extrapolated" not in alone
+
+    assert DT_STUDY == "centred" and CaseSpec("x", "ramp", 0.0, "fixed",
+                                              "corotational").dt_study == DT_STUDY
+    entry = runners.run_flutter_analysis(dataclasses.replace(spec, dt_study=DT_STUDY))
+    study = entry.pop("dt_extrapolated")
+    assert entry == alone
+    assert study["refinements"] == [0.5, 1, 2]
+    assert [s["aero_dt"] for s in study["steps"]] == [1e-3, 5e-4, 2.5e-4]
+    assert [s["structure_dt"] for s in study["steps"]] == [1e-3, 5e-4, 2.5e-4]
+    assert study["steps"][1]["flutter_speed"] == entry["primary"]["flutter_speed"]
+    onsets = [s["flutter_speed"] for s in study["steps"]]
+    expected = dt_study.richardson(onsets)
+    assert study["flutter_speed"] == expected["value"] and study["order"] == expected["order"]
+    assert study["reason"] == expected["reason"]
+    assert study["paper_steps"]["structure_dt"] == 3.3e-5
+
+
+def test_a_case_sets_its_steps_over_its_configuration(tmp_path):
+    spec = CaseSpec("x", "ramp", 0.0, "fixed", "corotational", aero_dt=2.5e-4)
+    config = runners.case_config(spec)
+    assert (config.aero.dt, config.structure.max_substep) == (2.5e-4, 5e-4)
+    spec = dataclasses.replace(spec, structure_dt=1e-4)
+    config = runners.case_config(spec)
+    assert (config.aero.dt, config.structure.max_substep) == (2.5e-4, 1e-4)
