@@ -67,6 +67,47 @@ def fake_flutter(spec: CaseSpec) -> dict:
             "modes": spec.modes, "points": points}
 
 
+#: the stand-in time-step study: the onset converges as U(h') = U_inf - K h'^P about the
+#: study's step H, whose onset is the fake analysis's; U_inf is 1 m/s above it
+DT_ORDER, DT_STEP, DT_SHIFT = 1.5, 5e-4, 1.0
+#: the analysis whose stand-in time-step study is not monotone
+NOT_MONOTONE = "corotational-springs-a0"
+
+
+def fake_dt_study(spec: CaseSpec, uf: float | None, f0: float) -> dict:
+    """A ``dt_extrapolated`` object of the centred study (2h, h, h/2) about ``uf``."""
+    from master.flutter.dt_study import PAPER_STEPS, richardson
+
+    k = DT_SHIFT / DT_STEP ** DT_ORDER
+    steps = [{"aero_dt": h, "structure_dt": h, "branch": "primary",
+              "flutter_speed": None if uf is None else uf + DT_SHIFT - k * h ** DT_ORDER,
+              "frequency_hz": None if uf is None else f0 - 100.0 * (h - DT_STEP)}
+             for h in (2 * DT_STEP, DT_STEP, DT_STEP / 2)]
+    if spec.flutter_key == NOT_MONOTONE:
+        steps[2]["flutter_speed"] = steps[0]["flutter_speed"]
+    out = {"steps": steps, "refinements": [0.5, 1, 2],
+           "paper_steps": {"aero_dt": PAPER_STEPS[0], "structure_dt": PAPER_STEPS[1],
+                           "branch": "primary",
+                           "flutter_speed": None if uf is None else uf - 0.5,
+                           "frequency_hz": None if uf is None else f0}}
+    if uf is None:
+        return out | {"flutter_speed": None, "frequency_hz": None, "order": None,
+                      "error_estimate": None, "asymptotic": False,
+                      "reason": "no flutter onset at one of the steps"}
+    speed = richardson([s["flutter_speed"] for s in steps])
+    frequency = richardson([s["frequency_hz"] for s in steps])
+    return out | {"flutter_speed": speed["value"], "frequency_hz": frequency["value"],
+                  "order": speed["order"], "error_estimate": speed["error_estimate"],
+                  "asymptotic": speed["asymptotic"], "reason": speed["reason"]}
+
+
+def fake_flutter_dt(spec: CaseSpec) -> dict:
+    """:func:`fake_flutter` with its time-step study (:func:`fake_dt_study`)."""
+    summary = fake_flutter(spec)
+    uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
+    return summary | {"dt_extrapolated": fake_dt_study(spec, uf, f0)}
+
+
 def fake_ramp(spec: CaseSpec, out_dir: Path) -> dict:
     uf, f0 = onset(spec.theory, spec.bc, spec.alpha_deg)
     spring_factor = 1.0 + 0.05 * (4.0 - spec.alpha_deg) / 4.0 if spec.bc == "springs" else 1.0
