@@ -108,3 +108,34 @@ def test_cli_reanalyse_rewrites_the_report(full_study, tmp_path, capsys,  # noqa
     captured = capsys.readouterr()
     assert captured.out.strip() == f"wrote {out / 'README.md'}"
     assert "study: 1 case(s) and 0 convergence run(s) re-analysed" in captured.err
+
+
+def test_cli_steps_and_time_step_study_reach_every_case(tmp_path, monkeypatch):
+    """``--aero-dt``, ``--structure-dt`` and ``--dt-study`` set the CaseSpec fields of every
+    case (the default: the configuration's steps, the centred time-step study)."""
+    from master.study import grid
+
+    seen = {}
+
+    def capture(cases, out, **kw):
+        seen["cases"] = cases
+        raise SystemExit(0)
+
+    monkeypatch.setattr(cli_study, "study_and_report", capture)
+    parser = _parser()
+    args = parser.parse_args(["study", "--cases", "corotational-fixed-a0", "--aero-dt",
+                              "2.5e-4", "--structure-dt", "2.5e-4", "--dt-study", "off",
+                              "--workers", "1", "--out", str(tmp_path / "o")])
+    with pytest.raises(SystemExit):
+        args.func(args)
+    spec = seen["cases"][0]
+    assert (spec.aero_dt, spec.structure_dt, spec.dt_study) == (2.5e-4, 2.5e-4, None)
+    args = parser.parse_args(["study", "--cases", "corotational-fixed-a0", "--workers", "1",
+                              "--out", str(tmp_path / "p")])
+    with pytest.raises(SystemExit):
+        args.func(args)
+    spec = seen["cases"][0]
+    assert (spec.aero_dt, spec.structure_dt, spec.dt_study) == (None, None, grid.DT_STUDY)
+    for bad in (["--dt-study", "quartered"], ["--aero-dt", "0"], ["--structure-dt", "-1"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["study", *bad])
