@@ -19,7 +19,8 @@ where it can be, with the paper; the weaker branches that cross first are report
 their own. ``wall_seconds`` sums the wall time of every study invocation that wrote into
 the folder. ``resolution`` gives the steps and meshes the cases ran with; ``integrators``,
 ``robustness`` and ``lco_steps`` the tables of ``aefmu study --integrators``,
-``--robustness`` and ``--lco-steps`` (:mod:`master.study.lco_steps`; null without one).
+``--robustness`` (empty lists without them) and ``--lco-steps``
+(:mod:`master.study.lco_steps`; null without it).
 
 ``convergence.json`` (optional, from the convergence studies) maps a study name
 (``structural_mesh``, ``vlm_mesh``, ``time_step``, ``wake_length``, ``spring_stiffness``,

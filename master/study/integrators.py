@@ -48,9 +48,12 @@ INTEGRATORS_FILE = "integrators.json"
 
 
 def tasks_of(name: str, fields: dict, tol: float = 1e-4) -> list[CaseSpec]:
-    """The four measurements of one candidate as study cases."""
-    return [CaseSpec(f"{name}-a0", "flutter", 0.0, "fixed", "corotational", **fields),
-            CaseSpec(f"{name}-a4", "flutter", 4.0, "fixed", "corotational", **fields),
+    """The four measurements of one candidate as study cases (the onsets at the
+    configuration's step alone: no time-step study)."""
+    return [CaseSpec(f"{name}-a0", "flutter", 0.0, "fixed", "corotational", dt_study=None,
+                     **fields),
+            CaseSpec(f"{name}-a4", "flutter", 4.0, "fixed", "corotational", dt_study=None,
+                     **fields),
             CaseSpec(f"{name}-reduced", "ramp", 4.0, "fixed", "corotational",
                      speeds=REDUCED_SPEEDS, config_path=REDUCED_CONFIG, tol=tol, **fields),
             CaseSpec(f"{name}-lco26", "time_history", 4.0, "fixed", "corotational",

@@ -177,7 +177,8 @@ def run_row(out: Path, spec: CaseSpec) -> dict:
     """One run's row: its step, the LCO point's verdict and numbers (None where the run
     has none: not run, failed, or no LCO at the last speed), its cost."""
     result = _result(out, spec) or {}
-    points = read_json_or_none(Path(out) / FOLDER / spec.name / "points.json")
+    points = read_json_or_none(Path(out) / FOLDER / spec.name / "points.json") \
+        if result and "error" not in result else None       # a finished run's only
     point = next((p for p in reversed(points if isinstance(points, list) else [])
                   if isinstance(p, dict) and p.get("U") == spec.speeds[-1]
                   and p.get("branch", "up") == "up"), {})

@@ -24,6 +24,7 @@ def test_each_candidate_has_its_four_measurements():
     assert [t.name for t in tasks] == ["gamma0.005-a0", "gamma0.005-a4", "gamma0.005-reduced",
                                        "gamma0.005-lco26"]
     assert {t.amplitude_decay for t in tasks} == {0.005}
+    assert tasks[0].dt_study is None and tasks[1].dt_study is None   # the onsets alone
     reduced, lco = tasks[2], tasks[3]
     assert reduced.config_path == "configs/study_reduced.toml" and reduced.speeds[-1] == 28.5
     assert lco.speeds == (24.0, 26.0) and lco.alpha_deg == 4.0 and lco.bc == "fixed"
