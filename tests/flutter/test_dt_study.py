@@ -110,6 +110,9 @@ class _Result:
         self.primary = {"flutter_speed": self.flutter_speed,
                         "flutter_frequency_hz": self.flutter_frequency_hz}
 
+    def summary(self):
+        return {"flutter_speed": self.flutter_speed}
+
 
 def _counting_flutter(monkeypatch):
     from master.flutter import sweep
@@ -167,3 +170,21 @@ def test_the_refinements_are_checked_and_bound_the_finest_step():
     with pytest.raises(FlutterError, match=r"the finest aero step 1e-05 s at 10 m/s"):
         dt_study.check_steps(config, (10.0,))
     dt_study.check_steps(config, (10.0,), dt_study.CENTRED)
+
+
+def test_the_command_line_runs_the_configured_analysis_once(monkeypatch, capsys):
+    """``aefmu flutter --dt-study``: its own analysis is the study's first row, not run a
+    second time (four analyses: h, h/2, h/4 and the paper's steps)."""
+    from master.cli import flutter as cli_flutter
+    from master.flutter import sweep
+
+    calls = _counting_flutter(monkeypatch)
+    monkeypatch.setattr(cli_flutter, "flutter", sweep.flutter)      # the counting stand-in
+    rc = cli.main(["flutter", "--dt-study", "--json", "--speeds", "15:30:5"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert calls == [(5e-4, 5e-4), (2.5e-4, 2.5e-4), (1.25e-4, 1.25e-4),
+                     dt_study.PAPER_STEPS]
+    study = json.loads(captured.out)["dt_extrapolated"]
+    assert [s["aero_dt"] for s in study["steps"]] == [5e-4, 2.5e-4, 1.25e-4]
+    assert "refinements" not in study
