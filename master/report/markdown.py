@@ -254,7 +254,9 @@ def _onsets_in_the_step(results: dict) -> list[str]:
     L = ["", "### Linearised onsets converged in the time step", "",
          "Each analysis's primary onset at the study's step h (the ramps' step) and at two "
          "more steps, the aero step and the structural substep refined together (`aefmu "
-         "flutter --dt-study`; the study's: 2h, h, h/2), extrapolated with the observed "
+         "flutter --dt-study`: h, h/2, h/4, or 2h, h, h/2 about the study's step with "
+         "`aefmu study --dt-study centred`; the steps column names them), extrapolated "
+         "with the observed "
          "order (Richardson; error estimate: |extrapolated − the finest step's onset|). "
          "Where the three onsets are not monotone, or their order is out of range, the "
          "sequence is not in the asymptotic range and no extrapolated number is given.", ""]

@@ -66,9 +66,12 @@ FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
 KINDS = ("ramp", "time_history", "flutter")
 
 #: the time-step study each flutter task runs beside its analysis (``CaseSpec.dt_study``):
-#: 2h, h, h/2 about the study's step h (:data:`master.flutter.dt_study.CENTRED`), so that
-#: the ramps' step is the middle one and the finest costs one analysis at h/2
-DT_STUDY = "centred"
+#: h, h/2, h/4 from the study's step h (:data:`master.flutter.dt_study.REFINEMENTS`, as
+#: ``aefmu flutter --dt-study``). At today's step, 5e-4 s, these are in the asymptotic
+#: range (observed order 1.28-1.29 on every analysis) where 2h = 1e-3 s is not (the onset
+#: falls 12 % there). "centred" (2h, h, h/2) is for a study at half that step, whose
+#: three steps are then these, for the cost of one analysis at h/2 instead of h/4.
+DT_STUDY = "refined"
 
 
 class StudyError(AefmuError, ValueError):

@@ -18,9 +18,10 @@ lay between 21 and 28.5 m/s.)
 
 Every ramp case first runs the linearised flutter analysis (:mod:`master.flutter`) over
 ``flutter_speeds``, with its time-step study (``CaseSpec.dt_study``, default
-``"centred"``: the analysis again at twice and at half the study's step, the aero step
-and the structural substep together, and at the paper's steps; the onset extrapolated
-from the three, :mod:`master.flutter.dt_study`; ``--dt-study off``: none); its ramp then
+``"refined"``: the analysis again at a half and a quarter of the study's step, the aero
+step and the structural substep together, and at the paper's steps; the onset
+extrapolated from the three, :mod:`master.flutter.dt_study`; ``--dt-study centred``: at
+twice and half the step instead; ``--dt-study off``: none); its ramp then
 spans ``N_SPEEDS`` (default 7) evenly spaced speeds from
 20 % below to 20 % above that onset, each held for at most ``DWELL`` (1.5 s), coupled to
 the tolerance ``TOL`` (1e-4); ``DOWN_CASES`` are ramped back down as well (``--down``: all

@@ -138,8 +138,9 @@ COMMITTED_INTEGRATOR = {"rho_infinity": 1.0}
 #: the steps the committed studies ran with (docs/study/results.json's resolution; their
 #: inputs record them, so that `aefmu study` with another default step reruns their cases)
 COMMITTED_STEPS = {"aero_dt": 5e-4, "structure_dt": 5e-4}
-#: the committed flutter analyses ran without a time-step study
-COMMITTED_DT_STUDY = {"dt_study": None}
+#: the committed flutter analyses carry the time-step study h, h/2, h/4 (``aefmu study
+#: --rho-infinity 1 --dt-study refined``, which kept the ramps)
+COMMITTED_DT_STUDY = {"dt_study": "refined"}
 COMMITTED_SETTINGS = COMMITTED_INTEGRATOR | COMMITTED_STEPS | COMMITTED_DT_STUDY
 
 
@@ -189,11 +190,11 @@ def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tm
     other_step = dataclasses.replace(ramp, speeds=speeds, **COMMITTED_INTEGRATOR,
                                      aero_dt=2.5e-4, structure_dt=2.5e-4)
     assert changed_inputs(out / "cases" / ramp.name, run_inputs(other_step)) == ["steps"]
-    # the flutter analyses: with today's time-step study they run again (their summaries
-    # have no dt_extrapolated)
+    # the flutter analyses: with another time-step study they run again
     recorded = json.loads((out / "flutter" / f"{ramp.flutter_key}.inputs.json").read_text())
     assert "dt_study" in differing_inputs(recorded, flutter_inputs(
-        dataclasses.replace(ramp, **COMMITTED_INTEGRATOR, **COMMITTED_STEPS)))
+        dataclasses.replace(ramp, **COMMITTED_INTEGRATOR, **COMMITTED_STEPS,
+                            dt_study="centred")))
     grid = case_grid(config_path=config_path, **COMMITTED_SETTINGS)
     # a case whose last attempt failed (reduced_mesh: corotational-fixed-a4, at 28.5 m/s)
     # is not finished: it is run again, and only it
@@ -269,7 +270,7 @@ def test_a_case_records_the_steps_it_runs_with(tmp_path, monkeypatch):
     elsewhere = dataclasses.replace(plain, config_path="/nowhere/wing.toml", aero_dt=2.5e-4)
     assert run_inputs(elsewhere)["steps"] == {"aero_dt": 2.5e-4}
     # the flutter task's time-step study
-    assert flutter_inputs(plain)["dt_study"] == study_grid.DT_STUDY == "centred"
+    assert flutter_inputs(plain)["dt_study"] == study_grid.DT_STUDY == "refined"
     off = dataclasses.replace(plain, dt_study=None)
     before = {k: v for k, v in flutter_inputs(off).items() if k != "dt_study"}
     assert differing_inputs(before, flutter_inputs(off)) == []
@@ -290,6 +291,6 @@ def test_the_regenerate_command_carries_the_steps_and_the_time_step_study():
     line = study_grid.command_line({"aero_dt": 2.5e-4, "structure_dt": 2.5e-4,
                                     "dt_study": None})
     assert "--aero-dt 0.00025 --structure-dt 0.00025 --dt-study off" in line
-    assert "--dt-study" not in study_grid.command_line({"dt_study": "centred"})
-    assert "--dt-study refined" in study_grid.command_line({"dt_study": "refined"})
+    assert "--dt-study" not in study_grid.command_line({"dt_study": "refined"})
+    assert "--dt-study centred" in study_grid.command_line({"dt_study": "centred"})
     assert "--aero-dt" not in study_grid.command_line({})

@@ -141,7 +141,7 @@ def test_a_time_step_study_too_fine_for_the_lattice_is_refused_before_anything_r
     """At an aero step of 4e-5 s the centred study's finest step, 2e-5 s, is fine at 10 m/s
     (7620 wake rows); the refined one's, 1e-5 s, is not (15240 rows > 10000): refused, with
     the case and the way out, before a task runs or the folder is claimed."""
-    cases = [dataclasses.replace(c, aero_dt=4e-5)
+    cases = [dataclasses.replace(c, aero_dt=4e-5, dt_study="centred")
              for c in _grid_named("corotational-fixed-a0")]
     refined = [dataclasses.replace(c, dt_study="refined") for c in cases]
     with pytest.raises(study_grid.StudyError,

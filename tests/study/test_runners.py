@@ -84,9 +84,9 @@ def test_the_flutter_task_without_its_time_step_study_gives_the_entry_it_gave_be
         tmp_path):
     """``dt_study`` None: the analysis alone, the summary of before (the contract's keys,
     the crossings and the primary instability), bitwise; no ``dt_extrapolated``. The
-    study's default (centred): the same entry and its time-step study at 2h, h, h/2, whose
-    middle row is that analysis (not run again) and whose extrapolation is
-    :func:`richardson` of the three."""
+    centred study: the same entry and its time-step study at 2h, h, h/2, whose middle row is
+    that analysis (not run again) and whose extrapolation is :func:`richardson` of the
+    three. The study's default is the refined one, h, h/2, h/4."""
     from master.flutter import dt_study
     from master.flutter.sweep import flutter
     from master.study.grid import DT_STUDY, with_config_texts
@@ -101,9 +101,9 @@ def test_the_flutter_task_without_its_time_step_study_gives_the_entry_it_gave_be
     assert alone == result.summary() | result.details()
     assert "dt_extrapolated" not in alone
 
-    assert DT_STUDY == "centred" and CaseSpec("x", "ramp", 0.0, "fixed",
+    assert DT_STUDY == "refined" and CaseSpec("x", "ramp", 0.0, "fixed",
                                               "corotational").dt_study == DT_STUDY
-    entry = runners.run_flutter_analysis(dataclasses.replace(spec, dt_study=DT_STUDY))
+    entry = runners.run_flutter_analysis(dataclasses.replace(spec, dt_study="centred"))
     study = entry.pop("dt_extrapolated")
     assert entry == alone
     assert study["refinements"] == [0.5, 1, 2]
