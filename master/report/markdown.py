@@ -310,7 +310,7 @@ def _lco_steps(table) -> list[str]:
                          for d in r["relative_differences"]) or "—"
 
     L += [""] + _table(("α (°)", "U (m/s)", "quantity", "values, coarse to fine",
-                        "change between steps", "extrapolated", "verdict"),
+                        "change between steps (/ the finer)", "extrapolated", "verdict"),
                        [(f"{r['alpha_deg']:g}", fmt(r["U"]), r["quantity"],
                          " / ".join(fmt(v) for v in r["values"]), changes(r),
                          "—" if r["value"] is None else

@@ -96,7 +96,7 @@ def lco_step_rows(table: dict | None) -> list[dict]:
             within = q.get("converged_within")
             if q.get("value") is not None and within is not None:
                 verdict = ("converged" if within <= CONVERGED_TOL else "converging") + \
-                    f": the finest step within {100 * within:.2g} % of the extrapolated " \
+                    f": the finest step within {_percent(100 * within)} % of the extrapolated " \
                     f"value (observed order {_order(q.get('order'))})"
             else:
                 verdict = q.get("reason") or NOT_COMPUTED
@@ -119,3 +119,8 @@ def lco_run_rows(table: dict | None) -> list[dict]:
         return []
     return [dict(run, alpha_deg=case.get("alpha_deg"), U=case.get("U"))
             for case in table.get("cases", []) for run in case.get("runs", [])]
+
+
+def _percent(x: float) -> str:
+    """A percentage to two significant digits, without an exponent (110, not 1.1e+02)."""
+    return f"{x:.2g}" if abs(x) < 10 else f"{x:.0f}"

@@ -196,8 +196,9 @@ def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tm
         dataclasses.replace(ramp, **COMMITTED_INTEGRATOR, **COMMITTED_STEPS,
                             dt_study="centred")))
     grid = case_grid(config_path=config_path, **COMMITTED_SETTINGS)
-    # a case whose last attempt failed (reduced_mesh: corotational-fixed-a4, at 28.5 m/s)
-    # is not finished: it is run again, and only it
+    # a case whose last attempt failed is not finished: it is run again, and only it (none
+    # now: the reduced mesh's corotational-fixed-a4, which failed at 28.5 m/s, finishes
+    # since the structure's guard refuses the apex's runaway steps)
     failed = {c.name for c in grid if (out / "cases" / c.name / "error.json").is_file()}
     progress = Quiet()
     result = run_study(grid, out, workers=1, run_case=_never, run_flutter=_never,
