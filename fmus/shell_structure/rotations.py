@@ -140,7 +140,6 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     return q[..., 1:] * scale[..., None]
 
 
-
 def rotate(theta: np.ndarray, rot: np.ndarray) -> np.ndarray:
     """exp(spin(theta)) @ rot for rotation vectors theta (n, 3) and matrices rot (n, 3, 3):
     the multiplicative update of nodal rotations by an increment."""
@@ -161,6 +160,7 @@ def relative_rotation_vector(rot: np.ndarray, rot_ref: np.ndarray) -> np.ndarray
     _compiled_product(np.ascontiguousarray(rot, dtype=float),
                       np.ascontiguousarray(rot_ref, dtype=float), relative, True)
     return rotation_vector(relative)
+
 
 # -- the same two maps as loops over the batch (compiled with numba where installed) -------
 # A Newton iteration of the corotational shell composes and measures the rotations of every
@@ -234,7 +234,6 @@ def _rotation_vector_loop(rot, vec):
             vec[n, m] = q[1 + m] * scale
 
 
-
 def _product_loop(a, b, out, transpose_b):
     """out[i] = a[i] @ b[i] (or a[i] @ b[i]^T with ``transpose_b``) for (n, 3, 3) stacks:
     numpy's matmul calls BLAS once per 3 x 3 product (about 0.1 ms for the wing's nodes),
@@ -248,6 +247,7 @@ def _product_loop(a, b, out, transpose_b):
                 else:
                     out[i, r, c] = (a[i, r, 0] * b[i, 0, c] + a[i, r, 1] * b[i, 1, c]
                                     + a[i, r, 2] * b[i, 2, c])
+
 
 _compiled_matrix = None if numba is None else compile_loop(_rotation_matrix_loop)
 _compiled_vector = None if numba is None else compile_loop(_rotation_vector_loop)
