@@ -42,6 +42,7 @@ recorded with other inputs, e.g. before a change of the default integrator, is r
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -83,35 +84,16 @@ def lco_step_tasks(tol: float = TOL) -> list[CaseSpec]:
 
 
 def lco_run(spec: CaseSpec, out_dir: Path) -> dict:
-    """One run into ``out_dir`` (a ramp over ``spec.speeds`` with the study's rules and
-    the LCO verdict's :data:`LCO_CHANGE`, from the static equilibrium at the first speed;
-    resumed from its checkpoint where the folder holds one of the same speeds) -> its
-    summary."""
-    from master.coupling.engine import CouplingSettings
-    from master.experiments.case import Case
-    from master.experiments.folder import RunFolder
-    from master.experiments.ramp import CheckpointMismatch, Progress, Ramp, RampOptions
-    from master.study.runners import case_config
+    """One run into ``out_dir``: the study's ramp (:func:`run_ramp_case
+    <master.study.runners.run_ramp_case>`) over ``spec.speeds`` from the static equilibrium
+    at the first speed, with the LCO verdict's :data:`LCO_CHANGE`; resumed from its
+    checkpoint where the folder holds one (of the same speeds) -> its summary."""
+    from master.study.runners import run_ramp_case
 
     out_dir = Path(out_dir)
-    options = RampOptions(speeds=spec.speeds, dwell=spec.dwell, lco_change=LCO_CHANGE,
-                          damped_zeta=spec.damped_zeta, transition_s=spec.transition_s)
-    folder = RunFolder(out_dir)
-    resume = (out_dir / "checkpoint" / "meta.json").is_file() and folder.is_run() and tuple(
-        folder.run_options().get("options", {}).get("speeds", ())) == tuple(options.speeds)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "progress.log", "a") as stream:
-        def ramp():
-            return Ramp(case_config(spec), Case(spec.alpha_deg, spec.bc, spec.theory),
-                        options, CouplingSettings(method=spec.method, tol=spec.tol), out_dir,
-                        progress=Progress(stream=stream,
-                                          total_sim_s=spec.dwell * len(spec.speeds)))
-        if resume:
-            try:
-                return ramp().run(resume=True, same_fmus=True)
-            except CheckpointMismatch as err:
-                print(f"checkpoint not resumed: {err}; starting afresh", file=stream)
-        return ramp().run()
+    resume = (out_dir / "checkpoint" / "meta.json").is_file()
+    return run_ramp_case(dataclasses.replace(spec, resume=resume), out_dir,
+                         lco_change=LCO_CHANGE)
 
 
 def run_lco_steps(out: Path, *, names=None, workers: int | None = None, tol: float = TOL,

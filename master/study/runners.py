@@ -78,9 +78,11 @@ def run_flutter_analysis(spec: CaseSpec) -> dict:
     return summary
 
 
-def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
+def run_ramp_case(spec: CaseSpec, out_dir: Path, lco_change: float | None = None) -> dict:
     """The case's ramp (``aefmu ramp --json`` summary) into ``out_dir``; resumed from its
-    checkpoint when ``spec.resume`` and the saved schedule is the spec's."""
+    checkpoint when ``spec.resume`` and the saved schedule is the spec's. ``lco_change``:
+    the LCO verdict's largest amplitude change per cycle (fraction) where not the ramp's
+    default (``RampOptions.lco_change``)."""
     from master.coupling.engine import CouplingSettings
     from master.experiments.case import Case
     from master.experiments.folder import RunFolder
@@ -92,7 +94,8 @@ def run_ramp_case(spec: CaseSpec, out_dir: Path) -> dict:
                     if f.name == "min_dwell")
     options = RampOptions(speeds=spec.speeds, down=spec.down, dwell=spec.dwell,
                           min_dwell=min(shortest, spec.dwell), damped_zeta=spec.damped_zeta,
-                          transition_s=spec.transition_s)
+                          transition_s=spec.transition_s,
+                          **({} if lco_change is None else {"lco_change": lco_change}))
     resume = spec.resume
     if resume:
         folder = RunFolder(out_dir)
