@@ -16,7 +16,10 @@ ones divided by ``refinements``:
   times the analysis at h/2: the wake's rows double with each halving).
 
 The analysis at the configured step is the one the caller may already have (``base``):
-it is not run again. From the three onsets f1, f2, f3 (coarse to fine) the observed
+it is not run again. It runs over the whole speed grid; the others (the other two steps
+and the paper's) over the grid's speeds about its onset (:data:`ONSET_WINDOW`, recorded
+as ``window_speeds``), which the finer steps move by a few per cent only: the same onsets
+for half the cost. From the three onsets f1, f2, f3 (coarse to fine) the observed
 order is
 
     p = log2((f1 - f2) / (f2 - f3)),
@@ -56,6 +59,27 @@ ORDER_RANGE = (0.5, 3.0)
 #: the largest wake influence matrix (n_panels x wake rows x n_span, float64) a study may
 #: build, bytes
 MEMORY_LIMIT_BYTES = 4 * 2**30
+
+#: the band, as factors of the base onset, of the grid's speeds that the analyses at the
+#: other steps run over (refining the step moves the onset by up to +6 %, the paper's
+#: structural substep by -3 %; the band holds the branch's approach and its dip beyond).
+#: Measured on the paper's wing at alpha = 4 deg, 2.5e-4 s: the onset over 17.5-30 m/s
+#: against the whole grid 10-60 m/s differs by 4e-10 relative, for half the cost (27.6
+#: against 57.3 s), the analysis's set-up being about 20 s whatever the grid
+ONSET_WINDOW = (0.8, 1.3)
+#: the fewest speeds a window keeps; with fewer, the whole grid is used
+WINDOW_MIN_SPEEDS = 4
+
+
+def onset_window(speeds: tuple, onset: float | None) -> tuple:
+    """The speeds of the grid within :data:`ONSET_WINDOW` of the base ``onset`` (the whole
+    grid where there is no onset or the window would hold fewer than
+    :data:`WINDOW_MIN_SPEEDS`)."""
+    if onset is None:
+        return speeds
+    inside = tuple(u for u in speeds
+                   if ONSET_WINDOW[0] * onset <= u <= ONSET_WINDOW[1] * onset)
+    return inside if len(inside) >= WINDOW_MIN_SPEEDS else speeds
 
 
 def refined(config: Config, factor: float) -> Config:
@@ -156,28 +180,42 @@ def dt_study(config: Config, alpha_deg: float, root_bc: str | None, theory: str 
     refinements = tuple(refinements)
     speeds = check_speeds(speeds)
     check_steps(config, speeds, refinements)
+    if progress:
+        progress(f"time-step study: aero step {config.aero.dt:.4g} s, structural substep "
+                 f"{config.structure.max_substep:.4g} s"
+                 + (" (the analysis at the configured steps, already run)" if base else ""))
+    if base is None:
+        base = flutter(config, alpha_deg, root_bc, theory, speeds, n_modes)
+    window = onset_window(speeds, onset_of(base)["flutter_speed"])
+
+    def analysis(c):
+        """The analysis at the configuration ``c``'s steps over the window about the base
+        onset; over the whole grid again where the window finds no onset."""
+        result = flutter(c, alpha_deg, root_bc, theory, window, n_modes)
+        if window != speeds and onset_of(result)["flutter_speed"] is None:
+            result = flutter(c, alpha_deg, root_bc, theory, speeds, n_modes)
+        return result
+
     steps = []
     for factor in refinements:
         c = refined(config, factor)
-        reused = factor == 1 and base is not None
-        if progress:
+        if progress and factor != 1:
             progress(f"time-step study: aero step {c.aero.dt:.4g} s, structural substep "
-                     f"{c.structure.max_substep:.4g} s"
-                     + (" (the analysis at the configured steps, already run)"
-                        if reused else ""))
-        result = base if reused else flutter(c, alpha_deg, root_bc, theory, speeds, n_modes)
+                     f"{c.structure.max_substep:.4g} s")
+        result = base if factor == 1 else analysis(c)
         steps.append({"aero_dt": c.aero.dt, "structure_dt": c.structure.max_substep}
                      | onset_of(result))
     if progress:
         progress(f"time-step study: the paper's steps, aero {PAPER_STEPS[0]:g} s, structure "
                  f"{PAPER_STEPS[1]:g} s")
-    paper = flutter(with_steps(config, *PAPER_STEPS), alpha_deg, root_bc, theory, speeds,
-                    n_modes)
+    paper = analysis(with_steps(config, *PAPER_STEPS))
     out = {"steps": steps,
            "paper_steps": {"aero_dt": PAPER_STEPS[0], "structure_dt": PAPER_STEPS[1]}
            | onset_of(paper)}
     if refinements != REFINEMENTS:
         out["refinements"] = list(refinements)
+    if window != speeds:
+        out["window_speeds"] = list(window)
     onsets = [s["flutter_speed"] for s in steps]
     if any(v is None for v in onsets):
         return out | {"flutter_speed": None, "frequency_hz": None, "order": None,

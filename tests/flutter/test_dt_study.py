@@ -188,3 +188,34 @@ def test_the_command_line_runs_the_configured_analysis_once(monkeypatch, capsys)
     study = json.loads(captured.out)["dt_extrapolated"]
     assert [s["aero_dt"] for s in study["steps"]] == [5e-4, 2.5e-4, 1.25e-4]
     assert "refinements" not in study
+
+
+def test_the_other_steps_run_over_the_grid_about_the_base_onset(monkeypatch):
+    """The analyses at the other steps and at the paper's take the grid's speeds within
+    ONSET_WINDOW of the base onset (recorded as window_speeds); one that finds no onset
+    there runs over the whole grid again; without a base onset, or with a window of fewer
+    than WINDOW_MIN_SPEEDS speeds, the whole grid."""
+    from master.flutter import sweep
+
+    grid = tuple(float(u) for u in range(10, 61, 2))
+    assert dt_study.onset_window(grid, None) == grid
+    assert dt_study.onset_window(grid, 20.0) == (16.0, 18.0, 20.0, 22.0, 24.0, 26.0)
+    assert dt_study.onset_window((10.0, 20.0, 30.0), 20.0) == (10.0, 20.0, 30.0)
+    seen = []
+
+    def fake(config, alpha_deg, root_bc, theory, speeds, n_modes):
+        seen.append((config.aero.dt, tuple(speeds)))
+        result = _Result(config)
+        if config.aero.dt == 1.25e-4 and len(speeds) < len(grid):
+            result.primary, result.flutter_speed = None, None     # not found in the window
+        return result
+
+    monkeypatch.setattr(sweep, "flutter", fake)
+    config = config_from_dict({})
+    study = dt_study.dt_study(config, 0.0, "fixed", "corotational", grid, 8)
+    window = dt_study.onset_window(grid, _Result(config).flutter_speed)
+    assert len(window) < len(grid) and study["window_speeds"] == list(window)
+    assert seen == [(5e-4, grid), (2.5e-4, window), (1.25e-4, window), (1.25e-4, grid),
+                    (dt_study.PAPER_STEPS[0], window)]
+    assert [s["flutter_speed"] for s in study["steps"]] == pytest.approx(
+        [22.81 - 5e3 * dt ** 1.5 for dt in (5e-4, 2.5e-4, 1.25e-4)], rel=1e-15)
