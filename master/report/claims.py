@@ -17,10 +17,9 @@ import math
 
 import numpy as np
 
-from master.report.time_step import converged_onset
+from master.report.time_step import NOT_COMPUTED, converged_onset, primary_view
 from master.study.grid import TIME_HISTORY_CASE
 
-NOT_COMPUTED = "not computed"
 
 #: criteria of the verdicts (relative tolerances)
 PAPER_NUMBER_TOL = 0.10          # our onset speed / frequency within 10 % of the paper's
@@ -101,20 +100,6 @@ class Numbers:
         pts = [p for p in case.get("points", []) if p.get("branch", "up") == "up"
                and p["U"] > onset and p.get("tip_vz_amplitude")]
         return sorted(pts, key=lambda p: p["U"])
-
-
-def primary_view(flutter: dict | None) -> dict | None:
-    """A flutter entry whose onset is its primary instability's (see the module
-    docstring); unchanged when it has none."""
-    if flutter is None:
-        return None
-    primary = flutter.get("primary")
-    view = dict(flutter, first_crossing_speed=flutter.get("flutter_speed"),
-                first_crossing_frequency_hz=flutter.get("flutter_frequency_hz"))
-    if isinstance(primary, dict) and primary.get("flutter_speed") is not None:
-        view.update(flutter_speed=primary["flutter_speed"],
-                    flutter_frequency_hz=primary.get("flutter_frequency_hz"))
-    return view
 
 
 def bc_difference_lco(a: dict, b: dict, numbers: Numbers,

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from master.report.claims import primary_view
 from master.report.collect import TIME_HISTORY_FILE, time_history, tip_history
+from master.report.time_step import primary_view
 from master.study.grid import TIME_HISTORY_CASE, TIME_HISTORY_SPEEDS
 
 

@@ -14,9 +14,10 @@ time.
 from __future__ import annotations
 
 from master.config import load_config
-from master.report.claims import (NOT_COMPUTED, claims, fmt, onset_comparison, primary_view,
-                                  second_instabilities, subcritical_branches, tolerance_rows)
-from master.report.time_step import CONVERGED_TOL, lco_run_rows, lco_step_rows, onset_rows
+from master.report.claims import (claims, fmt, onset_comparison, second_instabilities,
+                                  subcritical_branches, tolerance_rows)
+from master.report.time_step import (CONVERGED_TOL, NOT_COMPUTED, lco_run_rows, lco_step_rows,
+                                     onset_rows, primary_view)
 from master.study.grid import case_grid, command_line
 
 PAPER = ("Attar, Dowell & White, \"Modeling Delta Wing Limit-Cycle Oscillations Using a "

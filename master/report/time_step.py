@@ -21,13 +21,19 @@ CONVERGED_TOL = 0.01
 STEP_LABELS = {(0.5, 1.0, 2.0): ("2h", "h", "h/2"), (1.0, 2.0, 4.0): ("h", "h/2", "h/4")}
 
 
-def _primary(entry: dict) -> tuple[float | None, float | None]:
-    """(speed, frequency) of a flutter entry's primary instability (its first crossing
-    where it has none)."""
-    primary = entry.get("primary")
+def primary_view(flutter: dict | None) -> dict | None:
+    """A flutter entry whose onset is its primary instability's (the branch whose damping
+    falls lowest over the grid, the onset the study reports), the first crossing kept as
+    ``first_crossing_*``; unchanged when it has none."""
+    if flutter is None:
+        return None
+    primary = flutter.get("primary")
+    view = dict(flutter, first_crossing_speed=flutter.get("flutter_speed"),
+                first_crossing_frequency_hz=flutter.get("flutter_frequency_hz"))
     if isinstance(primary, dict) and primary.get("flutter_speed") is not None:
-        return primary["flutter_speed"], primary.get("flutter_frequency_hz")
-    return entry.get("flutter_speed"), entry.get("flutter_frequency_hz")
+        view.update(flutter_speed=primary["flutter_speed"],
+                    flutter_frequency_hz=primary.get("flutter_frequency_hz"))
+    return view
 
 
 def converged_onset(entry: dict | None) -> dict:
@@ -63,7 +69,8 @@ def onset_rows(results: dict) -> list[dict]:
     for entry in results.get("flutter_analysis", []):
         if entry.get("error") is not None:
             continue
-        speed, frequency = _primary(entry)
+        view = primary_view(entry)
+        speed, frequency = view["flutter_speed"], view.get("flutter_frequency_hz")
         study = entry.get("dt_extrapolated")
         row = {"name": entry.get("name"), "flutter_speed": speed, "frequency_hz": frequency,
                "study_step": None, "steps": [], "paper_steps": None,
