@@ -41,7 +41,7 @@ MAX_AERO_PANELS = 2500
 #: the paper's range, so that the FMU's default experiment gives a result.
 START_U_INF = 25.0
 #: Most wake rows at the start speed: the aero core's own bound (the paper's wing at
-#: dt = 5e-4 s carries 122 rows, the longest wake allowed, 100 root chords, 3048), so a
+#: dt = 2.5e-4 s carries 244 rows, the longest wake allowed, 100 root chords, 6096), so a
 #: tiny dt that would make tens of thousands of rows is refused when the config is read.
 MAX_WAKE_ROWS = _vortex_lattice.MAX_WAKE_ROWS
 
@@ -115,7 +115,8 @@ class StructureConfig:
     k_translation: float = 1.0e6
     k_rotation: float = 1.0e3
     n_chord_elements: int = 33
-    max_substep: float = 5.0e-4
+    #: the structure follows the aero step (see AeroConfig.dt)
+    max_substep: float = 2.5e-4
     newton_tol: float = 1.0e-6
     #: the generalized alpha at rho_infinity = 0.9 (docs/study, "The structure's time
     #: integrator": the onsets within 1e-6 of the average acceleration's, and the runaways of
@@ -149,7 +150,13 @@ class AeroConfig:
     n_chord: int = 30
     n_span: int = 30
     wake_chords: float = 4.0
-    dt: float = 5.0e-4
+    #: half the paper's 5e-4 s: there the linearised onsets are 3.1-3.3 % below those at
+    #: 2.5e-4 s and 5.3-5.8 % below the converged ones (docs/study, "Linearised onsets
+    #: converged in the time step"); here 2.1-2.3 % below them, for 1.3-1.4 times the
+    #: wall time per simulated second of the study's ramps. configs/paper_steps.toml
+    #: ([aero] dt = 5e-4, [structure] max_substep = 5e-4) gives the paper's steps, and
+    #: every result from before this default
+    dt: float = 2.5e-4
     alpha_deg: float = 2.0      # the aero FMU's default (experiments set their own)
 
     def __post_init__(self) -> None:

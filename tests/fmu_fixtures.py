@@ -22,9 +22,11 @@ from master.config import AeroConfig, Config, StructureConfig
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 N_CHORD_ELEMENTS = 8
+#: the tests' small wing, at the paper's steps (5e-4 s, the default before 2.5e-4 s): the
+#: communication step the tests take, one structural substep to it
 TEST_CONFIG = dataclasses.replace(
-    Config(), structure=StructureConfig(n_chord_elements=N_CHORD_ELEMENTS),
-    aero=AeroConfig(n_chord=8, n_span=8))
+    Config(), structure=StructureConfig(n_chord_elements=N_CHORD_ELEMENTS, max_substep=5e-4),
+    aero=AeroConfig(n_chord=8, n_span=8, dt=5e-4))
 
 _cache: dict[str, Path] = {}
 

@@ -17,6 +17,17 @@ def test_default_file_spells_out_the_built_in_defaults():
     assert load_config(None) == Config()
 
 
+def test_the_paper_steps_file_gives_the_former_default_steps_and_nothing_else():
+    import dataclasses
+
+    paper = load_config(DEFAULT.parent / "paper_steps.toml")
+    assert (paper.aero.dt, paper.structure.max_substep) == (5e-4, 5e-4)
+    assert (Config().aero.dt, Config().structure.max_substep) == (2.5e-4, 2.5e-4)
+    assert paper == dataclasses.replace(
+        Config(), aero=dataclasses.replace(Config().aero, dt=5e-4),
+        structure=dataclasses.replace(Config().structure, max_substep=5e-4))
+
+
 @pytest.mark.parametrize("text,field", [
     ("[material]\nnu = 0.5\n", "nu"),
     ("[material]\nthickness = -1e-3\n", "thickness"),
@@ -164,10 +175,10 @@ def test_step_that_makes_a_huge_wake_is_refused(dt, rows):
     with pytest.raises(ConfigError, match=rf"dt = {dt!r}: .* holds {rows} rows; the limit "
                                           rf"is {MAX_WAKE_ROWS} rows"):
         config_from_dict({"aero": {"dt": dt}})
-    assert wake_rows(Config(), 25.0) == 122                   # 4 * 0.381 / (25 * 5e-4)
+    assert wake_rows(Config(), 25.0) == 244                   # 4 * 0.381 / (25 * 2.5e-4)
     from fmus.vlm_aero import VortexLattice                   # the core agrees
     for U in (25.0, 7.3):
-        state = VortexLattice.delta_wing(n_chord=4, n_span=4).initial_state(U, 5e-4)
+        state = VortexLattice.delta_wing(n_chord=4, n_span=4).initial_state(U, 2.5e-4)
         assert len(state.wake_gamma) == wake_rows(Config(), U)
     shorter = config_from_dict({"aero": {"dt": dt, "wake_chords": 4.0 * MAX_WAKE_ROWS / rows}})
     assert wake_rows(shorter, 25.0) <= MAX_WAKE_ROWS

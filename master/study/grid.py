@@ -66,12 +66,12 @@ FLUTTER_SPEEDS_ABOVE_100 = "10:110:2.5"
 KINDS = ("ramp", "time_history", "flutter")
 
 #: the time-step study each flutter task runs beside its analysis (``CaseSpec.dt_study``):
-#: h, h/2, h/4 from the study's step h (:data:`master.flutter.dt_study.REFINEMENTS`, as
-#: ``aefmu flutter --dt-study``). At today's step, 5e-4 s, these are in the asymptotic
-#: range (observed order 1.28-1.29 on every analysis) where 2h = 1e-3 s is not (the onset
-#: falls 12 % there). "centred" (2h, h, h/2) is for a study at half that step, whose
-#: three steps are then these, for the cost of one analysis at h/2 instead of h/4.
-DT_STUDY = "refined"
+#: "centred", 2h, h, h/2 about the study's step h (:data:`master.flutter.dt_study.CENTRED`):
+#: at the default 2.5e-4 s, 5e-4, 2.5e-4 and 1.25e-4 s, in the asymptotic range (observed
+#: order 1.28-1.29 on every analysis at these steps), for the cost of one analysis at h/2
+#: where "refined" (h, h/2, h/4, as ``aefmu flutter --dt-study``) adds one at h/4. At 5e-4 s
+#: "refined" is the one: 2h = 1e-3 s is not in the asymptotic range (the onset falls 12 %).
+DT_STUDY = "centred"
 
 
 class StudyError(AefmuError, ValueError):

@@ -63,8 +63,12 @@ LOAD_TRANSFER = (
     ("default, slope from the nodal rotations", "conservative", "cells", "rotations"),
 )
 SPRING_FACTORS = (0.01, 1.0, 100.0)
-PAPER_MESH = {"structure": {"n_chord_elements": 33}, "aero": {"n_chord": 30, "n_span": 30}}
-REDUCED_MESH = {"structure": {"n_chord_elements": 16}, "aero": {"n_chord": 16, "n_span": 16}}
+#: the convergence studies' baseline: the paper's mesh and lattice at the paper's steps (aero
+#: and structure 5e-4 s, the default before 2.5e-4 s), at which they were run
+PAPER_MESH = {"structure": {"n_chord_elements": 33, "max_substep": 5e-4},
+              "aero": {"n_chord": 30, "n_span": 30, "dt": 5e-4}}
+REDUCED_MESH = {"structure": {"n_chord_elements": 16, "max_substep": 5e-4},
+                "aero": {"n_chord": 16, "n_span": 16, "dt": 5e-4}}
 
 
 class SensitivityError(AefmuError, ValueError):

@@ -60,7 +60,8 @@ def test_the_coarse_wing_at_three_steps(tmp_path, capsys):
     extrapolation is the one :func:`richardson` gives for them; the paper's steps are a row
     beside them."""
     config = tmp_path / "coarse.toml"
-    config.write_text("[structure]\nn_chord_elements = 8\n[aero]\nn_chord = 8\nn_span = 8\n")
+    config.write_text("[structure]\nn_chord_elements = 8\nmax_substep = 5e-4\n"
+                      "[aero]\nn_chord = 8\nn_span = 8\ndt = 5e-4\n")
     rc = cli.main(["flutter", "--config", str(config), "--speeds", "15:30:2.5", "--modes", "8",
                    "--dt-study", "--json", "--out", str(tmp_path / "out")])
     captured = capsys.readouterr()
@@ -183,10 +184,10 @@ def test_the_command_line_runs_the_configured_analysis_once(monkeypatch, capsys)
     rc = cli.main(["flutter", "--dt-study", "--json", "--speeds", "15:30:5"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err
-    assert calls == [(5e-4, 5e-4), (2.5e-4, 2.5e-4), (1.25e-4, 1.25e-4),
+    assert calls == [(2.5e-4, 2.5e-4), (1.25e-4, 1.25e-4), (6.25e-5, 6.25e-5),
                      dt_study.PAPER_STEPS]
     study = json.loads(captured.out)["dt_extrapolated"]
-    assert [s["aero_dt"] for s in study["steps"]] == [5e-4, 2.5e-4, 1.25e-4]
+    assert [s["aero_dt"] for s in study["steps"]] == [2.5e-4, 1.25e-4, 6.25e-5]
     assert "refinements" not in study
 
 
@@ -211,7 +212,7 @@ def test_the_other_steps_run_over_the_grid_about_the_base_onset(monkeypatch):
         return result
 
     monkeypatch.setattr(sweep, "flutter", fake)
-    config = config_from_dict({})
+    config = config_from_dict({"aero": {"dt": 5e-4}, "structure": {"max_substep": 5e-4}})
     study = dt_study.dt_study(config, 0.0, "fixed", "corotational", grid, 8)
     window = dt_study.onset_window(grid, _Result(config).flutter_speed)
     assert len(window) < len(grid) and study["window_speeds"] == list(window)

@@ -26,7 +26,7 @@ def test_results_json_has_the_contract_shape(full_study):
     assert results["integrators"] == [] and results["robustness"] == []
     assert results["lco_steps"] is None
     # issue 23's resolution: the steps and meshes the cases ran at (here the default wing)
-    assert results["resolution"] == {"aero_dt": 5e-4, "structure_dt": 5e-4,
+    assert results["resolution"] == {"aero_dt": 2.5e-4, "structure_dt": 2.5e-4,
                                      "n_chord_elements": 33, "lattice": [30, 30],
                                      "wake_chords": 4.0}
     assert len(results["cases"]) == 15 and len(results["flutter_analysis"]) == 17

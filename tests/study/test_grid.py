@@ -132,15 +132,13 @@ def test_the_study_ramps_change_speed_as_the_ramp_does_by_default():
 REPO = Path(__file__).resolve().parents[2]
 #: the committed studies and the --config each was run with
 COMMITTED = [("docs/study", None), ("docs/study/reduced_mesh", "configs/study_reduced.toml")]
-#: the integrator the committed studies ran with (the default until issue 22; their inputs
-#: record it, so that `aefmu study` with today's default reruns their cases)
-COMMITTED_INTEGRATOR = {"rho_infinity": 1.0}
-#: the steps the committed studies ran with (docs/study/results.json's resolution; their
-#: inputs record them, so that `aefmu study` with another default step reruns their cases)
-COMMITTED_STEPS = {"aero_dt": 5e-4, "structure_dt": 5e-4}
-#: the committed flutter analyses carry the time-step study h, h/2, h/4 (``aefmu study
-#: --rho-infinity 1 --dt-study refined``, which kept the ramps)
-COMMITTED_DT_STUDY = {"dt_study": "refined"}
+#: the committed studies ran with the code's defaults (integrator, steps, time-step study):
+#: ``aefmu study --workers 2 --out docs/study``; their inputs record them, so that `aefmu
+#: study` with another integrator or step reruns their cases (a setting that differs from
+#: the default goes here, as the run's option)
+COMMITTED_INTEGRATOR: dict = {}
+COMMITTED_STEPS: dict = {}
+COMMITTED_DT_STUDY: dict = {}
 COMMITTED_SETTINGS = COMMITTED_INTEGRATOR | COMMITTED_STEPS | COMMITTED_DT_STUDY
 
 
@@ -179,22 +177,22 @@ def test_a_study_over_the_committed_one_keeps_every_case(folder, config_path, tm
     out = tmp_path / "study"
     for part in ("cases", "flutter"):
         shutil.copytree(Path(folder) / part, out / part)
-    # with today's default integrator every case would run again: its inputs differ; and
-    # so would it with a default step other than the committed one
-    ramp = next(c for c in case_grid(config_path=config_path) if c.kind == "ramp")
+    # with another integrator, or another step (the paper's 5e-4 s, the default before),
+    # a case would run again: its inputs differ
+    ramp = next(c for c in case_grid(config_path=config_path, **COMMITTED_SETTINGS)
+                if c.kind == "ramp")
     speeds = tuple(json.loads((out / "cases" / ramp.name / "spec.json").read_text())["speeds"])
-    changed = changed_inputs(out / "cases" / ramp.name,
-                             run_inputs(dataclasses.replace(ramp, speeds=speeds)))
-    default_steps = study_grid.effective_steps(ramp)
-    assert changed == ["integrator"] + (["steps"] if default_steps != COMMITTED_STEPS else [])
-    other_step = dataclasses.replace(ramp, speeds=speeds, **COMMITTED_INTEGRATOR,
-                                     aero_dt=2.5e-4, structure_dt=2.5e-4)
-    assert changed_inputs(out / "cases" / ramp.name, run_inputs(other_step)) == ["steps"]
+    kept = dataclasses.replace(ramp, speeds=speeds)
+    assert changed_inputs(out / "cases" / ramp.name, run_inputs(kept)) == []
+    for change, expected in (({"rho_infinity": 1.0}, ["integrator"]),
+                             ({"aero_dt": 5e-4, "structure_dt": 5e-4}, ["steps"])):
+        assert changed_inputs(out / "cases" / ramp.name, run_inputs(
+            dataclasses.replace(kept, **change))) == expected, change
     # the flutter analyses: with another time-step study they run again
     recorded = json.loads((out / "flutter" / f"{ramp.flutter_key}.inputs.json").read_text())
+    assert differing_inputs(recorded, flutter_inputs(ramp)) == []
     assert "dt_study" in differing_inputs(recorded, flutter_inputs(
-        dataclasses.replace(ramp, **COMMITTED_INTEGRATOR, **COMMITTED_STEPS,
-                            dt_study="centred")))
+        dataclasses.replace(ramp, dt_study="refined")))
     grid = case_grid(config_path=config_path, **COMMITTED_SETTINGS)
     # a case whose last attempt failed is not finished: it is run again, and only it (none
     # now: the reduced mesh's corotational-fixed-a4, which failed at 28.5 m/s, finishes
@@ -258,8 +256,8 @@ def test_a_case_records_the_steps_it_runs_with(tmp_path, monkeypatch):
     assert differing_inputs(older, run_inputs(plain)) == ["steps"]
     for name in ("aero_dt", "structure_dt", "dt_study"):
         assert name not in run_inputs(plain)             # acting through "steps" / the onset
-    finer = dataclasses.replace(plain, aero_dt=2.5e-4, structure_dt=2.5e-4)
-    assert run_inputs(finer)["steps"] == {"aero_dt": 2.5e-4, "structure_dt": 2.5e-4}
+    finer = dataclasses.replace(plain, aero_dt=1.25e-4, structure_dt=1.25e-4)
+    assert run_inputs(finer)["steps"] == {"aero_dt": 1.25e-4, "structure_dt": 1.25e-4}
     assert differing_inputs(run_inputs(plain), run_inputs(finer)) == ["steps"]
     monkeypatch.chdir(tmp_path)
     Path("wing.toml").write_text("[aero]\ndt = 1e-3\n")
@@ -271,7 +269,7 @@ def test_a_case_records_the_steps_it_runs_with(tmp_path, monkeypatch):
     elsewhere = dataclasses.replace(plain, config_path="/nowhere/wing.toml", aero_dt=2.5e-4)
     assert run_inputs(elsewhere)["steps"] == {"aero_dt": 2.5e-4}
     # the flutter task's time-step study
-    assert flutter_inputs(plain)["dt_study"] == study_grid.DT_STUDY == "refined"
+    assert flutter_inputs(plain)["dt_study"] == study_grid.DT_STUDY == "centred"
     off = dataclasses.replace(plain, dt_study=None)
     before = {k: v for k, v in flutter_inputs(off).items() if k != "dt_study"}
     assert differing_inputs(before, flutter_inputs(off)) == []
@@ -292,6 +290,6 @@ def test_the_regenerate_command_carries_the_steps_and_the_time_step_study():
     line = study_grid.command_line({"aero_dt": 2.5e-4, "structure_dt": 2.5e-4,
                                     "dt_study": None})
     assert "--aero-dt 0.00025 --structure-dt 0.00025 --dt-study off" in line
-    assert "--dt-study" not in study_grid.command_line({"dt_study": "refined"})
-    assert "--dt-study centred" in study_grid.command_line({"dt_study": "centred"})
+    assert "--dt-study" not in study_grid.command_line({"dt_study": "centred"})
+    assert "--dt-study refined" in study_grid.command_line({"dt_study": "refined"})
     assert "--aero-dt" not in study_grid.command_line({})

@@ -37,7 +37,9 @@ def test_a_checkpoint_of_other_fmu_builds_is_run_afresh_not_resumed(tmp_path, mo
         (tmp_path / "progress.log").read_text()
 
 
-COARSE_TOML = "[structure]\nn_chord_elements = 8\n\n[aero]\nn_chord = 8\nn_span = 8\n"
+#: the tests' coarse wing, at the paper's steps (5e-4 s, the default before 2.5e-4 s)
+COARSE_TOML = ("[structure]\nn_chord_elements = 8\nmax_substep = 5e-4\n\n"
+               "[aero]\nn_chord = 8\nn_span = 8\ndt = 5e-4\n")
 
 
 @pytest.mark.slow
@@ -101,7 +103,7 @@ def test_the_flutter_task_without_its_time_step_study_gives_the_entry_it_gave_be
     assert alone == result.summary() | result.details()
     assert "dt_extrapolated" not in alone
 
-    assert DT_STUDY == "refined" and CaseSpec("x", "ramp", 0.0, "fixed",
+    assert DT_STUDY == "centred" and CaseSpec("x", "ramp", 0.0, "fixed",
                                               "corotational").dt_study == DT_STUDY
     entry = runners.run_flutter_analysis(dataclasses.replace(spec, dt_study="centred"))
     study = entry.pop("dt_extrapolated")
@@ -118,9 +120,9 @@ def test_the_flutter_task_without_its_time_step_study_gives_the_entry_it_gave_be
 
 
 def test_a_case_sets_its_steps_over_its_configuration(tmp_path):
-    spec = CaseSpec("x", "ramp", 0.0, "fixed", "corotational", aero_dt=2.5e-4)
+    spec = CaseSpec("x", "ramp", 0.0, "fixed", "corotational", aero_dt=5e-4)
     config = runners.case_config(spec)
-    assert (config.aero.dt, config.structure.max_substep) == (2.5e-4, 5e-4)
+    assert (config.aero.dt, config.structure.max_substep) == (5e-4, 2.5e-4)
     spec = dataclasses.replace(spec, structure_dt=1e-4)
     config = runners.case_config(spec)
-    assert (config.aero.dt, config.structure.max_substep) == (2.5e-4, 1e-4)
+    assert (config.aero.dt, config.structure.max_substep) == (5e-4, 1e-4)
