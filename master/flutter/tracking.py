@@ -11,7 +11,7 @@ the nodal mode shape). s = ln(z)/dt gives growth rate, damping ratio and frequen
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,7 +44,8 @@ class SpeedPoint:
     structure: ModalStructure
     residual: float               # worst relative residual of the branch solutions
     static: StaticSolution | None = None
-    dt: float = 5e-4
+    #: the analysis's aero step (s), which maps z to continuous time: given by every caller
+    dt: float = field(kw_only=True)
 
     @property
     def growth(self) -> np.ndarray:
