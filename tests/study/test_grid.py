@@ -135,11 +135,8 @@ COMMITTED = [("docs/study", None), ("docs/study/reduced_mesh", "configs/study_re
 #: the committed studies ran with the code's defaults (integrator, steps, time-step study):
 #: ``aefmu study --workers 2 --out docs/study``; their inputs record them, so that `aefmu
 #: study` with another integrator or step reruns their cases (a setting that differs from
-#: the default goes here, as the run's option)
-COMMITTED_INTEGRATOR: dict = {}
-COMMITTED_STEPS: dict = {}
-COMMITTED_DT_STUDY: dict = {}
-COMMITTED_SETTINGS = COMMITTED_INTEGRATOR | COMMITTED_STEPS | COMMITTED_DT_STUDY
+#: the default goes here, as the run's option, e.g. {"rho_infinity": 1.0})
+COMMITTED_SETTINGS: dict = {}
 
 
 @pytest.mark.parametrize("folder, config_path", COMMITTED)
