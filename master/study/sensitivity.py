@@ -127,11 +127,10 @@ def studies() -> dict[str, list[Row]]:
         Row("time_step", f"aero {dt:g} s, structure {sub:g} s",
             _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}))
         for dt, sub in steps]
-    # the first row is the paper's steps, the configuration's defaults: its LCO is the one
-    # of the structural-mesh row at 33 elements (the same run, shared)
+    # the first row is the baseline's steps (PAPER_MESH's): its LCO is the one of the
+    # structural-mesh row at 33 elements (the same LCO inputs: one run, shared)
     s["time_step_lco"] = [
         Row("time_step_lco", f"aero {dt:g} s, structure {sub:g} s",
-            PAPER_MESH if (dt, sub) == (5e-4, 5e-4) else
             _merge(PAPER_MESH, {"aero": {"dt": dt}, "structure": {"max_substep": sub}}),
             alpha_deg=LCO_ALPHA, lco=True)
         for dt, sub in ((5e-4, 5e-4), (5e-4, 1e-4), (2.5e-4, 2.5e-4))]
